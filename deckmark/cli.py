@@ -1,0 +1,91 @@
+"""The ``deckmark`` command line: one group, a sub-command per area.
+
+Each area keeps its own commands in ``<area>/cli.py`` as a click command or group named
+``cli``. They are imported only when that sub-command runs, so ``deckmark --help`` stays
+fast and the spine keeps no import of any area.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+import click
+
+from . import __version__
+from .errors import DeckmarkError
+
+# sub-command -> (module holding `cli`, one-line help)
+SUBCOMMANDS: dict[str, tuple[str, str]] = {
+    "families": ("deckmark.families.cli", "AprilTag code families: list, show, generate, export, theory."),
+    "markers": ("deckmark.markers.cli", "Printable tags, recursive arrays, ArUco grids and ChArUco boards."),
+    "render": ("deckmark.render.cli", "Physically based frames of a marker on a deck, with ground truth."),
+    "detect": ("deckmark.bench.detect_cli", "Run a detector on images and estimate tag and array poses."),
+    "armcost": ("deckmark.bench.armcost_cli", "Emulated JeVois A33 (Cortex-A7) cost of a detector configuration."),
+    "bench": ("deckmark.bench.cli", "Render, detect and score a scenario; write tidy results."),
+    "report": ("deckmark.reports.cli", "HTML reports: layout selection, parameter sweep, lens sizing, thesis."),
+}
+
+
+class LazyGroup(click.Group):
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return list(SUBCOMMANDS)
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        if name not in SUBCOMMANDS:
+            return None
+        module_name, short_help = SUBCOMMANDS[name]
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as exc:
+            if exc.name == module_name:
+                return click.Command(name, short_help=f"(not available yet) {short_help}",
+                                     callback=lambda: _fail(f"'deckmark {name}' is not built yet"))
+            raise
+        command = module.cli
+        command.name = name
+        command.short_help = short_help
+        return command
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        # Help lists the one-line summaries without importing every area.
+        with formatter.section("Commands"):
+            formatter.write_dl([(name, short) for name, (_, short) in SUBCOMMANDS.items()])
+
+
+def _fail(message: str) -> None:
+    raise click.ClickException(message)
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="deckmark")
+def cli() -> None:
+    """deckmark: choose a marker, detector settings and camera for landing on a moving deck.
+
+    Units: lengths take a unit (m, cm, mm, in); angles are in degrees on the command line.
+    """
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: bad input is printed as one line, never as a traceback."""
+    try:
+        cli.main(args=argv, prog_name="deckmark", standalone_mode=False)
+    except DeckmarkError as exc:
+        click.echo(f"error: {exc}", err=True)
+        return 2
+    except click.exceptions.Abort:
+        click.echo("aborted", err=True)
+        return 130
+    except click.ClickException as exc:
+        exc.show()
+        return exc.exit_code
+    except click.exceptions.Exit as exc:
+        return exc.exit_code
+    except KeyboardInterrupt:
+        click.echo("interrupted; rerun the same command to resume", err=True)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
