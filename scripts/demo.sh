@@ -7,4 +7,4 @@ mkdir -p out/demo
 $DM families list
 $DM families generate --layout custom_ddddddddbbbbbddbwwwbddbwxwbddbwwwbddbbbbbdddddddd \
     --min-hamming 13 --seed-convention public -o out/demo/tagCustom24h13.json
-$DM families theory tagCustom48h12 tagCustom24h13
+for fam in tagCustom48h12 out/demo/tagCustom24h13.json "tagCustom48h12[0-3]"; do $DM families theory "$fam"; done
