@@ -1,0 +1,220 @@
+/* deckmark's ARM cost driver: runs AprilTag 3 detection on a list of 8-bit PGM images.
+ *
+ *   armcost_driver [options] (-f NAME | -F FAMILY.txt) IMAGE.pgm...
+ *     -d decimate  -s sigma  -r refine_edges(0/1)  -k decode_sharpening
+ *     -t nthreads  -b bits_corrected  -m heap_cap_mb
+ *
+ * Counted segments (between armcost_segment_begin/_end): first the detector set-up (the
+ * family's decode table is built there), then one per image around apriltag_detector_detect.
+ * Reading an image and printing detections stay outside, as a camera hands over a frame
+ * buffer and consumes the result elsewhere.
+ *
+ * Prints one line per fact, so the Python side can parse it without a JSON library here:
+ *   family NAME NCODES NBITS
+ *   setup ok | setup nomem | setup error MESSAGE
+ *   frame I NDET
+ *   det I INDEX HAMMING MARGIN CX CY X0 Y0 X1 Y1 X2 Y2 X3 Y3
+ *   heap PEAK_BYTES CAP_BYTES
+ * Exit status: 0 ok, 2 bad arguments or input, 3 decode table did not fit.
+ */
+#include <errno.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "apriltag.h"
+#include "common/image_u8.h"
+#include "tag16h5.h"
+#include "tag25h9.h"
+#include "tag36h10.h"
+#include "tag36h11.h"
+#include "tagCircle21h7.h"
+#include "tagCircle49h12.h"
+#include "tagCustom48h12.h"
+#include "tagStandard41h12.h"
+#include "tagStandard52h13.h"
+
+#include "armcost_markers.h"
+
+struct builtin {
+    const char *name;
+    apriltag_family_t *(*create)(void);
+};
+
+static const struct builtin BUILTINS[] = {
+    { "tag16h5", tag16h5_create },
+    { "tag25h9", tag25h9_create },
+    { "tag36h10", tag36h10_create },
+    { "tag36h11", tag36h11_create },
+    { "tagCircle21h7", tagCircle21h7_create },
+    { "tagCircle49h12", tagCircle49h12_create },
+    { "tagCustom48h12", tagCustom48h12_create },
+    { "tagStandard41h12", tagStandard41h12_create },
+    { "tagStandard52h13", tagStandard52h13_create },
+};
+
+static void die(int status, const char *what, const char *detail)
+{
+    fprintf(stderr, "armcost_driver: %s: %s\n", what, detail);
+    fflush(stdout);
+    exit(status);
+}
+
+static apriltag_family_t *builtin_family(const char *name)
+{
+    for (size_t i = 0; i < sizeof(BUILTINS) / sizeof(BUILTINS[0]); i++)
+        if (strcmp(BUILTINS[i].name, name) == 0)
+            return BUILTINS[i].create();
+    die(2, "unknown built-in family", name);
+    return NULL;
+}
+
+/* The family text deckmark writes (armcost.py: write_family_text):
+ *   DMFAM1 NAME NCODES NBITS H WIDTH_AT_BORDER TOTAL_WIDTH REVERSED_BORDER
+ *   then NBITS bit_x values, NBITS bit_y values, NCODES codes in hex. */
+static apriltag_family_t *read_family_text(const char *path)
+{
+    FILE *f = fopen(path, "r");
+    if (f == NULL)
+        die(2, "cannot open family file", path);
+    char magic[16], name[256];
+    unsigned ncodes, nbits, h;
+    int wab, tw, rev;
+    if (fscanf(f, "%15s %255s %u %u %u %d %d %d", magic, name, &ncodes, &nbits, &h, &wab, &tw, &rev) != 8
+        || strcmp(magic, "DMFAM1") != 0 || nbits == 0 || nbits > 64 || ncodes == 0 || ncodes >= 65536)
+        die(2, "bad family file header (DMFAM1 NAME NCODES NBITS H WAB TW REV)", path);
+    apriltag_family_t *fam = calloc(1, sizeof(apriltag_family_t));
+    fam->ncodes = ncodes;
+    fam->nbits = nbits;
+    fam->h = h;
+    fam->width_at_border = wab;
+    fam->total_width = tw;
+    fam->reversed_border = rev != 0;
+    fam->name = strdup(name);
+    fam->bit_x = calloc(nbits, sizeof(uint32_t));
+    fam->bit_y = calloc(nbits, sizeof(uint32_t));
+    fam->codes = calloc(ncodes, sizeof(uint64_t));
+    for (unsigned i = 0; i < nbits; i++) {
+        int v;
+        if (fscanf(f, "%d", &v) != 1)
+            die(2, "bad family file bit_x", path);
+        fam->bit_x[i] = (uint32_t) v;
+    }
+    for (unsigned i = 0; i < nbits; i++) {
+        int v;
+        if (fscanf(f, "%d", &v) != 1)
+            die(2, "bad family file bit_y", path);
+        fam->bit_y[i] = (uint32_t) v;
+    }
+    for (unsigned i = 0; i < ncodes; i++) {
+        unsigned long long c;
+        if (fscanf(f, "%llx", &c) != 1)
+            die(2, "bad family file codes", path);
+        fam->codes[i] = c;
+    }
+    fclose(f);
+    return fam;
+}
+
+/* Binary PGM (P5), maxval 255, no comments: deckmark writes these itself. */
+static image_u8_t *read_pgm(const char *path)
+{
+    FILE *f = fopen(path, "rb");
+    if (f == NULL)
+        die(2, "cannot open image", path);
+    char magic[3] = { 0 };
+    int w, h, maxval;
+    if (fscanf(f, "%2s %d %d %d", magic, &w, &h, &maxval) != 4 || strcmp(magic, "P5") != 0
+        || maxval != 255 || w <= 0 || h <= 0)
+        die(2, "not an 8-bit binary PGM (P5, maxval 255)", path);
+    fgetc(f);
+    image_u8_t *im = image_u8_create(w, h);
+    for (int y = 0; y < h; y++)
+        if (fread(&im->buf[y * im->stride], 1, w, f) != (size_t) w)
+            die(2, "PGM shorter than its header says", path);
+    fclose(f);
+    return im;
+}
+
+int main(int argc, char **argv)
+{
+    double decimate = 2.0, sigma = 0.0, sharpening = 0.25;
+    int refine = 1, nthreads = 1, bits = 2;
+    const char *family_name = NULL, *family_file = NULL;
+    int i = 1;
+    for (; i < argc && argv[i][0] == '-'; i += 2) {
+        if (i + 1 >= argc)
+            die(2, "option needs a value", argv[i]);
+        const char *v = argv[i + 1];
+        switch (argv[i][1]) {
+        case 'd': decimate = atof(v); break;
+        case 's': sigma = atof(v); break;
+        case 'r': refine = atoi(v); break;
+        case 'k': sharpening = atof(v); break;
+        case 't': nthreads = atoi(v); break;
+        case 'b': bits = atoi(v); break;
+        case 'm': armcost_heap_cap = (size_t) (atof(v) * 1024.0 * 1024.0); break;
+        case 'f': family_name = v; break;
+        case 'F': family_file = v; break;
+        default: die(2, "unknown option", argv[i]);
+        }
+    }
+    if ((family_name == NULL) == (family_file == NULL))
+        die(2, "arguments", "give exactly one of -f NAME or -F FILE");
+    if (i >= argc)
+        die(2, "arguments", "no images");
+
+    /* The family is compiled into the camera's program: reading it is not counted. */
+    apriltag_family_t *fam = family_file ? read_family_text(family_file) : builtin_family(family_name);
+    armcost_segment_begin();
+    apriltag_detector_t *td = apriltag_detector_create();
+    td->quad_decimate = (float) decimate;
+    td->quad_sigma = (float) sigma;
+    td->refine_edges = refine != 0;
+    td->decode_sharpening = sharpening;
+    td->nthreads = nthreads;
+    errno = 0;
+    apriltag_detector_add_family_bits(td, fam, bits);
+    armcost_segment_end();
+
+    printf("family %s %u %u\n", fam->name, fam->ncodes, fam->nbits);
+    if (errno == EINVAL) {
+        printf("setup error bits_corrected beyond 3 is not supported\n");
+        fflush(stdout);
+        return 2;
+    }
+    if (fam->impl == NULL) {
+        /* quick_decode_init could not allocate its table (the library only prints a debug
+         * message and leaves impl NULL; detecting with it would crash) */
+        printf("setup nomem\n");
+        printf("heap %zu %zu\n", armcost_heap_peak, armcost_heap_cap);
+        fflush(stdout);
+        return 3;
+    }
+    printf("setup ok\n");
+
+    for (int k = i; k < argc; k++) {
+        image_u8_t *im = read_pgm(argv[k]);
+        armcost_segment_begin();
+        zarray_t *dets = apriltag_detector_detect(td, im);
+        armcost_segment_end();
+        int frame = k - i;
+        printf("frame %d %d\n", frame, zarray_size(dets));
+        for (int j = 0; j < zarray_size(dets); j++) {
+            apriltag_detection_t *det;
+            zarray_get(dets, j, &det);
+            printf("det %d %d %d %.6f %.6f %.6f", frame, det->id, det->hamming, det->decision_margin,
+                   det->c[0], det->c[1]);
+            for (int c = 0; c < 4; c++)
+                printf(" %.6f %.6f", det->p[c][0], det->p[c][1]);
+            printf("\n");
+        }
+        apriltag_detections_destroy(dets);
+        image_u8_destroy(im);
+    }
+    printf("heap %zu %zu\n", armcost_heap_peak, armcost_heap_cap);
+    fflush(stdout);
+    apriltag_detector_destroy(td);
+    return 0;
+}

@@ -1,0 +1,201 @@
+"""``deckmark armcost``: emulated JeVois A33 (Cortex-A7) cost of detector configurations.
+
+    deckmark armcost IMAGES... --family tagCustom48h12[0-3] --decimate 2 --threads 4 --budget 48hz,256mb
+    deckmark armcost thesis                 # the thesis configuration next to its 48 Hz
+    deckmark armcost calibrate IMAGES... --family ... --measured-hz 48
+    deckmark armcost build                  # fetch and build once (make test does this)
+
+The first form is also ``deckmark armcost run IMAGES...``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import click
+
+from deckmark.errors import DeckmarkError
+
+from . import armcost
+
+
+class _DefaultRun(click.Group):
+    """A group whose first argument, when it is not a sub-command, starts ``run``."""
+
+    def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
+        if args and args[0] not in self.commands and args[0] not in ("-h", "--help"):
+            args = ["run", *args]
+        return super().parse_args(ctx, args)
+
+
+def _budget(budget: str | None, clock: str | None, cores: int | None, ipc: float | None) -> armcost.Budget:
+    b = armcost.parse_budget(budget) if budget else armcost.DEFAULT_BUDGET
+    if clock:
+        if not clock.strip().lower().endswith(("mhz", "ghz")):
+            raise DeckmarkError(f"{clock!r}; expected a clock like 1.35ghz or 1350mhz", source="--clock",
+                                field="clock")
+        b = armcost.parse_budget(clock, base=b, source="--clock")
+    if cores is not None:
+        b = armcost.parse_budget(f"{cores}cores", base=b, source="--cores")
+    if ipc is not None:
+        b = armcost.parse_budget(f"{ipc}ipc", base=b, source="--ipc")
+    return b
+
+
+def _configs(decimate, threads, sigma, refine_edges, sharpening, bits) -> list[armcost.DetectorConfig]:
+    return [armcost.DetectorConfig(decimate=d, sigma=sigma, refine_edges=refine_edges, decode_sharpening=sharpening,
+                                   nthreads=t, bits_corrected=bits)
+            for d in (decimate or (2.0,)) for t in (threads or (1,))]
+
+
+def _fmt(v, spec: str) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "-"
+    return format(v, spec)
+
+
+def _print_records(records: list[dict], extra: list[tuple[str, str, str]] = ()) -> None:
+    cols = [("family", "family", "s"), ("dec", "decimate", "g"), ("thr", "nthreads", "d"),
+            ("bits", "bits_corrected", "d"), ("frame", "frame", "d"), ("size", None, "s"),
+            ("Minstr_crit", "instructions_critical", ".2f"), ("Minstr_per_thread", "instructions_per_thread", ""), ("fps_Hz", "emulated_fps", ".1f"),
+            ("budget_Hz", "budget_hz", "g"), ("margin_Hz", "margin_hz", "+.1f"), ("peak_MB", "peak_rss_mb", ".1f"),
+            ("table_MB", "decode_table_mb", ".2f"), ("ids", "detected_ids", "s"), ("fits", "fits_budget", "s"),
+            *extra]
+    rows = []
+    for r in records:
+        row = []
+        for _, key, spec in cols:
+            if key is None:
+                row.append(f"{r['width_px']}x{r['height_px']}")
+            elif key == "instructions_critical":
+                row.append(_fmt(None if r[key] is None else r[key] / 1e6, spec))
+            elif key == "instructions_per_thread":
+                row.append("/".join(f"{n / 1e6:.2f}" for n in r[key]) if r[key] else "-")
+            elif key == "detected_ids":
+                row.append(",".join(str(i) for i in r[key]) or "-")
+            elif key == "fits_budget":
+                row.append("yes" if r[key] else "no")
+            else:
+                row.append(_fmt(r.get(key), spec))
+        rows.append(row)
+    widths = [max(len(h), *(len(row[i]) for row in rows)) for i, (h, _, _) in enumerate(cols)]
+    click.echo("  ".join(h.ljust(w) for (h, _, _), w in zip(cols, widths)))
+    for row in rows:
+        click.echo("  ".join(v.ljust(w) for v, w in zip(row, widths)))
+    for r in records:
+        if r["reason"]:
+            click.echo(f"  {r['family']} decimate {r['decimate']:g} threads {r['nthreads']} frame {r['frame']}: "
+                       f"{r['reason']}")
+
+
+def _print_summary(summary: list[dict]) -> None:
+    head = ["family", "dec", "thr", "bits", "frames", "fps_median_Hz", "fps_min_Hz", "margin_Hz", "peak_MB",
+            "margin_MB", "fits"]
+    rows = [[s["family"], f"{s['decimate']:g}", str(s["nthreads"]), str(s["bits_corrected"]), str(s["nframes"]),
+             _fmt(s["emulated_fps_median"], ".1f"), _fmt(s["emulated_fps_min"], ".1f"), _fmt(s["margin_hz"], "+.1f"),
+             _fmt(s["peak_rss_mb_max"], ".1f"), _fmt(s["margin_mb"], "+.1f"), "yes" if s["fits_budget"] else "no"]
+            for s in summary]
+    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
+    click.echo("  ".join(h.ljust(w) for h, w in zip(head, widths)))
+    for r in rows:
+        click.echo("  ".join(v.ljust(w) for v, w in zip(r, widths)))
+
+
+def _model_line(budget: armcost.Budget) -> str:
+    return (f"model: AprilTag {armcost.APRILTAG_VERSION} built with {' '.join(armcost.CORTEX_A7_FLAGS)}; "
+            f"time = critical-path instructions / (IPC {budget.ipc:g} x {budget.clock_hz / 1e9:g} GHz), "
+            f"{budget.cores} cores; budget {budget.rate_hz:g} Hz, {budget.memory_mb:g} MB")
+
+
+_common = [
+    click.option("--family", "-f", required=True, help="family name, NAME[ids] subset, or family JSON path"),
+    click.option("--decimate", type=float, multiple=True, help="quad_decimate (repeat for several; default 2)"),
+    click.option("--threads", type=int, multiple=True, help="detector threads (repeat for several; default 1)"),
+    click.option("--sigma", type=float, default=0.0, show_default=True, help="quad_sigma, pixels"),
+    click.option("--refine-edges/--no-refine-edges", default=True, show_default=True),
+    click.option("--sharpening", type=float, default=0.25, show_default=True, help="decode_sharpening"),
+    click.option("--bits-corrected", "bits", type=int, default=2, show_default=True, help="max Hamming distance"),
+    click.option("--budget", default=None, help="e.g. 48hz,256mb (default: the thesis camera, 48hz,256mb)"),
+    click.option("--clock", default=None, help="core clock, e.g. 1.35ghz (default A33)"),
+    click.option("--cores", type=int, default=None, help="cores (default 4)"),
+    click.option("--ipc", type=float, default=None, help=f"instructions per cycle (default {armcost.DEFAULT_IPC})"),
+]
+
+
+def _with_common(f):
+    for opt in reversed(_common):
+        f = opt(f)
+    return f
+
+
+@click.group(cls=_DefaultRun, context_settings={"help_option_names": ["-h", "--help"]})
+def cli() -> None:
+    """Emulated JeVois A33 cost: the detector's C code run as Cortex-A7 code under qemu-arm, counted."""
+
+
+@cli.command("run")
+@click.argument("images", nargs=-1, required=True)
+@_with_common
+@click.option("--csv", "csv_path", default=None, help="also write the per-frame records to this CSV")
+def run_cmd(images, family, decimate, threads, sigma, refine_edges, sharpening, bits, budget, clock, cores, ipc,
+            csv_path) -> None:
+    """Fits / does not fit, emulated frame rate and margin, per configuration and frame."""
+    b = _budget(budget, clock, cores, ipc)
+    records = []
+    for config in _configs(decimate, threads, sigma, refine_edges, sharpening, bits):
+        records += armcost.frame_costs(list(images), family, config, b)
+    click.echo(_model_line(b))
+    _print_records(records)
+    click.echo("")
+    click.echo("per configuration (every frame must fit):")
+    _print_summary(armcost.summarize(records))
+    if csv_path:
+        import pandas as pd
+        from deckmark.store import atomic_path
+        with atomic_path(csv_path) as tmp:
+            pd.DataFrame(records).to_csv(tmp, index=False)
+        click.echo(f"wrote {csv_path}")
+
+
+@cli.command("thesis")
+@click.option("--budget", default=None, help="e.g. 48hz,256mb")
+@click.option("--clock", default=None)
+@click.option("--cores", type=int, default=None)
+@click.option("--ipc", type=float, default=None)
+def thesis_cmd(budget, clock, cores, ipc) -> None:
+    """The thesis configuration (4-code tagCustom48h12 array, 640x480, 2 bits) next to its 48 Hz."""
+    b = _budget(budget, clock, cores, ipc)
+    records = armcost.thesis_anchors(b)
+    click.echo(_model_line(b))
+    click.echo("thesis (Nicholson 2022, sec. 3.3): 48 Hz at 640x480 on the A33, 4 of 42,211 codes, 432 KB")
+    _print_records(records, [("thesis_Hz", "thesis_hz", "g"), ("implied_IPC", "implied_ipc", ".2f")])
+
+
+@cli.command("calibrate")
+@click.argument("images", nargs=-1, required=True)
+@_with_common
+@click.option("--measured-hz", type=float, required=True, help="frame rate measured on the real camera, Hz")
+def calibrate_cmd(images, family, decimate, threads, sigma, refine_edges, sharpening, bits, budget, clock, cores, ipc,
+                  measured_hz) -> None:
+    """The IPC that makes the model reproduce a frame rate measured on a real camera for these images."""
+    b = _budget(budget, clock, cores, ipc)
+    configs = _configs(decimate, threads, sigma, refine_edges, sharpening, bits)
+    if len(configs) != 1:
+        raise DeckmarkError("calibrate takes one configuration; give --decimate and --threads once",
+                            source="calibrate", field="decimate")
+    records = armcost.frame_costs(list(images), family, configs[0], b)
+    crit = [r["instructions_critical"] for r in records if r["instructions_critical"]]
+    if not crit:
+        raise DeckmarkError(records[0]["reason"] or "nothing counted", source="calibrate", field="family")
+    mean = sum(crit) / len(crit)
+    ipc_value = armcost.calibrate_ipc(mean, measured_hz, b.clock_hz)
+    click.echo(f"mean critical path {mean / 1e6:.3f} M instructions per frame over {len(crit)} frames; "
+               f"measured {measured_hz:g} Hz at {b.clock_hz / 1e9:g} GHz")
+    click.echo(f"IPC = {ipc_value:.3f}   (use --ipc {ipc_value:.3f})")
+
+
+@cli.command("build")
+def build_cmd() -> None:
+    """Fetch AprilTag C and build the ARM drivers, host driver and plugin into .cache/armcost/."""
+    b = armcost.build(quiet=False)
+    click.echo(f"armcost build {b.id}: {b.dir}")

@@ -1,0 +1,264 @@
+"""The ARM build under qemu-arm: detections equal the host library's, counts are exact.
+
+Skipped (with the install line) where qemu-user or the armhf cross-compiler is missing;
+scripts/setup.d/30-armcost.sh installs them. Images are small (<= 320x240, decimate 2) so
+the whole file runs in well under a minute on two cores.
+"""
+
+import shutil
+
+import cv2
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from deckmark.bench import armcost
+from deckmark.errors import DeckmarkError, MissingToolError
+
+try:
+    armcost.find_tools()
+    _MISSING = None
+except MissingToolError as exc:
+    _MISSING = str(exc)
+
+pytestmark = pytest.mark.skipif(_MISSING is not None, reason=_MISSING or "")
+
+_DICT = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
+
+
+def scene(width, height, ids, *, tag_px=80, seed=0, warp=0.0, noise=2.0):
+    """White-margined tag36h11 tags on a grey canvas, optionally warped in perspective."""
+    rng = np.random.default_rng(seed)
+    img = np.full((height, width), 140, np.uint8)
+    x = 10
+    for tag_id in ids:
+        tag = cv2.aruco.generateImageMarker(_DICT, tag_id, tag_px)
+        pad = cv2.copyMakeBorder(tag, 8, 8, 8, 8, cv2.BORDER_CONSTANT, value=255)
+        y = int(rng.integers(5, max(6, height - pad.shape[0] - 5)))
+        if x + pad.shape[1] > width:
+            break
+        img[y:y + pad.shape[0], x:x + pad.shape[1]] = pad
+        x += pad.shape[1] + 10
+    if warp:
+        h, w = img.shape
+        src = np.float32([[0, 0], [w, 0], [w, h], [0, h]])
+        dst = src + rng.uniform(-warp, warp, src.shape).astype(np.float32)
+        img = cv2.warpPerspective(img, cv2.getPerspectiveTransform(src, dst), (w, h), borderValue=140)
+    img = img.astype(float) + rng.normal(0, noise, img.shape)
+    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+@pytest.fixture(scope="module")
+def build():
+    return armcost.build()
+
+
+def test_build_is_the_host_version_with_the_stated_flags(build):
+    assert build.flags == armcost.CORTEX_A7_FLAGS
+    assert build.driver_tasks.is_file() and build.plugin.is_file()
+    head = build.driver_tasks.read_bytes()[:20]
+    assert head[:4] == b"\x7fELF" and head[4] == 1 and head[18] == 40   # 32-bit, EM_ARM
+    from importlib.metadata import version
+    from pathlib import Path
+    import apriltag
+    assert version("apriltag-python") == armcost.APRILTAG_VERSION
+    assert (Path(apriltag.__file__).parent / f"libapriltag.so.{armcost.APRILTAG_VERSION}").exists()
+    assert "3.4.5" in (armcost._source_dir() / "CMakeLists.txt").read_text()
+    # a second build() reuses the folder
+    assert armcost.build().dir == build.dir
+
+
+@pytest.mark.parametrize("seed,warp", [(0, 0.0), (1, 12.0), (2, 20.0)])
+def test_arm_detections_equal_the_host_library(build, seed, warp):
+    import apriltag
+    images = [scene(320, 240, [3, 7, 11], seed=seed, warp=warp), scene(200, 150, [42], tag_px=60, seed=seed)]
+    run = armcost.run_driver(images, "tag36h11", armcost.DetectorConfig(decimate=2, bits_corrected=1))
+    assert run.status == "ok"
+    host = apriltag.apriltag("tag36h11", maxhamming=1, decimate=2, threads=1)
+    for image, arm in zip(images, run.detections):
+        want = sorted(host.detect(image), key=lambda d: d["id"])
+        got = sorted(arm, key=lambda d: d["id"])
+        assert [d["id"] for d in got] == [d["id"] for d in want]
+        assert len(got) >= 1
+        for g, w in zip(got, want):
+            assert g["hamming"] == w["hamming"]
+            # the binding's 'lb-rb-rt-lt' is libapriltag's p[0..3], the order the driver prints
+            assert np.abs(g["corners"] - w["lb-rb-rt-lt"]).max() < 1e-3
+            assert np.abs(np.array(g["center"]) - w["center"]).max() < 1e-3
+
+
+def test_counts_identical_across_runs(build):
+    images = [scene(240, 180, [5, 9], seed=3, warp=8.0)]
+    for nthreads in (1, 3):
+        config = armcost.DetectorConfig(decimate=2, nthreads=nthreads, bits_corrected=1)
+        a = armcost.run_driver(images, "tag36h11", config)
+        b = armcost.run_driver(images, "tag36h11", config)
+        assert a.setup.per_vcpu == b.setup.per_vcpu
+        assert [s.per_vcpu for s in a.frames] == [s.per_vcpu for s in b.frames]
+        assert [s.phases for s in a.frames] == [s.phases for s in b.frames]
+        assert a.frames[0].total > 100_000
+        # the tasks build runs every task in one guest thread
+        assert list(a.frames[0].per_vcpu) == [0]
+        assert sum(map(len, a.frames[0].phases)) >= 4
+        # the plugin's two counting modes (inline add, per-thread callback) agree exactly, and
+        # the memory cap (an argument of a different length) does not move the counts
+        c = armcost.run_driver(images, "tag36h11", config, per_vcpu=True, memory_mb=1000.125)
+        assert [s.per_vcpu for s in c.frames] == [s.per_vcpu for s in a.frames]
+        assert [s.phases for s in c.frames] == [s.phases for s in a.frames]
+
+
+@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(width=st.integers(96, 160), grow=st.floats(1.4, 1.7), seed=st.integers(0, 1000))
+def test_counts_grow_with_size_and_fall_with_decimation(build, width, grow, seed):
+    small = scene(width, width * 3 // 4, [1], tag_px=40, seed=seed)
+    sizes = [small]
+    for k in (1, 2):
+        w = int(width * grow ** k)
+        sizes.append(cv2.resize(small, (w, w * 3 // 4), interpolation=cv2.INTER_LINEAR))
+    counts = {}
+    for dec in (1.0, 2.0):
+        # the first frame of a run also sets the detector up (workerpool, buffers): a warm-up
+        run = armcost.run_driver([small, *sizes], "tag36h11", armcost.DetectorConfig(decimate=dec, bits_corrected=0))
+        counts[dec] = [s.total for s in run.frames[1:]]
+    for dec, c in counts.items():
+        assert c[0] < c[1] < c[2], (dec, c)
+        # area grows by grow**4 >= 3.8; per-quad decoding is a fixed part, so less than that
+        assert c[2] > 1.5 * c[0], (dec, c)
+    # decimation 2 runs quad finding on a quarter of the pixels
+    for k in range(3):
+        assert counts[2.0][k] < counts[1.0][k] * 0.8
+
+
+def test_threads_split_is_measured_and_matches_a_real_threaded_run(build):
+    image = scene(320, 240, [2, 4, 6], seed=5)
+    records = {n: armcost.frame_costs([image], "tag36h11", armcost.DetectorConfig(nthreads=n, bits_corrected=1))[0]
+               for n in (1, 2, 4)}
+    assert len(records[1]["instructions_per_thread"]) == 1
+    assert len(records[4]["instructions_per_thread"]) == 5
+    crit = [records[n]["instructions_critical"] for n in (1, 2, 4)]
+    assert crit[0] > crit[1] > crit[2]
+    # not a perfect split: the serial part and uneven tasks keep 4 threads above a quarter
+    assert crit[2] > crit[0] / 4
+    for n in (1, 2, 4):
+        r = records[n]
+        assert sum(r["instructions_per_thread"]) == r["instructions_total"]
+        assert r["emulated_fps"] == pytest.approx(1.35e9 * armcost.DEFAULT_IPC / r["instructions_critical"])
+    # the library's own pthread pool: same total work within 3% (locking adds a little)
+    real = armcost.run_driver([image], "tag36h11", armcost.DetectorConfig(nthreads=4, bits_corrected=1),
+                              threads="real")
+    assert len(real.frames[0].per_vcpu) == 5      # main thread + 4 workers
+    assert real.frames[0].total == pytest.approx(records[4]["instructions_total"], rel=0.03)
+
+
+def test_subset_family_text_keeps_original_ids(build):
+    image = scene(320, 240, [3, 7, 11], seed=6)
+    run = armcost.run_driver([image], "tag36h11[7,11]", armcost.DetectorConfig(bits_corrected=1))
+    assert sorted(d["id"] for d in run.detections[0]) == [7, 11]
+    assert run.family_name.startswith("tag36h11")
+
+
+def test_thesis_subset_fits_and_full_family_does_not(build):
+    # the 4-code subset on the thesis's recursive array, one frame; decode table 432 KB (thesis sec. 3.3)
+    image = armcost.recursive_array_image()
+    rec = armcost.frame_costs([image], armcost.THESIS_FAMILY, armcost.DetectorConfig(nthreads=4))[0]
+    assert rec["detected_ids"] == [0, 1]
+    assert rec["decode_table_mb"] * 1024 == pytest.approx(432.2, abs=0.1)
+    assert 0.4 < rec["peak_rss_mb"] < 16
+    assert rec["emulated_fps"] > 0 and rec["fits_budget"] == (rec["emulated_fps"] >= 48)
+    # the full 42,211-code family at 2 bits: reported, not run, not crashed
+    full = armcost.frame_costs([image], armcost.THESIS_FULL_FAMILY, armcost.DetectorConfig(nthreads=4))[0]
+    assert full["fits_budget"] is False
+    assert "32-bit" in full["reason"] and full["decode_table_mb"] > 4096
+
+
+def test_table_beyond_the_memory_budget_fails_cleanly(build):
+    # tag36h11 at 2 bits needs a 34.9 MB table: a 16 MB camera cannot allocate it
+    image = scene(160, 120, [1], tag_px=50)
+    budget = armcost.parse_budget("48hz,16mb")
+    rec = armcost.frame_costs([image], "tag36h11", armcost.DetectorConfig(bits_corrected=2), budget,
+                              use_cache=False)[0]
+    assert rec["fits_budget"] is False and "could not be allocated within 16 MB" in rec["reason"]
+    ok = armcost.frame_costs([image], "tag36h11", armcost.DetectorConfig(bits_corrected=2), use_cache=False)[0]
+    assert ok["fits_budget"] and 34 < ok["peak_rss_mb"] < 256 and ok["detected_ids"] == [1]
+
+
+def test_results_are_cached_by_content(build):
+    image = scene(160, 120, [8], tag_px=50, seed=9)
+    config = armcost.DetectorConfig(bits_corrected=0)
+    first = armcost.frame_costs([image], "tag36h11", config)
+    files = set((armcost.cache_dir() / "results").glob("*.json"))
+    again = armcost.frame_costs([image.copy()], "tag36h11", config)
+    assert set((armcost.cache_dir() / "results").glob("*.json")) == files
+    assert [r["instructions_critical"] for r in again] == [r["instructions_critical"] for r in first]
+    # another budget rate reuses the counts; the verdict follows the budget
+    strict = armcost.frame_costs([image], "tag36h11", config, armcost.parse_budget("100000hz"))
+    assert strict[0]["instructions_critical"] == first[0]["instructions_critical"]
+    assert strict[0]["fits_budget"] is False and "below the 100000 Hz" in strict[0]["reason"]
+
+
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind not installed (apt-get install valgrind)")
+def test_callgrind_x86_counts_agree_within_15_percent(build):
+    images = [scene(240, 180, [3, 7], seed=11, warp=6.0)]
+    config = armcost.DetectorConfig(bits_corrected=1)
+    arm = armcost.run_driver(images, "tag36h11", config, threads="real").frames[0].total
+    x86 = armcost.callgrind_instructions(images, "tag36h11", config)
+    assert x86 == pytest.approx(arm, rel=0.15)
+
+
+def test_bad_inputs_say_what_was_expected(build, tmp_path):
+    good = scene(100, 80, [1], tag_px=40)
+    with pytest.raises(DeckmarkError, match="uint8"):
+        armcost.frame_costs([good.astype(np.float32)], "tag36h11")
+    with pytest.raises(DeckmarkError, match="grayscale"):
+        armcost.frame_costs([np.zeros((50, 60, 3), np.uint8)], "tag36h11")
+    bad = tmp_path / "frame.jpg"
+    bad.write_bytes(b"not an image")
+    with pytest.raises(DeckmarkError, match="pgm"):
+        armcost.frame_costs([bad], "tag36h11")
+    broken = tmp_path / "frame.pgm"
+    broken.write_bytes(b"garbage")
+    with pytest.raises(DeckmarkError, match="readable"):
+        armcost.frame_costs([broken], "tag36h11")
+    with pytest.raises(DeckmarkError, match="unknown family"):
+        armcost.frame_costs([good], "tag99h99")
+    from deckmark.families.family import Family, load_family
+    layout = load_family("tag36h11").layout
+    huge = Family(name="huge36", layout=layout, h=1, codes=np.arange(70000, dtype=np.uint64), ids=None)
+    with pytest.raises(DeckmarkError, match="at most 65535"):
+        armcost.run_driver([good], huge)
+    with pytest.raises(DeckmarkError, match="timeout_s|longer than"):
+        armcost.run_driver([good], "tag36h11", timeout_s=0.001)
+
+
+def test_missing_tools_say_what_to_install(monkeypatch):
+    monkeypatch.setenv("PATH", "/nonexistent")
+    with pytest.raises(MissingToolError, match="apt-get install qemu-user gcc-arm-linux-gnueabihf"):
+        armcost.build()
+
+
+def test_cli_runs_and_reports_bad_input_in_one_line(build, tmp_path):
+    from deckmark.cli import main
+    path = tmp_path / "f.pgm"
+    armcost.write_pgm(path, scene(160, 120, [4], tag_px=50))
+    assert main(["armcost", str(path), "--family", "tag36h11", "--decimate", "2", "--threads", "1",
+                 "--threads", "2", "--bits-corrected", "1", "--budget", "48hz,256mb",
+                 "--csv", str(tmp_path / "out.csv")]) == 0
+    import pandas as pd
+    table = pd.read_csv(tmp_path / "out.csv")
+    assert list(table["nthreads"]) == [1, 2] and table["fits_budget"].all()
+    assert main(["armcost", str(path), "--family", "tag36h11", "--budget", "fast"]) == 2
+    assert main(["armcost", str(tmp_path / "missing.pgm"), "--family", "tag36h11"]) == 2
+
+
+def test_generated_family_is_built_at_run_time(build):
+    # tagCustom24h13 (generated by deckmark, not in libapriltag): handed to the driver as text
+    from deckmark.families.family import load_family
+    try:
+        fam = load_family("tagCustom24h13")
+    except DeckmarkError as exc:
+        pytest.skip(f"tagCustom24h13 not available: {exc}")
+    image = armcost.recursive_array_image(fam, width_px=320, height_px=240, outer_px=230)
+    run = armcost.run_driver([image], fam, armcost.DetectorConfig(bits_corrected=2))
+    # two levels: the outer tag and the one filling its 1-cell hole (1/7 of its width)
+    assert sorted(d["id"] for d in run.detections[0]) == [int(i) for i in fam.ids[:2]]
