@@ -1,0 +1,151 @@
+"""``deckmark report KIND RESULTS... -o report.html``: one sub-command per report kind."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from deckmark.errors import DeckmarkError
+from deckmark.units import parse_length
+
+
+def _length(value: str, option: str) -> float:
+    try:
+        return parse_length(value)
+    except DeckmarkError as exc:
+        raise DeckmarkError(exc.message, source="command line", field=option) from None
+
+
+def _envelope(range_min: str, range_max: str) -> tuple[float, float]:
+    lo, hi = _length(range_min, "--range-min"), _length(range_max, "--range-max")
+    if not 0 <= lo < hi:
+        raise DeckmarkError(f"range envelope {range_min} .. {range_max}; expected 0 <= min < max",
+                            source="command line", field="--range-min")
+    return lo, hi
+
+
+def _check_out(out: str) -> Path:
+    path = Path(out)
+    if path.suffix.lower() not in (".html", ".htm"):
+        raise DeckmarkError("expected an output file ending in .html", source=out, field="-o")
+    return path
+
+
+def _positive(value: float, option: str) -> float:
+    if not value > 0:
+        raise DeckmarkError(f"{value}; expected a positive number", source="command line", field=option)
+    return value
+
+
+def _fraction(value: float, option: str) -> float:
+    if not 0 < value <= 1:
+        raise DeckmarkError(f"{value}; expected a fraction in (0, 1]", source="command line", field=option)
+    return value
+
+
+_results = click.argument("results", nargs=-1, required=True, type=click.Path(file_okay=False))
+_out = click.option("-o", "--output", "out", required=True, help="report file (.html); tables go beside it as CSV")
+_budget = click.option("--budget-hz", type=float, default=48.0, show_default=True,
+                       help="emulated JeVois A33 frame-rate budget (the thesis ran at 48 Hz)")
+_min_recall = click.option("--min-recall", type=float, default=0.95, show_default=True,
+                           help="recall that counts as reliable (fraction)")
+_rmin = click.option("--range-min", default="1m", show_default=True, help="near end of the range envelope (with unit)")
+_rmax = click.option("--range-max", default="5m", show_default=True, help="far end of the range envelope (with unit)")
+
+
+def _done(path: Path, report) -> None:
+    click.echo(f"wrote {path} and {len(report.tables)} CSV tables beside it")
+
+
+@click.group("report")
+def cli() -> None:
+    """HTML reports from bench output folders (each with frames.parquet, results.parquet, poses.parquet)."""
+
+
+@cli.command("layout")
+@_results
+@_out
+@_rmin
+@_rmax
+@_budget
+@_min_recall
+def layout_cmd(results, out, range_min, range_max, budget_hz, min_recall):
+    """Which marker layout covers the range envelope within the frame-rate budget."""
+    from .layout import build_layout_report
+    from .load import load_results
+
+    path = _check_out(out)
+    lo, hi = _envelope(range_min, range_max)
+    data = load_results(*results)
+    report = build_layout_report(data, range_min_m=lo, range_max_m=hi, budget_hz=_positive(budget_hz, "--budget-hz"),
+                                 min_recall=_fraction(min_recall, "--min-recall"))
+    _done(report.write(path), report)
+
+
+@cli.command("sweep")
+@_results
+@_out
+@_budget
+@click.option("--range-min", default=None, help="only frames at or beyond this range (with unit)")
+@click.option("--range-max", default=None, help="only frames up to this range (with unit)")
+def sweep_cmd(results, out, budget_hz, range_min, range_max):
+    """Recall and pose error against emulated frame rate for every detector configuration."""
+    from .load import load_results
+    from .sweep import build_sweep_report
+
+    path = _check_out(out)
+    lo = None if range_min is None else _length(range_min, "--range-min")
+    hi = None if range_max is None else _length(range_max, "--range-max")
+    data = load_results(*results)
+    report = build_sweep_report(data, budget_hz=_positive(budget_hz, "--budget-hz"), range_min_m=lo, range_max_m=hi)
+    _done(report.write(path), report)
+
+
+@cli.command("lens")
+@_results
+@_out
+@_rmin
+@_rmax
+@_min_recall
+@click.option("--cell-size", default="2.4in", show_default=True,
+              help="cell side of the marker's largest tag (the thesis's 24-inch tagCustom48h12 array: 24 in / 10 cells)")
+@click.option("--marker-width", default="24in", show_default=True, help="total width of the marker")
+@click.option("--array", "array_name", default=None, help="measure the threshold on this layout only (layout or array_name)")
+@click.option("--camera", "cameras", multiple=True, help="extra candidate: a camera preset or YAML/JSON file (repeatable)")
+def lens_cmd(results, out, range_min, range_max, min_recall, cell_size, marker_width, array_name, cameras):
+    """Camera and lens sizing: px/bit threshold, range against focal length, candidate cameras."""
+    from deckmark.camera import load_camera
+
+    from .lens import build_lens_report
+    from .load import load_results
+
+    path = _check_out(out)
+    lo, hi = _envelope(range_min, range_max)
+    cell, width = _length(cell_size, "--cell-size"), _length(marker_width, "--marker-width")
+    extra = [load_camera(c) for c in cameras]
+    data = load_results(*results)
+    names = set(data.frames["array_name"].dropna().astype(str)) - {""}
+    if "layout" in data.frames.columns:
+        names |= set(data.frames["layout"].dropna().astype(str))
+    if array_name is not None and array_name not in names:
+        raise DeckmarkError(f"layout {array_name!r} is not in the data; expected one of {sorted(names)}",
+                            source="command line",
+                            field="--array")
+    report = build_lens_report(data, cell_m=cell, marker_width_m=width, range_min_m=lo, range_max_m=hi,
+                               min_recall=_fraction(min_recall, "--min-recall"), array_name=array_name, cameras=extra)
+    _done(report.write(path), report)
+
+
+@cli.command("thesis")
+@_results
+@_out
+def thesis_cmd(results, out):
+    """Side by side with the thesis (Nicholson 2022): Table 3.1, wave tables, accuracy within 5 m, 48 Hz."""
+    from .load import load_results
+    from .thesis import build_thesis_report
+
+    path = _check_out(out)
+    data = load_results(*results)
+    report = build_thesis_report(data)
+    _done(report.write(path), report)

@@ -1,0 +1,62 @@
+"""What every report says about its data: provenance for captions and the run block."""
+
+from __future__ import annotations
+
+import pandas as pd
+
+from . import measure
+from .html import Report, format_value
+from .load import RUN_KEYS, BenchData
+
+
+def _text(value) -> str:
+    if isinstance(value, dict):
+        return ", ".join(f"{k}={_text(v)}" for k, v in value.items())
+    if isinstance(value, (list, tuple)):
+        return ", ".join(_text(v) for v in value)
+    return format_value(value, 6)
+
+
+def _values(runs: list[dict], key: str) -> str:
+    vals = sorted({_text(r[key]) for r in runs if key in r and r[key] is not None})
+    return ", ".join(vals) if vals else "not recorded"
+
+
+def provenance(data: BenchData, frames: pd.DataFrame | None = None) -> str:
+    """One sentence: scenario(s), frames (with/without marker), camera(s), image size, spp, variant.
+
+    Counts are of distinct ``frame_id`` in ``frames`` (default: all frames read).
+    """
+    frames = data.frames if frames is None else frames
+    if frames.empty:
+        return "no frames"
+    unique = frames.drop_duplicates(["scenario", "frame_id"])
+    n_pos = int((~unique["is_negative"]).sum())
+    n_neg = int(unique["is_negative"].sum())
+    scen = ", ".join(sorted(map(str, unique["scenario"].unique())))
+    cams = ", ".join(sorted(f"{c} {w}x{h}" for c, w, h in
+                            unique[["camera", "width_px", "height_px"]].drop_duplicates().itertuples(index=False)))
+    return (f"scenario {scen}; {n_pos} rendered frames with the marker and {n_neg} without; camera {cams}; "
+            f"{_values(data.runs, 'spp')} samples per pixel; render variant {_values(data.runs, 'render_variant')}; "
+            f"machine {_values(data.runs, 'machine')}")
+
+
+def fill_meta(report: Report, data: BenchData) -> None:
+    """The run block: folders read, run.json fields, table sizes; and what is missing."""
+    report.meta("results folders", ", ".join(map(str, data.sources)))
+    for key in RUN_KEYS:
+        report.meta(f"run.json {key}", _values(data.runs, key))
+    extra = sorted({k for r in data.runs for k in r} - set(RUN_KEYS) - {"folder"})
+    for key in extra:
+        report.meta(f"run.json {key}", _values(data.runs, key))
+    report.meta("frames.parquet rows", len(data.frames))
+    for name in ("results", "poses", "summary"):
+        table = getattr(data, name)
+        report.meta(f"{name} rows", "absent" if table is None else len(table))
+    for text in data.missing:
+        report.note_missing(text)
+    report.footer = measure.__doc__.split("\n\n", 1)[1].strip()
+
+
+def pct(x: float) -> str:
+    return "—" if pd.isna(x) else f"{100.0 * x:.0f} %"

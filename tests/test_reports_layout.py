@@ -1,0 +1,125 @@
+"""Layout-selection report: rendered from the fixture, every number traced back to the tables."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import reports_fixture as fx
+from deckmark.reports.layout import build_layout_report
+from deckmark.reports.load import load_results
+
+
+@pytest.fixture()
+def folder(tmp_path):
+    return fx.write_folder(tmp_path / "run", fx.make_tables())
+
+
+def _report(folder, tmp_path, **kw):
+    data = load_results(folder)
+    report = build_layout_report(data, **kw)
+    path = report.write(tmp_path / "out" / "layout.html")
+    return data, report, fx.check_page(report, path), path
+
+
+def test_every_plot_and_table_present_and_from_data(folder, tmp_path):
+    data, report, page, path = _report(folder, tmp_path)
+    assert set(report.figures) == {"recall_vs_range", "pose_error_vs_range", "frame_rate"}
+    assert set(report.tables) == {"ranking", "recall_vs_range", "pose_error_vs_range", "false_positives"}
+    assert not page.missing
+
+    # recompute recall per (layout, range) straight from frames.parquet
+    frames = pd.read_parquet(folder / "frames.parquet")
+    pos = frames[~frames["is_negative"]]
+    expect = pos.assign(r=pos["range_m"].round(6)).groupby(["layout", "r"])["array_detected"].mean()
+    curve = pd.read_csv(report.csv_path(path, "recall_vs_range"))
+    for _, row in curve.iterrows():
+        assert row["recall"] == pytest.approx(expect[(row["label"], row["range_bin_m"])])
+
+    # pose error p95 in the envelope, false positives per negative frame, median frame rate
+    poses = pd.read_parquet(folder / "poses.parquet")
+    joint = poses[(poses["pose_method"] == "joint") & poses["pose_ok"]].merge(
+        pos[["frame_id", "config_id", "range_m"]], on=["frame_id", "config_id"])
+    joint = joint[joint["range_m"].round(6).between(1.0, 5.0)]
+    ranking = pd.read_csv(report.csv_path(path, "ranking")).set_index("label")
+    for name, g in joint.groupby("layout"):
+        assert ranking.loc[name, "trans_err_p95_m"] == pytest.approx(np.percentile(g["trans_err_m"], 95))
+        assert ranking.loc[name, "rot_err_median_deg"] == pytest.approx(g["rot_err_deg"].median())
+    neg = frames[frames["is_negative"]]
+    for name, g in neg.groupby("layout"):
+        assert ranking.loc[name, "fp_per_frame"] == pytest.approx(g["false_positives"].mean())
+    for name, g in frames.groupby("layout"):
+        assert ranking.loc[name, "emulated_fps_median"] == pytest.approx(g["emulated_fps"].median())
+        det = g[g["array_detected"] & ~g["is_negative"]]["range_m"]
+        assert ranking.loc[name, "max_detected_range_m"] == det.max()
+        assert ranking.loc[name, "min_detected_range_m"] == det.min()
+
+
+def test_recommendation_follows_the_data(tmp_path):
+    # 95th-percentile error ranks qualifying layouts: rec48h12 has the smallest pose_k of those in budget
+    base = fx.make_tables()
+    f1 = fx.write_folder(tmp_path / "a", base)
+    _, r1, p1, _ = _report(f1, tmp_path / "a")
+    first = r1.tables["ranking"].iloc[0]
+    assert first["label"] == "rec48h12"
+    assert f"{100 * first['trans_err_p95_m']:.1f} cm" in p1.answer
+    assert f"{first['emulated_fps_median']:.0f} Hz" in p1.answer
+
+    # make the 48h12 array too slow for the budget: the recommendation moves on, and says why
+    layouts = {k: dict(v) for k, v in fx.LAYOUTS.items()}
+    layouts["rec48h12"]["fps_base"] = 30.0
+    f2 = fx.write_folder(tmp_path / "b", fx.make_tables(layouts=layouts))
+    _, r2, p2, _ = _report(f2, tmp_path / "b")
+    assert r2.tables["ranking"].iloc[0]["label"] == "rec24h13"
+    assert "rec24h13" in p2.answer.split("—")[0]
+    row = r2.tables["ranking"].set_index("label").loc["rec48h12"]
+    assert not row["qualifies"] and row["emulated_fps_median"] < 48.0
+
+    # a range envelope nobody covers: no recommendation, the closest named, the verdict says it fails
+    _, r3, p3, _ = _report(f1, tmp_path / "c", range_min_m=1.0, range_max_m=8.0)
+    assert p3.answer.startswith("No layout meets")
+    assert r3.tables["ranking"]["qualifies"].sum() == 0
+
+
+@pytest.mark.parametrize("case", ["one_layout", "no_negatives", "no_emulation", "no_poses", "no_run_json"])
+def test_degenerate_data_says_what_is_missing(tmp_path, case):
+    kw = {}
+    if case == "one_layout":
+        kw["layouts"] = {"rec48h12": fx.LAYOUTS["rec48h12"]}
+    if case == "no_negatives":
+        kw["negatives"] = 0
+    if case == "no_emulation":
+        kw["emulated"] = False
+    tables = fx.make_tables(**kw)
+    folder = fx.write_folder(tmp_path / "run", tables, run=None if case == "no_run_json" else fx.RUN)
+    if case == "no_poses":
+        (folder / "poses.parquet").unlink()
+    _, report, page, _ = _report(folder, tmp_path)
+    words = {"one_layout": "only one layout", "no_negatives": "without the marker", "no_emulation": "emulated A33 cost",
+             "no_poses": "poses.parquet", "no_run_json": "run.json"}[case]
+    assert any(words in m for m in page.missing), page.missing
+    if case == "no_emulation":
+        assert "frame_rate" not in report.figures
+    if case == "no_poses":
+        assert "pose_error_vs_range" not in report.figures
+
+
+def test_no_frames_with_marker(tmp_path):
+    tables = fx.make_tables(ranges_m=())
+    folder = fx.write_folder(tmp_path / "run", tables)
+    _, report, page, _ = _report(folder, tmp_path)
+    assert page.answer.startswith("No recommendation")
+
+
+def test_several_configurations_per_layout(tmp_path):
+    folder = fx.write_folder(tmp_path / "run", fx.make_tables(configs=fx.sweep_configs()[:4]))
+    _, report, page, path = _report(folder, tmp_path)
+    ranking, full = report.tables["ranking"], report.tables["all_configurations"]
+    assert len(ranking) == 4 and ranking["layout"].is_unique
+    assert len(full) == 16
+    # each layout's row is its best-ranked configuration
+    for _, row in ranking.iterrows():
+        assert row["rank"] == full[full["layout"] == row["layout"]]["rank"].min()
+    # the answer's "Next" is the second layout, not another configuration of the first
+    assert page.answer.rstrip(".").endswith(ranking.iloc[1]["label"])
