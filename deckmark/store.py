@@ -41,6 +41,13 @@ def content_hash(*parts: Any, length: int = 16) -> str:
     return digest[:length]
 
 
+def _umask_mode() -> int:
+    # mkstemp creates files 0600; a finished output should have the mode any new file gets.
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     """Write ``data`` to a temporary file beside ``path`` and rename it into place."""
     path = Path(path)
@@ -51,6 +58,7 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
             handle.write(data)
             handle.flush()
             os.fsync(handle.fileno())
+        os.chmod(tmp, _umask_mode())
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -90,6 +98,7 @@ class _AtomicPath:
 
     def __exit__(self, exc_type, exc, tb) -> None:
         if exc_type is None:
+            os.chmod(self.tmp, _umask_mode())
             os.replace(self.tmp, self.path)
         elif self.tmp.exists():
             self.tmp.unlink()

@@ -111,3 +111,16 @@ def test_cli_help_lists_every_area():
     assert out.returncode == 0
     for name in ("families", "markers", "render", "detect", "armcost", "bench", "report"):
         assert name in out.stdout
+
+
+def test_atomic_files_get_the_usual_mode(tmp_path):
+    import os
+    mask = os.umask(0o022)
+    try:
+        path = store.atomic_write_text(tmp_path / "a.txt", "x")
+        with store.atomic_path(tmp_path / "b.bin") as tmp:
+            tmp.write_bytes(b"y")
+    finally:
+        os.umask(mask)
+    assert (path.stat().st_mode & 0o777) == 0o644
+    assert ((tmp_path / "b.bin").stat().st_mode & 0o777) == 0o644
