@@ -1,0 +1,570 @@
+"""Running a scenario on Dask: render the frames, score every configuration, write the tables.
+
+The same code runs on an in-process local cluster (the default: one worker with a thread
+per core, no processes to start) and on a real Dask cluster (``scheduler="tcp://..."``,
+whose workers must see the output folder, e.g. on a shared file system).
+
+Tasks
+    ``render-*``: one frame each (:func:`render_task`), cached by the render's content hash.
+    Mitsuba uses every core for one frame, so a process renders one frame at a time.
+    ``part-*``: one configuration over a chunk of ``part_frames`` frames of its layout (plus
+    the negatives), written as one part (:mod:`bench.results`). A part whose id exists is
+    skipped: a rerun after an interruption does only what is missing.
+
+The merged tables, the summaries and ``run.json`` are written last, each atomically.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import logging
+import math
+import os
+import platform
+import threading
+import uuid
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+import pandas as pd
+
+from deckmark import __version__
+from deckmark.errors import DeckmarkError
+from deckmark.scenario import Scenario, load_scenario
+from deckmark.store import content_hash, write_json
+
+from . import metrics, results
+from .scenario_run import Plan, build_plan
+
+BENCH_VERSION = "bench/1"  # part ids change with it: bump when scoring changes
+
+_render_lock = threading.Lock()
+_local = threading.local()
+
+
+# -- frames ------------------------------------------------------------------------------------
+
+def render_task(scene: Any, frames_root: str, spp: int | None) -> Any:
+    """Render one frame into ``frames_root/frames`` (or find it cached); one render per process at a time."""
+    from deckmark.render import render_frame
+
+    with _render_lock:
+        return render_frame(scene, frames_root, spp=spp)
+
+
+def _truth(record: Any) -> dict:
+    truth = getattr(record, "truth", None)
+    if isinstance(truth, dict) and truth:
+        return truth
+    return json.loads(Path(record.json_path).read_text())
+
+
+_IMAGE_CACHE_BYTES = 128 * 2**20  # decoded frames kept per process, shared by the configurations
+_images: "dict[str, np.ndarray]" = {}
+_images_lock = threading.Lock()
+
+
+def _image(record: Any) -> np.ndarray:
+    """The frame's 8-bit image, decoded once per process while it is being scored."""
+    import cv2
+
+    key = str(record.png_path)
+    with _images_lock:
+        image = _images.get(key)
+    if image is not None:
+        return image
+    image = cv2.imread(key, cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise DeckmarkError("cannot read the rendered image", source=key)
+    if image.ndim == 3:
+        image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    if image.dtype != np.uint8:
+        raise DeckmarkError(f"expected an 8-bit image, got {image.dtype}", source=key)
+    with _images_lock:
+        _images[key] = image
+        while sum(im.nbytes for im in _images.values()) > _IMAGE_CACHE_BYTES and len(_images) > 1:
+            _images.pop(next(iter(_images)))  # oldest first
+    return image
+
+
+# -- scoring -----------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class PartTask:
+    """What one part scores (picklable, sent to a worker)."""
+
+    out_dir: str
+    scenario: str
+    layout: str
+    config_id: str
+    config: Any                         # DetectorConfig
+    frame_indices: tuple[int, ...]      # into the plan's frames
+    negatives: tuple[bool, ...]
+    armcost_frames: tuple[bool, ...]    # which of these frames are emulated
+    pose_methods: tuple[str, ...]
+    array_spec: str | None              # path of the layout's array spec
+    armcost: dict = field(default_factory=dict)
+
+    def part_id(self, frame_ids: list[str]) -> str:
+        return content_hash(BENCH_VERSION, results.SCHEMA_ID, self.scenario, self.layout, self.config_id, self.config.to_dict(),
+                            list(self.frame_indices), list(frame_ids), list(self.negatives),
+                            list(self.armcost_frames), list(self.pose_methods), self.array_spec, self.armcost)
+
+
+def _detector(config: Any, spec: Any = None) -> Any:
+    from .detect import make_detector
+
+    cache = getattr(_local, "detectors", None)
+    if cache is None:
+        cache = _local.detectors = {}
+    key = (config.config_id, getattr(spec, "name", None) if config.detector == "charuco" else None)
+    if key not in cache:
+        if len(cache) >= 4:  # a thread keeps a few detectors (their decode tables cost memory)
+            old = next(iter(cache))
+            cache.pop(old).close()
+        # a ChArUco detector needs its board, which the layout's array spec describes
+        cache[key] = make_detector(config, board=spec) if config.detector == "charuco" else make_detector(config)
+    return cache[key]
+
+
+def _array_spec(path: str | None) -> Any:
+    if path is None:
+        return None
+    from deckmark.markers.spec import load_array_spec
+
+    cache = getattr(_local, "specs", None)
+    if cache is None:
+        cache = _local.specs = {}
+    if path not in cache:
+        cache[path] = load_array_spec(path)
+    return cache[path]
+
+
+def _deck_tilt_deg(truth: dict) -> float:
+    """The deck's tilt from level (roll and pitch combined): the angle of its normal from the vertical.
+
+    The schema's ``tilt_deg``; computed from ``T_L_deck`` (deck in the level frame), since the
+    render's own ``tilt_deg`` field measures the camera axis against the array normal.
+    """
+    T = truth.get("T_L_deck")
+    if T is None:
+        return math.nan
+    z = np.asarray(T, dtype=float)[:3, 2]
+    return math.degrees(math.acos(max(-1.0, min(1.0, float(z[2]) / float(np.linalg.norm(z))))))
+
+
+def _conditions(truth: dict) -> dict[str, Any]:
+    from .schema import FRAME_CONDITIONS
+
+    cam = truth.get("camera") or {}
+    row: dict[str, Any] = {}
+    for name, (dtype, _) in FRAME_CONDITIONS.items():
+        if name == "camera":
+            row[name] = cam.get("name", "")
+        elif name in ("width_px", "height_px"):
+            row[name] = int(cam.get(name, -1))
+        elif name == "is_negative":
+            row[name] = not truth.get("tags")
+        elif name == "array_name":
+            row[name] = truth.get("array_name") or ""
+        elif name == "tilt_deg":
+            row[name] = _deck_tilt_deg(truth)
+        elif name == "haze_visibility_m":
+            value = truth.get(name)
+            row[name] = math.inf if value is None else float(value)  # schema: inf = clear
+        elif name == "sea_state":
+            row[name] = int(truth.get("sea_state", -1) if truth.get("sea_state") is not None else -1)
+        else:
+            value = truth.get(name)
+            row[name] = math.nan if value is None else float(value)
+    return row
+
+
+def _motion(truth: dict) -> dict[str, Any]:
+    m = truth.get("deck_motion") or {}
+    wave = m.get("wave") or {}
+
+    def num(value: Any, default: float = math.nan) -> float:
+        return default if value is None else float(value)
+
+    return {"wave_kind": wave.get("kind", "none") if wave else "none",
+            "wave_amplitude_m": num(wave.get("amplitude_m"), 0.0) if wave else 0.0,
+            "motion_time_s": num(m.get("time_s")), "deck_roll_deg": num(m.get("roll_deg"), 0.0),
+            "deck_pitch_deg": num(m.get("pitch_deg"), 0.0), "deck_heave_m": num(m.get("heave_m"), 0.0)}
+
+
+def _config_columns(config: Any) -> dict[str, Any]:
+    from .schema import CONFIG
+
+    d = config.to_dict()
+    return {name: d[name] for name in CONFIG}
+
+
+_armcost_built = threading.Lock()
+
+
+def _armcost_records(task: PartTask, images: list[np.ndarray]) -> list[dict] | str:
+    """The emulated cost records of ``images``, or the reason there are none (tools missing)."""
+    from deckmark.errors import MissingToolError
+
+    from . import armcost
+
+    c = task.config
+    budget = armcost.parse_budget(task.armcost.get("budget", "48hz,256mb"), source="armcost.budget")
+    cfg = armcost.DetectorConfig(decimate=c.quad_decimate, sigma=c.quad_sigma, refine_edges=c.refine_edges,
+                                 decode_sharpening=c.decode_sharpening, nthreads=c.nthreads,
+                                 bits_corrected=c.bits_corrected)
+    try:
+        with _armcost_built:  # the first call builds the ARM detector once: not twice at a time
+            armcost.build()
+        return armcost.frame_costs(images, c.family, cfg, budget, timeout_s=task.armcost.get("timeout_s"))
+    except MissingToolError as exc:
+        return f"armcost unavailable: {exc}"
+
+
+def score_part(task: PartTask, *records: Any) -> dict[str, Any]:
+    """Detect, score and write one part (skipped if its id exists). Runs on a worker."""
+    from deckmark.camera import CameraModel
+
+    from .pose import estimate_array_pose
+
+    frame_ids = [r.frame_id for r in records]
+    part_id = task.part_id(frame_ids)
+    if results.part_done(task.out_dir, part_id):
+        return {"part_id": part_id, "written": False}
+    spec = _array_spec(task.array_spec)
+    detector = _detector(task.config, spec)
+    config_cols = _config_columns(task.config)
+    keys = {"scenario": task.scenario, "config_id": task.config_id}
+    res_rows, frame_rows, pose_rows = [], [], []
+    images = [_image(r) for r in records]
+    emulated = [i for i, flag in enumerate(task.armcost_frames) if flag]
+    cost_by_frame: dict[int, dict] = {}
+    not_costed = f"not emulated: the ARM build covers libapriltag only, not {task.config.detector}"
+    if emulated and task.config.detector == "apriltag":
+        costs = _armcost_records(task, [images[i] for i in emulated])
+        if isinstance(costs, str):
+            not_costed = costs
+        else:
+            cost_by_frame = dict(zip(emulated, costs))
+    previous: dict[str, Any] = {m: None for m in task.pose_methods}
+    for k, (record, image) in enumerate(zip(records, images)):
+        truth = _truth(record)
+        fd = detector.detect(image)
+        tags = [] if task.negatives[k] else list(truth.get("tags") or [])
+        scores, false, _ = metrics.match_detections(tags, fd.detections)
+        base = {**keys, "frame_id": record.frame_id, "layout": task.layout}
+        for s in scores:
+            res_rows.append({**base, "row_kind": "tag", "family": s.family, "tag_id": s.tag_id, "level": s.level,
+                             "detected": s.detected, "wrong_id": s.wrong_id, "hamming": s.hamming,
+                             "decision_margin": s.decision_margin, "corner_err_px": s.corner_err_px,
+                             "px_per_bit": s.px_per_bit, "visible_fraction": s.visible_fraction,
+                             "tag_in_shadow_fraction": s.tag_in_shadow_fraction, "on_tag_id": -1})
+        for f in false:
+            res_rows.append({**base, "row_kind": "false_positive", "family": f.family, "tag_id": f.tag_id,
+                             "level": -1, "detected": False, "wrong_id": f.wrong_id, "hamming": f.hamming,
+                             "decision_margin": f.decision_margin, "corner_err_px": math.nan,
+                             "px_per_bit": math.nan, "visible_fraction": math.nan,
+                             "tag_in_shadow_fraction": math.nan, "on_tag_id": f.on_tag_id})
+        cost = cost_by_frame.get(k)
+        if cost is not None:
+            emul = {"emulated_time_s": cost["emulated_time_s"], "emulated_fps": cost["emulated_fps"],
+                    "peak_rss_mb": cost["peak_rss_mb"], "fits_budget": bool(cost["fits_budget"]),
+                    "instructions_critical_path": (math.nan if cost["instructions_critical"] is None
+                                                   else float(cost["instructions_critical"])),
+                    "armcost_reason": cost["reason"], "emulated": True}
+        else:
+            reason = not_costed if task.armcost_frames[k] else ""
+            emul = {"emulated_time_s": math.nan, "emulated_fps": math.nan, "peak_rss_mb": math.nan,
+                    "fits_budget": pd.NA, "instructions_critical_path": math.nan, "armcost_reason": reason,
+                    "emulated": False}
+        frame_rows.append({**base, **_conditions(truth), **_motion(truth), **config_cols,
+                           "is_negative": task.negatives[k],
+                           "frame_index": task.frame_indices[k],
+                           "array_detected": any(s.detected for s in scores),
+                           "tags_detected": sum(s.detected for s in scores),
+                           "false_positives": len(false), "wrong_ids": sum(f.wrong_id for f in false),
+                           "quads_found": int(fd.nquads), "nedges": int(fd.nedges),
+                           "nsegments": int(fd.nsegments), "host_time_s": float(fd.host_time_s), **emul})
+        if task.negatives[k] or spec is None:
+            continue
+        camera = CameraModel.from_dict(truth["camera"], source=str(record.json_path))
+        T_true = np.asarray(truth["T_cam_array"], dtype=float)
+        for method in task.pose_methods:
+            kwargs = {"previous": previous[method]} if method == "joint_tracked" else {}
+            pose = estimate_array_pose(fd.detections, spec, camera, method=method, **kwargs)
+            T = None if pose is None else np.asarray(pose.T_cam_array, dtype=float)
+            trans, rot, flip = metrics.pose_errors(T, T_true)
+            previous[method] = pose if pose is not None else previous[method]
+            pose_rows.append({**base, "pose_method": method, "pose_ok": pose is not None, "trans_err_m": trans,
+                              "rot_err_deg": rot, "flip": flip,
+                              "reproj_err_px": math.nan if pose is None else float(pose.reproj_err_px),
+                              "tags_used": 0 if pose is None else len(pose.tags_used),
+                              "ambiguous": False if pose is None else bool(pose.ambiguous)})
+    tables = {"results": results.to_arrow("results", res_rows), "frames": results.to_arrow("frames", frame_rows),
+              "poses": results.to_arrow("poses", pose_rows)}
+    written = results.write_part(task.out_dir, part_id, tables)
+    return {"part_id": part_id, "written": written}
+
+
+# -- the run -----------------------------------------------------------------------------------
+
+@contextmanager
+def dask_client(scheduler: str | None = None, *, workers: int | None = None) -> Iterator[Any]:
+    """A Dask client: on ``scheduler`` if given, else an in-process local cluster (threads, all cores)."""
+    import dask
+    from distributed import Client, LocalCluster
+
+    for name in ("distributed", "distributed.worker", "distributed.scheduler", "distributed.nanny",
+                 "distributed.core", "distributed.http.proxy"):
+        logging.getLogger(name).setLevel(logging.ERROR)
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout="20s")
+        except (OSError, TimeoutError) as exc:
+            raise DeckmarkError(f"cannot reach the Dask scheduler: {exc}", source="--scheduler") from None
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    with dask.config.set({"distributed.admin.tick.limit": "60s"}):
+        cluster = LocalCluster(n_workers=1, threads_per_worker=workers or os.cpu_count() or 1, processes=False,
+                               dashboard_address=None)
+        client = Client(cluster)
+        try:
+            yield client
+        finally:
+            client.close()
+            cluster.close()
+
+
+@dataclass
+class RunOutput:
+    out_dir: Path
+    summary: pd.DataFrame
+    tables: dict[str, pd.DataFrame]
+    parts_written: int
+    parts_skipped: int
+    frames_rendered: int
+
+
+def _armcost_sample(n_positive: int, k: int) -> set[int]:
+    """Evenly spaced positives to emulate (positions within a layout's frames)."""
+    if k <= 0 or n_positive <= 0:
+        return set()
+    return {int(round(x)) for x in np.linspace(0, n_positive - 1, min(k, n_positive))}
+
+
+def _array_spec_of(scene: Any) -> str | None:
+    """The array spec file of a scene's marker (None for a negative frame)."""
+    from deckmark.render.scene import resolve_array_path
+
+    if scene.marker is None:
+        return None
+    return str(resolve_array_path(scene.marker.array, source=scene.source).resolve())
+
+
+def part_tasks(plan: Plan, out_dir: Path) -> list[tuple[PartTask, list[int]]]:
+    """The parts of a plan in order: per frame chunk, every configuration of its layout."""
+    sc = plan.scenario
+    spec_of_layout: dict[str, str | None] = {}
+    for f, scene in zip(plan.frames, plan.scenes):
+        if not f.is_negative and f.layout not in spec_of_layout:
+            spec_of_layout[f.layout] = _array_spec_of(scene)
+    arm = sc.armcost.model_dump(mode="json")
+    tasks = []
+    for c, dc, cid in zip(plan.configs, plan.detector_configs, plan.config_ids):
+        indices = plan.frames_of(c.layout)
+        n_pos = sum(1 for i in indices if not plan.frames[i].is_negative)
+        sample = _armcost_sample(n_pos, sc.armcost.frames_per_config) if sc.armcost.enabled else set()
+        for start in range(0, len(indices), sc.part_frames):
+            chunk = indices[start:start + sc.part_frames]
+            frames = [plan.frames[i] for i in chunk]
+            flags = tuple((not f.is_negative) and f.index in sample for f in frames)
+            tasks.append((PartTask(out_dir=str(out_dir), scenario=sc.name, layout=c.layout, config_id=cid,
+                                   config=dc, frame_indices=tuple(chunk),
+                                   negatives=tuple(f.is_negative for f in frames), armcost_frames=flags,
+                                   pose_methods=tuple(sc.pose_methods), array_spec=spec_of_layout.get(c.layout),
+                                   armcost=arm if sc.armcost.enabled else {}), chunk))
+    # chunk-major order: every configuration of a chunk before the next chunk, so a worker's
+    # recently read frames are reused and an interrupted run has whole chunks done
+    return sorted(tasks, key=lambda t: (t[1][0], t[0].layout))
+
+
+def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames: int | None = None,
+                 negatives: int | None = None, scheduler: str | None = None, client: Any = None,
+                 frames_dir: str | Path | None = None, spp: int | None = None, progress: bool = True,
+                 workers: int | None = None) -> RunOutput:
+    """Render, detect, score and write a scenario's results into ``out_dir``.
+
+    Parameters
+    ----------
+    scenario : Scenario or path
+    out_dir : path
+        Gets ``results.parquet``, ``frames.parquet``, ``poses.parquet``, ``summary.csv``,
+        ``recall_vs_range.csv``, ``hamming_tradeoff.csv``, ``pose_by_wave.csv``, ``run.json``,
+        ``scenario.json`` (the validated scenario) and ``parts/``.
+    frames, negatives : int, optional
+        Positive frames per layout and negative frames (``--frames``, ``--negatives``).
+    scheduler : str, optional
+        Address of a Dask scheduler; default an in-process local cluster.
+    client : distributed.Client, optional
+        Use this client (tests pass one on a ``LocalCluster`` of worker processes).
+    frames_dir : path, optional
+        Folder whose ``frames/`` caches the rendered frames (default ``out_dir``, so
+        ``out_dir/frames``); several runs may share one.
+    spp : int, optional
+        Samples per pixel, overriding the scenario's.
+    """
+    started = _dt.datetime.now(_dt.timezone.utc)
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    if frames is not None or negatives is not None:
+        sc = sc.with_frames(frames, negatives)
+    if spp is not None and (isinstance(spp, bool) or not isinstance(spp, int) or spp < 1):
+        raise DeckmarkError(f"expected a positive whole number of samples per pixel, got {spp!r}", source="--spp")
+    spp = spp if spp is not None else sc.spp
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise DeckmarkError(f"expected a positive number of worker threads, got {workers!r}", source="--workers")
+    plan = build_plan(sc)  # validates every frame and configuration: nothing is written before
+    out_dir = Path(out_dir)
+    frames_root = Path(frames_dir) if frames_dir is not None else out_dir
+    frames_dir = frames_root / "frames"
+    tasks = part_tasks(plan, out_dir.resolve())
+
+    def run(c: Any) -> tuple[list[Any], list[dict]]:
+        tag = uuid.uuid4().hex[:12]  # task keys unique to this run, on a shared scheduler too
+        renders = [c.submit(render_task, scene, str(frames_root.resolve()), spp, key=f"render-{tag}-{i}", pure=False)
+                   for i, scene in enumerate(plan.scenes)]
+        parts = [c.submit(score_part, task, *[renders[i] for i in chunk], key=f"part-{tag}-{j}", pure=False)
+                 for j, (task, chunk) in enumerate(tasks)]
+        _wait(c, renders, "render", progress)
+        outcomes = _wait(c, parts, "score", progress)
+        return c.gather(renders), outcomes
+
+    if client is not None:
+        records, outcomes = run(client)
+    else:
+        with dask_client(scheduler, workers=workers) as c:
+            records, outcomes = run(c)
+    part_ids = [o["part_id"] for o in outcomes]
+    tables = results.read_parts(out_dir, part_ids)
+    summary, by_range, tradeoff, by_wave = summaries(tables, sc)
+    for name in results.PART_TABLES:
+        results.write_parquet(out_dir / f"{name}.parquet", tables[name])
+    results.write_csv(out_dir / "summary.csv", summary)
+    results.write_csv(out_dir / "recall_vs_range.csv", by_range)
+    results.write_csv(out_dir / "hamming_tradeoff.csv", tradeoff)
+    results.write_csv(out_dir / "pose_by_wave.csv", by_wave)
+    rendered = sum(bool(getattr(r, "rendered", False)) for r in records)
+    write_json(out_dir / "scenario.json", sc.to_dict())  # the validated scenario, defaults filled in
+    write_json(out_dir / "run.json", run_metadata(sc, plan, records, spp, started, scheduler or
+                                                 (getattr(client, "scheduler", None) and str(client.scheduler.address))))
+    written = sum(o["written"] for o in outcomes)
+    return RunOutput(out_dir=out_dir, summary=summary, tables=tables, parts_written=written,
+                     parts_skipped=len(outcomes) - written, frames_rendered=rendered)
+
+
+def _wait(client: Any, futures: list[Any], what: str, progress: bool) -> list[Any]:
+    from distributed import as_completed
+
+    if not futures:
+        return []
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(futures), desc=what, unit="task", leave=False, dynamic_ncols=True)
+    try:
+        for future in as_completed(futures):
+            if future.status == "error":
+                future.result()  # raises the task's exception here
+            if bar is not None:
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    return [f.result() for f in futures]
+
+
+def _theory_columns(family: str, bits_corrected: int) -> dict[str, float]:
+    """Per-quad false-positive rate of a family (families issue's theory), 1 and 4 rotations."""
+    from deckmark.families.family import load_family
+    from deckmark.families.theory import false_positive_rate
+
+    nan = {"theory_fp_per_quad": math.nan, "theory_fp_per_quad_4rot": math.nan}
+    if family.startswith("aruco:") or family.startswith("DICT_"):
+        return nan
+    try:
+        fam = load_family(family)
+        nbits, ncodes = fam.layout.nbits, fam.ncodes
+        return {"theory_fp_per_quad": false_positive_rate(nbits, ncodes, bits_corrected),
+                "theory_fp_per_quad_4rot": false_positive_rate(nbits, ncodes, bits_corrected, rotations=4)}
+    except DeckmarkError:
+        return nan
+
+
+def summaries(tables: dict[str, pd.DataFrame], scenario: Scenario
+              ) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+    """summary, recall_vs_range, hamming_tradeoff and pose_by_wave tables of a run."""
+    fr = tables["frames"]
+    edges = scenario.summary.range_bins_m
+    summary = metrics.summarize(fr, tables["poses"], edges_m=edges, recall_threshold=scenario.summary.recall_threshold)
+    by_range = metrics.recall_vs_range(fr, edges)
+    tradeoff = metrics.hamming_tradeoff(fr, theory=_theory_columns)
+    by_wave = metrics.pose_by_wave(fr, tables["poses"], scenario.reference.get("thesis_table_5_3"))
+    return summary, by_range, tradeoff, by_wave
+
+
+def _machine() -> dict[str, Any]:
+    info: dict[str, Any] = {"node": platform.node(), "platform": platform.platform(),
+                            "processor": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
+                            "python": platform.python_version()}
+    try:
+        import psutil
+
+        info["memory_gib"] = round(psutil.virtual_memory().total / 2**30, 1)
+    except ImportError:  # psutil is a dependency; keep run.json writable without it
+        pass
+    try:
+        with open("/proc/cpuinfo") as handle:
+            for line in handle:
+                if line.startswith("model name"):
+                    info["cpu_model"] = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return info
+
+
+def run_metadata(sc: Scenario, plan: Plan, records: list[Any], spp: int | None, started: _dt.datetime,
+                 scheduler: str | None) -> dict[str, Any]:
+    """``run.json``: what was run, on what, when (the reports show it)."""
+    first = _truth(records[0]) if records else {}
+    render_info = first.get("render") if isinstance(first.get("render"), dict) else {}
+    n_neg = sum(f.is_negative for f in plan.frames)
+    return {
+        "scenario": sc.name,
+        "scenario_file": sc.source,
+        "description": sc.description,
+        "frames": len(plan.frames),
+        "positive_frames_per_layout": sc.positive_frames_per_layout,
+        "negative_frames": n_neg,
+        "layouts": [layout.name for layout in sc.layouts],
+        "configurations": len(plan.configs),
+        "spp": render_info.get("spp", spp),
+        "render_variant": render_info.get("variant"),
+        "render_code_version": render_info.get("code_version"),
+        "camera": (first.get("camera") or {}).get("name"),
+        "camera_model": first.get("camera"),
+        "scheduler": scheduler or "in-process LocalCluster",
+        "machine": _machine(),
+        "deckmark_version": __version__,
+        "bench_version": BENCH_VERSION,
+        "started_utc": started.isoformat(timespec="seconds"),
+        "finished_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+    }
