@@ -1,0 +1,134 @@
+"""Render speed: `deckmark render` against a bare `mi.render` of the same scene, side by side.
+
+Prints medians (seconds and frames per second) of, at 640x480:
+
+- the base scene (thesis hover view, 3 m, camera pitched -45 deg; undistorted so that Mitsuba's
+  own perspective sensor is used) through ``render_frame`` (scene building, sensor model,
+  ground truth, EXR/PNG/JSON writing) and through a bare ``mi.load_dict`` + ``mi.render`` of
+  the same dictionary, at 16 and 64 spp: our overhead;
+- the cost of lens distortion (the Python Brown-Conrady sensor), of 3,000 spray drops and of
+  haze (path-traced volume, and Koschmieder's law per pixel), relative to the base, at 16 spp;
+- the Monte Carlo noise of the default 16 spp against the sensor's own noise (shot + read), in
+  8-bit numbers, from two renders with different seeds.
+
+Run: ``.venv/bin/python bench/render_speed.py [--reps N] [--variant V]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--variant", default=None)
+    ap.add_argument("--width", type=int, default=640)
+    ap.add_argument("--height", type=int, default=480)
+    args = ap.parse_args()
+
+    from deckmark.render.build import scene_dict
+    from deckmark.render.frame import render_frame, render_radiance
+    from deckmark.render.geometry import scene_geometry
+    from deckmark.render.scene import load_scene
+    from deckmark.render.sensor import dn_per_electron, electrons, noise_std_dn
+    from deckmark.render.variant import ensure_variant
+
+    variant = ensure_variant(args.variant)
+    import drjit as dr   # after deckmark.render, which points Dr.Jit at LLVM >= 18
+    import mitsuba as mi
+
+    size = {"camera.width_px": args.width, "camera.height_px": args.height}
+    hover = ROOT / "scenarios/render/thesis-hover.yaml"
+    base = load_scene(hover, overrides={**size, "camera.distortion": False})
+
+    def bare(spec, spp):
+        geo = scene_geometry(spec)
+        d = scene_dict(spec, geo)
+        t0 = time.perf_counter()
+        scene = mi.load_dict(d)
+        img = mi.render(scene, seed=spec.seed, spp=spp)
+        np.array(img)
+        dr.sync_thread()
+        return time.perf_counter() - t0
+
+    inner: list[tuple[float, float]] = []
+
+    def ours(spec, spp):
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            rec = render_frame(spec, tmp, spp=spp)
+            total = time.perf_counter() - t0
+            inner.append((total, rec.render_s))
+            return total
+
+    def median(fn, spec, spp):
+        fn(spec, spp)   # warm-up: kernel compilation
+        return statistics.median(fn(spec, spp) for _ in range(args.reps))
+
+    print(f"render speed, {args.width}x{args.height}, variant {variant}, medians of {args.reps} runs")
+    print(f"{'scene':<28}{'spp':>5}{'bare mi.render s':>18}{'deckmark s':>12}{'fps':>8}{'overhead':>10}")
+    base_ours = {}
+    for spp in (16, 64):
+        # alternate the two so background load hits both alike
+        bare(base, spp), ours(base, spp)
+        pairs = [(bare(base, spp), ours(base, spp)) for _ in range(args.reps)]
+        b, o = statistics.median(p[0] for p in pairs), statistics.median(p[1] for p in pairs)
+        base_ours[spp] = o
+        print(f"{'base (thesis hover)':<28}{spp:>5}{b:>18.3f}{o:>12.3f}{1 / o:>8.2f}{(o / b - 1) * 100:>9.1f}%")
+        # the same split inside each render_frame call (immune to load changing between calls)
+        own = statistics.median(t - r for t, r in inner[-args.reps:])
+        mits = statistics.median(r for _, r in inner[-args.reps:])
+        print(f"{'  within render_frame':<28}{spp:>5}{mits:>18.3f}{'':>12}{'':>8}{own / mits * 100:>9.1f}%"
+              f"   (our own {own * 1000:.0f} ms per frame)")
+
+    geo = scene_geometry(base)
+    drops_target = 3000
+    spray_probe = load_scene(hover, overrides={**size, "camera.distortion": False, "spray.density_m3": 1.0})
+    volume = scene_geometry(spray_probe).drops.volume_m3
+    variants = {
+        "+ distortion (AR0135 lens)": load_scene(hover, overrides=size),
+        f"+ spray (~{drops_target} drops)": load_scene(hover, overrides={**size, "camera.distortion": False,
+                                                                           "spray.density_m3": drops_target / volume,
+                                                                           "render.max_depth": 6}),
+        "+ haze (20 m, volume)": load_scene(hover, overrides={**size, "camera.distortion": False,
+                                                              "haze.visibility_m": 20}),
+        "+ haze (20 m, Koschmieder)": load_scene(hover, overrides={**size, "camera.distortion": False,
+                                                                   "haze.visibility_m": 20, "haze.model": "koschmieder"}),
+    }
+    print(f"\n{'cost relative to base, 16 spp':<34}{'deckmark s':>12}{'x base':>8}")
+    for name, spec in variants.items():
+        o = median(ours, spec, 16)
+        extra = ""
+        if "spray" in name:
+            extra = f"   ({len(scene_geometry(spec).drops.radii_m)} drops, max_depth 6)"
+        print(f"{name:<34}{o:>12.3f}{o / base_ours[16]:>8.2f}{extra}")
+
+    # Monte Carlo noise at the default spp against the sensor's noise, in DN.
+    spec = load_scene(hover, overrides=size)
+    geo = scene_geometry(spec)
+    a, _ = render_radiance(spec, geo, spec.render.spp)
+    b, _ = render_radiance(spec.model_copy(update={"seed": spec.seed + 1000}), geo, spec.render.spp)
+    g = dn_per_electron(spec)
+    dn_a, dn_b = electrons(a, spec, geo.exposure_s) * g, electrons(b, spec, geo.exposure_s) * g
+    mean_dn = (dn_a + dn_b) / 2
+    seen = (mean_dn > 2) & (mean_dn < 250)
+    mc = np.abs(dn_a - dn_b)[seen] / math.sqrt(2)
+    sensor = np.array([noise_std_dn(m, spec) for m in mean_dn[seen][::7]])
+    mc_rms, sensor_rms = float(np.sqrt(np.mean(mc ** 2))), float(np.sqrt(np.mean(sensor ** 2)))
+    print(f"\nMonte Carlo noise at {spec.render.spp} spp (thesis hover, {args.width}x{args.height}): "
+          f"rms {mc_rms:.3f} DN; median {np.median(mc):.3f} DN; sensor noise rms {sensor_rms:.3f} DN; "
+          f"ratio rms {mc_rms / sensor_rms:.3f}; pixels where it exceeds the sensor's: {np.mean(mc > np.sqrt(g * mean_dn[seen] + (g * spec.sensor.read_noise_e) ** 2)) * 100:.2f} %")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,141 @@
+"""The Mitsuba scene dictionary of a scene spec (world = the level frame L, z down)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from . import environment as env
+from .camera_sensor import sensor_dict
+from .geometry import Geometry, Rect
+from .scene import SceneSpec
+
+
+def marker_texture(spec: SceneSpec, array) -> tuple[np.ndarray, np.ndarray]:
+    """The array as a float reflectance map and its 3x3 pixel -> array-metres matrix.
+
+    One texel per cell of the finest tag: with nearest-texel lookup that is exact to every cell
+    edge at any viewing distance, and small (1,250 texels across for the thesis's four-level
+    array). Boards whose cells are not uniform (ChArUco squares that are not a whole number of
+    marker cells) are sampled at ``marker.texture_max_px`` across instead.
+    """
+    refl, A = _texture_cached(array, spec.marker.texture_max_px)
+    m = spec.marker
+    return (m.black_reflectance + (m.white_reflectance - m.black_reflectance) * refl).astype(np.float32), A
+
+
+_TEXTURES: dict = {}
+
+
+def _texture_cached(array, max_px: int) -> tuple[np.ndarray, np.ndarray]:
+    from deckmark.errors import DeckmarkError
+    from deckmark.markers.texture import array_texture, array_texture_at
+
+    key = (json.dumps(array.to_dict(), sort_keys=True), max_px)
+    if key not in _TEXTURES:
+        try:
+            raster, A = array_texture(array, 1)
+        except DeckmarkError:
+            raster, A = array_texture_at(array, max_px / max(array.width_m, array.height_m))
+        if len(_TEXTURES) > 8:
+            _TEXTURES.clear()
+        _TEXTURES[key] = (raster.astype(np.float32) / 255.0, A)
+    return _TEXTURES[key]
+
+
+def _rect_shape(rect: Rect, bsdf: dict, **extra) -> dict:
+    import mitsuba as mi
+
+    return {"type": "rectangle", "to_world": mi.ScalarTransform4f(rect.to_world()), "bsdf": bsdf, **extra}
+
+
+def _box(T: np.ndarray, half: tuple[float, float, float], bsdf: dict, **extra) -> dict:
+    import mitsuba as mi
+
+    return {"type": "cube", "to_world": mi.ScalarTransform4f(T @ np.diag([half[0], half[1], half[2], 1.0])),
+            "bsdf": bsdf, **extra}
+
+
+def scene_dict(spec: SceneSpec, geo: Geometry, *, force_plugin: bool = False) -> dict:
+    """The full Mitsuba scene dictionary (needs the variant set)."""
+    import mitsuba as mi
+
+    cam = geo.camera
+    haze = spec.haze if spec.haze is not None and spec.haze.model == "volume" else None
+    distance_aov = spec.haze is not None and spec.haze.model == "koschmieder"
+    # One medium object shared by the camera, every surface's outside and the haze box's inside
+    # (so rays stay in the haze after bouncing off the deck or passing through a drop).
+    medium_ref = mi.load_dict(env.haze_medium(haze)) if haze is not None else None
+    ext = {"exterior": medium_ref} if haze is not None else {}
+    d: dict = {"type": "scene"}
+    d["integrator"] = {"type": "volpath" if haze is not None else "path", "max_depth": spec.render.max_depth,
+                       "hide_emitters": False}
+    if distance_aov:   # Koschmieder haze needs each pixel's distance to the first surface
+        d["integrator"] = {"type": "aov", "aovs": "dd:depth", "radiance": d["integrator"]}
+    film = {"type": "hdrfilm", "width": cam.width_px, "height": cam.height_px, "rfilter": {"type": "box"},
+            "pixel_format": "luminance", "component_format": "float32"}
+    # Multi-jittered samples: the Monte Carlo noise left at 16 spp is at edges (partial pixel
+    # coverage). Measured on thesis-hover, 640x480, llvm_ad_mono, two seeds: rms 0.24 DN against
+    # the sensor's 0.64 DN (ratio 0.38; independent samples gave 0.86 DN, ratio 1.35).
+    sampler = {"type": "multijitter", "sample_count": spec.render.spp}
+    d["camera"] = sensor_dict(geo.ray_model, film=film, sampler=sampler, medium=medium_ref, force_plugin=force_plugin)
+    d.update(env.emitters(spec, geo.sun_dir_L))
+
+    # Deck: a slab whose top face is the deck plane (z = 0 in the deck frame), reaching below the sea.
+    Lx, Ly = spec.deck.size_m
+    depth = spec.deck.freeboard_m + 1.0
+    T_slab = geo.T_L_deck @ np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, depth / 2], [0, 0, 0, 1.0]])
+    d["deck"] = _box(T_slab, (Lx / 2, Ly / 2, depth / 2), env.surface_bsdf(spec.deck.reflectance, wet=spec.deck.wet), **ext)
+
+    # Sea: a horizontal plane at sea level, facing up.
+    half = env.haze_box_half_extent(spec) if haze is not None else 2000.0
+    sea = Rect(np.array([0.0, 0.0, spec.deck.freeboard_m]), np.array([1.0, 0, 0]), np.array([0, -1.0, 0]), half, half)
+    d["sea"] = _rect_shape(sea, env.surface_bsdf(spec.deck.sea_reflectance), **ext)
+
+    if spec.marker is not None and geo.array is not None:
+        refl, A = marker_texture(spec, geo.array)
+        Ht, Wt = refl.shape
+        s_x, s_y = A[0, 0], A[1, 1]
+        x0, y0 = A[0, 2] - 0.5 * s_x, A[1, 2] - 0.5 * s_y
+        Wm, Hm = Wt * s_x, Ht * s_y
+        # Mitsuba's rectangle is [-1, 1]^2 with normal +z; turn it over (normal up, toward the
+        # camera, = -z of the array) and put its edges on the texture's outer pixel edges.
+        M = np.array([[Wm / 2, 0, 0, x0 + Wm / 2], [0, -Hm / 2, 0, y0 + Hm / 2], [0, 0, -1, 0], [0, 0, 0, 1.0]])
+        tex = {"type": "bitmap", "bitmap": mi.Bitmap(refl[:, :, None]), "raw": True, "filter_type": "nearest",
+               "wrap_mode": "clamp",
+               # local y = -1 (image row 0 by default) is the array's bottom here: flip v
+               "to_uv": mi.ScalarTransform4f([[1, 0, 0, 0], [0, -1, 0, 1], [0, 0, 1, 0], [0, 0, 0, 1]])}
+        gloss = spec.marker.gloss_roughness if spec.marker.finish == "gloss" else None
+        bsdf = env.surface_bsdf(tex, wet=spec.deck.wet, gloss_roughness=gloss)
+        d["marker"] = {"type": "rectangle", "to_world": mi.ScalarTransform4f(geo.T_L_array @ M), "bsdf": bsdf, **ext}
+        t = spec.marker.thickness_m
+        # The plywood it is laminated to, just under the print (array z is into the print).
+        T_board = geo.T_L_array @ np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, t / 2 + 1e-4], [0, 0, 0, 1.0]])
+        d["board"] = _box(T_board, (geo.array.width_m / 2, geo.array.height_m / 2, max(t / 2 - 1e-4, 1e-5)),
+                          env.surface_bsdf(0.5), **ext)
+
+    for i, (kind, rect, height, refl) in enumerate(geo.clutter):
+        bsdf = env.surface_bsdf(refl, wet=spec.deck.wet)
+        if kind == "patch":
+            d[f"clutter{i}"] = _rect_shape(rect, bsdf, **ext)
+        else:
+            T = np.eye(4)
+            T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = rect.axis_u, -rect.axis_v, np.cross(rect.axis_u, -rect.axis_v), rect.center
+            d[f"clutter{i}"] = _box(T, (rect.half_u, rect.half_v, height / 2), bsdf, **ext)
+
+    if geo.occluder is not None:
+        # two-sided so its underside (seen from the deck or camera) is the vehicle's dark belly
+        d["occluder"] = _rect_shape(geo.occluder, {"type": "twosided", "bsdf": env.surface_bsdf(spec.shadow.reflectance)},
+                                    **ext)
+
+    if geo.drops is not None and len(geo.drops.radii_m):
+        mesh = env.spray_mesh(geo.drops.centers_L, geo.drops.radii_m, exterior=medium_ref)
+        d["spray"] = mesh
+    if haze is not None:
+        h_top = haze.layer_height_m
+        T_box = np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, spec.deck.freeboard_m - (h_top + spec.deck.freeboard_m) / 2],
+                          [0, 0, 0, 1.0]])
+        d["haze_box"] = _box(T_box, (half, half, (h_top + spec.deck.freeboard_m) / 2 + 1e-3), {"type": "null"},
+                             interior=medium_ref)
+    return d

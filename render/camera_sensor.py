@@ -1,0 +1,235 @@
+"""Camera rays through the Brown-Conrady lens, with rolling shutter and motion blur.
+
+No Mitsuba sensor models lens distortion, a rolling shutter or motion during the exposure,
+so this module registers a Python sensor plugin (``deckmark_camera``) that generates each
+ray directly: film position -> OpenCV pixel (u, v) -> undistorted normalized (x, y) by
+Newton's method on the same polynomial ``deckmark.camera.CameraModel`` projects with ->
+direction (x, y, 1) in the camera frame -> world, at the ray's own time.
+
+A camera with no distortion, square pixels, a centred principal point, a global shutter and
+no motion renders with Mitsuba's built-in ``perspective`` sensor instead (same geometry,
+no Python in the loop; essential on the scalar fallback, where a Python sensor is called once
+per ray).
+
+Pixel convention: film position p in [0, 1]^2 covers the image's outer edges, so the OpenCV
+pixel coordinate is u = p_x W - 0.5 (pixel (0, 0) is the centre of the top-left pixel).
+Mitsuba's perspective camera looks along +z with x and y opposite to OpenCV's.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+from itertools import count
+
+import numpy as np
+
+from deckmark.camera import CameraModel
+
+PLUGIN_NAME = "deckmark_camera"
+NEWTON_ITERATIONS = 12
+_PENDING: dict[str, "RayModel"] = {}
+_keys = count()
+
+
+@dataclass
+class RayModel:
+    """Everything the plugin needs, in plain numbers (SI units, OpenCV camera frame).
+
+    Times are relative to the frame's reference instant: the middle of the exposure of the
+    image's middle row.
+    """
+
+    camera: CameraModel
+    T_world_cam: np.ndarray
+    exposure_s: float = 0.0
+    line_time_s: float = 0.0          # 0 for a global shutter
+    velocity_cam_mps: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    angular_velocity_cam_rps: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    @property
+    def moves(self) -> bool:
+        return bool(np.any(self.velocity_cam_mps != 0) or np.any(self.angular_velocity_cam_rps != 0))
+
+    def pose_at(self, t_s: float) -> np.ndarray:
+        """T_world_cam at time t (s, relative to the reference instant), the plugin's motion model."""
+        from deckmark.frames import make_T
+
+        R0, p0 = self.T_world_cam[:3, :3], self.T_world_cam[:3, 3]
+        return make_T(R0 @ rodrigues(self.angular_velocity_cam_rps * t_s), p0 + R0 @ (self.velocity_cam_mps * t_s))
+
+    def row_time_s(self, row: float) -> float:
+        """Mid-exposure time of an image row relative to the reference instant."""
+        return (row - (self.camera.height_px - 1) / 2.0) * self.line_time_s
+
+
+def rodrigues(rotvec: np.ndarray) -> np.ndarray:
+    rotvec = np.asarray(rotvec, float)
+    angle = float(np.linalg.norm(rotvec))
+    if angle == 0.0:
+        return np.eye(3)
+    k = rotvec / angle
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K)
+
+
+def fold_radius(camera: CameraModel) -> float:
+    """Undistorted radius (normalized) beyond which the radial polynomial turns back.
+
+    Past it r_d(r) = r (1 + k1 r^2 + k2 r^4 + k3 r^6) decreases, so distorted positions no
+    longer have a unique ray; the thesis's 125-degree calibration folds at r = 1.3 (about 52
+    degrees off axis), inside the image's left and right edges. Rays are generated only for
+    r below it and ground-truth corners beyond it are flagged as not in the image. Returns
+    ``inf`` for a lens that does not fold within 89 degrees.
+    """
+    return _fold_radius(camera.k1, camera.k2, camera.k3)
+
+
+@lru_cache(maxsize=64)
+def _fold_radius(k1: float, k2: float, k3: float) -> float:
+    # d r_d / d r = 1 + 3 k1 x + 5 k2 x^2 + 7 k3 x^3 with x = r^2: its smallest positive root
+    roots = np.roots(np.trim_zeros([7.0 * k3, 5.0 * k2, 3.0 * k1, 1.0], "f")) if (k1 or k2 or k3) else []
+    x = [float(z.real) for z in np.atleast_1d(roots) if abs(z.imag) < 1e-12 and z.real > 0]
+    r_max = math.tan(math.radians(89.0))
+    r = math.sqrt(min(x)) if x else math.inf
+    return r if r < r_max else math.inf
+
+
+def perspective_ok(model: RayModel) -> bool:
+    """Whether Mitsuba's own perspective sensor renders this camera exactly."""
+    c = model.camera
+    return (not c.has_distortion and c.fx == c.fy and abs(c.cx - (c.width_px / 2 - 0.5)) < 1e-9
+            and abs(c.cy - (c.height_px / 2 - 0.5)) < 1e-9 and model.line_time_s == 0.0 and not model.moves)
+
+
+def sensor_dict(model: RayModel, *, film: dict, sampler: dict, medium: object | None = None,
+                force_plugin: bool = False) -> dict:
+    """The Mitsuba sensor dictionary for this camera (built-in perspective when exact, else the plugin)."""
+    import mitsuba as mi
+
+    c = model.camera
+    common = {"film": film, "sampler": sampler, "shutter_open": 0.0, "shutter_close": max(model.exposure_s, 0.0)}
+    if medium is not None:
+        common["medium"] = medium
+    if perspective_ok(model) and not force_plugin:
+        flip = np.diag([-1.0, -1.0, 1.0, 1.0])
+        return {"type": "perspective", "fov_axis": "x", "fov": math.degrees(c.fov_x_rad),
+                "near_clip": 1e-3, "far_clip": 1e5,
+                "to_world": mi.ScalarTransform4f(np.asarray(model.T_world_cam @ flip, dtype=np.float64)), **common}
+    key = f"cam{next(_keys)}"
+    _PENDING[key] = model
+    return {"type": PLUGIN_NAME, "deckmark_key": key, **common}
+
+
+def _make_class():
+    import drjit as dr
+    import mitsuba as mi
+
+    class DeckmarkCamera(mi.Sensor):
+        """Brown-Conrady pinhole with rolling shutter and rigid motion over the exposure."""
+
+        def __init__(self, props):
+            mi.Sensor.__init__(self, props)
+            model = _PENDING.pop(props["deckmark_key"])
+            c = model.camera
+            self.W, self.H = float(c.width_px), float(c.height_px)
+            self.fx, self.fy, self.cx, self.cy = c.fx, c.fy, c.cx, c.cy
+            self.k1, self.k2, self.k3, self.p1, self.p2 = c.k1, c.k2, c.k3, c.p1, c.p2
+            self.distorted = c.has_distortion
+            fold = fold_radius(c)
+            self.r2_max = float(fold * fold) if math.isfinite(fold) else 1e6
+            self.R0 = [[float(v) for v in row] for row in model.T_world_cam[:3, :3]]
+            self.p0 = [float(v) for v in model.T_world_cam[:3, 3]]
+            self.exposure = float(model.exposure_s)
+            self.line_time = float(model.line_time_s)
+            self.v = [float(x) for x in model.velocity_cam_mps]
+            w = np.asarray(model.angular_velocity_cam_rps, float)
+            self.w_norm = float(np.linalg.norm(w))
+            self.k = [float(x) for x in (w / self.w_norm if self.w_norm > 0 else w)]
+            self.timed = model.moves
+
+        def _undistort(self, xd, yd):
+            k1, k2, k3, p1, p2 = self.k1, self.k2, self.k3, self.p1, self.p2
+            x, y = mi.Float(xd), mi.Float(yd)
+            for _ in range(NEWTON_ITERATIONS):
+                r2 = x * x + y * y
+                rad = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+                D = k1 + r2 * (2.0 * k2 + r2 * 3.0 * k3)
+                fx = x * rad + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x) - xd
+                fy = y * rad + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y - yd
+                a = rad + 2.0 * x * x * D + 2.0 * p1 * y + 6.0 * p2 * x
+                b = 2.0 * x * y * D + 2.0 * p1 * x + 2.0 * p2 * y
+                d = rad + 2.0 * y * y * D + 6.0 * p1 * y + 2.0 * p2 * x
+                det = a * d - b * b
+                det = dr.select(dr.abs(det) > 1e-12, det, 1e-12)
+                x = x - (d * fx - b * fy) / det
+                y = y - (a * fy - b * fx) / det
+                # Keep the iterate on the lens's valid branch (inside the fold).
+                r2 = x * x + y * y
+                shrink = dr.select(r2 > self.r2_max, dr.sqrt(self.r2_max / dr.maximum(r2, 1e-20)) * 0.999, 1.0)
+                x, y = x * shrink, y * shrink
+            r2 = x * x + y * y
+            rad = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+            ex = x * rad + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x) - xd
+            ey = y * rad + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y - yd
+            valid = (ex * ex + ey * ey < 1e-10) & (r2 < self.r2_max)
+            return x, y, valid
+
+        def sample_ray(self, time, sample1, sample2, sample3, active=True):
+            u = sample2.x * self.W - 0.5
+            v = sample2.y * self.H - 0.5
+            xd = (u - self.cx) / self.fx
+            yd = (v - self.cy) / self.fy
+            if self.distorted:
+                x, y, valid = self._undistort(xd, yd)
+            else:
+                x, y, valid = xd, yd, mi.Bool(True)
+            d = dr.normalize(mi.Vector3f(x, y, 1.0))
+            o = mi.Point3f(*self.p0)
+            if self.timed or self.line_time > 0:
+                row = dr.floor(sample2.y * self.H)
+                t = time - 0.5 * self.exposure + (row - 0.5 * (self.H - 1.0)) * self.line_time
+                if self.w_norm > 0:
+                    ang = t * self.w_norm
+                    s, cth = dr.sin(ang), dr.cos(ang)
+                    kv = mi.Vector3f(*self.k)
+                    d = d * cth + dr.cross(kv, d) * s + kv * (dr.dot(kv, d) * (1.0 - cth))
+                vx, vy, vz = self.v
+                o = mi.Point3f(
+                    self.p0[0] + t * (self.R0[0][0] * vx + self.R0[0][1] * vy + self.R0[0][2] * vz),
+                    self.p0[1] + t * (self.R0[1][0] * vx + self.R0[1][1] * vy + self.R0[1][2] * vz),
+                    self.p0[2] + t * (self.R0[2][0] * vx + self.R0[2][1] * vy + self.R0[2][2] * vz))
+            R = self.R0
+            dw = mi.Vector3f(R[0][0] * d.x + R[0][1] * d.y + R[0][2] * d.z,
+                             R[1][0] * d.x + R[1][1] * d.y + R[1][2] * d.z,
+                             R[2][0] * d.x + R[2][1] * d.y + R[2][2] * d.z)
+            weight = dr.select(valid, 1.0, 0.0)
+            return mi.Ray3f(o, dw, time, []), mi.Spectrum(weight)
+
+        def sample_ray_differential(self, time, sample1, sample2, sample3, active=True):
+            ray, weight = self.sample_ray(time, sample1, sample2, sample3, active)
+            return mi.RayDifferential3f(ray), weight
+
+        def bbox(self):
+            return mi.ScalarBoundingBox3f(mi.ScalarPoint3f(*self.p0))
+
+        def to_string(self):
+            return f"DeckmarkCamera[{int(self.W)}x{int(self.H)}]"
+
+    return DeckmarkCamera
+
+
+_registered_for: str | None = None
+
+
+def register() -> None:
+    """Register the plugin for the active variant (idempotent)."""
+    global _registered_for
+    import mitsuba as mi
+
+    if _registered_for == mi.variant():
+        return
+    cls = _make_class()
+    mi.register_sensor(PLUGIN_NAME, lambda props: cls(props))
+    _registered_for = mi.variant()

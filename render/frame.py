@@ -1,0 +1,154 @@
+"""Render one frame: scene spec -> Mitsuba -> sensor -> EXR, PNG and ground-truth JSON.
+
+Frames are cached by content: the id hashes the scene spec, the sample count, the variant and
+the code of this package, so asking again for an identical frame returns the files already
+on disk without rendering.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from deckmark.store import content_hash
+
+from . import environment as env
+from .geometry import rng_for, scene_geometry
+from .groundtruth import ground_truth
+from .output import finite, write_exr, write_png, write_truth
+from .scene import SceneSpec, load_marker, load_scene
+from .sensor import sensor_image
+from .variant import ensure_variant
+
+FRAMES_DIR = "frames"
+
+
+@dataclass(frozen=True)
+class FrameRecord:
+    frame_id: str
+    png_path: Path
+    exr_path: Path
+    json_path: Path
+    truth: dict
+    rendered: bool = False     # False when the frame came from the cache
+    render_s: float = 0.0      # time inside mi.load_dict + mi.render (0 when cached)
+    total_s: float = 0.0
+
+
+@lru_cache(maxsize=1)
+def code_version() -> str:
+    """Hash of this package's source: a code change makes new frames."""
+    h = hashlib.sha256()
+    for p in sorted(Path(__file__).parent.glob("*.py")):
+        h.update(p.name.encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()[:12]
+
+
+def frame_id(scene: SceneSpec, spp: int, variant: str, array=None) -> str:
+    """The content hash naming a frame: the scene, the array spec's content (not only its name),
+    the sample count, the variant, Mitsuba's version and this package's code."""
+    import mitsuba as mi
+
+    if array is None:
+        array = load_marker(scene)
+    return content_hash({"scene": scene.to_dict(), "array": array.to_dict() if array is not None else None,
+                         "spp": spp, "variant": variant, "mitsuba": mi.__version__, "code": code_version()})
+
+
+def render_radiance(scene: SceneSpec, geo, spp: int, *, force_plugin: bool = False) -> tuple[np.ndarray, float]:
+    """Linear radiance (H, W) float32 of a scene, and the seconds ``mi.load_dict`` + ``mi.render`` took."""
+    import drjit as dr
+    import mitsuba as mi
+
+    from .build import scene_dict
+
+    d = scene_dict(scene, geo, force_plugin=force_plugin)
+    t0 = time.perf_counter()
+    mscene = mi.load_dict(d)
+    img = mi.render(mscene, seed=scene.seed, spp=spp)
+    arr = np.array(img, dtype=np.float32)
+    dr.sync_thread()
+    elapsed = time.perf_counter() - t0
+    koschmieder = scene.haze is not None and scene.haze.model == "koschmieder"
+    distance = None
+    if arr.ndim == 3:
+        if koschmieder:
+            distance, arr = arr[:, :, -1], arr[:, :, :-1]
+        arr = arr[:, :, 0] if arr.shape[2] == 1 else arr[:, :, :3] @ np.array([0.2126, 0.7152, 0.0722], np.float32)
+    if koschmieder:
+        dirs, imaged = pixel_directions(geo.camera)
+        arr = env.koschmieder_haze(arr, distance, dirs @ geo.T_L_cam[:3, :3].T, scene, geo.sun_dir_L)
+        arr[~imaged] = 0.0    # outside the lens's image circle no ray is traced
+    return arr, elapsed
+
+
+@lru_cache(maxsize=8)
+def pixel_directions(camera) -> tuple[np.ndarray, np.ndarray]:
+    """(H, W, 3) unit ray directions of every pixel centre (camera frame), and (H, W) whether the
+    lens images that pixel at all (inside its fold, where the renderer traces rays)."""
+    from .camera_sensor import fold_radius
+
+    vv, uu = np.mgrid[0:camera.height_px, 0:camera.width_px]
+    pix = np.stack([uu.ravel(), vv.ravel()], axis=1).astype(float)
+    n = camera.undistort_pixels(pix)
+    d = np.concatenate([n, np.ones((len(n), 1))], axis=1)
+    back = camera.project(d)
+    imaged = (np.hypot(n[:, 0], n[:, 1]) < fold_radius(camera)) & (np.max(np.abs(back - pix), axis=1) < 1e-3)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    return d.reshape(camera.height_px, camera.width_px, 3), imaged.reshape(camera.height_px, camera.width_px)
+
+
+def _record(out: Path, fid: str, truth: dict, **kw) -> FrameRecord:
+    return FrameRecord(fid, out / f"{fid}.png", out / f"{fid}.exr", out / f"{fid}.json", truth, **kw)
+
+
+def render_frame(scene: SceneSpec | str | Path | dict, out_dir: str | Path, *, spp: int | None = None,
+                 variant: str | None = None) -> FrameRecord:
+    """Render a frame into ``out_dir/frames/`` (or return it if already there).
+
+    Parameters
+    ----------
+    scene : SceneSpec, or a path or dict for :func:`load_scene`
+    out_dir : path
+    spp : int, optional
+        Samples per pixel; default the scene's ``render.spp``.
+    variant : str, optional
+        Mitsuba variant for this process (the first call decides; see ``variant.py``).
+
+    Returns
+    -------
+    FrameRecord
+    """
+    if not isinstance(scene, SceneSpec):
+        scene = load_scene(scene)
+    t_start = time.perf_counter()
+    v = ensure_variant(variant)
+    spp = int(spp or scene.render.spp)
+    if spp != scene.render.spp:
+        scene = scene.model_copy(update={"render": scene.render.model_copy(update={"spp": spp})})
+    out = Path(out_dir) / FRAMES_DIR
+    array = load_marker(scene)
+    fid = frame_id(scene, spp, v, array)
+    rec_json = out / f"{fid}.json"
+    if rec_json.is_file() and (out / f"{fid}.png").is_file() and (out / f"{fid}.exr").is_file():
+        truth = json.loads(rec_json.read_text())
+        return _record(out, fid, truth, rendered=False, total_s=time.perf_counter() - t_start)
+    geo = scene_geometry(scene, array)
+    radiance, render_s = render_radiance(scene, geo, spp)
+    radiance = env.apply_dome_drops(radiance, geo.dome_drops)
+    image = sensor_image(radiance, scene, geo.exposure_s, rng=rng_for(scene.seed, "sensor"))
+    truth = {"frame_id": fid, "scene": scene.to_dict(), **ground_truth(scene, geo),
+             "render": {"spp": spp, "variant": v, "code_version": code_version()},
+             "files": {"png": f"{fid}.png", "exr": f"{fid}.exr"}}
+    write_exr(out / f"{fid}.exr", radiance)
+    write_png(out / f"{fid}.png", image)
+    write_truth(rec_json, truth)
+    return _record(out, fid, finite(truth), rendered=True, render_s=render_s,
+                   total_s=time.perf_counter() - t_start)

@@ -1,0 +1,11 @@
+# The hover view in haze: 20 m meteorological visibility (sigma_t = 3.912 / 20 m). Koschmieder's
+# law per pixel keeps the frame free of the volume path tracer's noise at 16 spp; set
+# haze.model: volume for the path-traced medium (needs a few hundred spp to be as clean).
+name: thesis-hover-haze
+seed: 5
+camera: {preset: jevois-ar0135-125deg}
+marker: {array: thesis_48h12_24in}
+pose: {range_m: 3.0, azimuth_deg: 180, elevation_deg: 45, camera_pitch_deg: -45}
+sun: {elevation_deg: 55, azimuth_deg: 135}
+haze: {visibility_m: 20, albedo: 0.8, layer_height_m: 10, model: koschmieder}
+render: {spp: 16}

@@ -1,0 +1,43 @@
+"""The `deckmark render` command: frames, resume, contact sheet, one-line errors."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _run(*args):
+    return subprocess.run([sys.executable, "-m", "deckmark", "render", *args], cwd=ROOT, capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_render_cli_writes_frames_resumes_and_previews(tmp_path):
+    args = [str(ROOT / "scenarios/render/thesis-faceon.yaml"), "-o", str(tmp_path), "--spp", "2", "--width", "160",
+            "--height", "120", "--quiet", "--sweep", "pose.range_m=1.0,1.5", "--preview", str(tmp_path / "sheet.png")]
+    first = _run(*args)
+    assert first.returncode == 0, first.stderr
+    lines = [json.loads(line) for line in first.stdout.splitlines() if line.startswith("{")]
+    assert len(lines) == 2 and all(rec["rendered"] for rec in lines)
+    assert [rec["range_m"] for rec in lines] == [1.0, 1.5]
+    for rec in lines:
+        fid = rec["frame_id"]
+        for ext in ("png", "exr", "json"):
+            assert (tmp_path / "frames" / f"{fid}.{ext}").is_file()
+    assert (tmp_path / "sheet.png").stat().st_size > 1000
+    again = _run(*args)
+    assert again.returncode == 0
+    assert [json.loads(line)["rendered"] for line in again.stdout.splitlines() if line.startswith("{")] == [False, False]
+
+
+def test_render_cli_bad_input_is_one_line_and_writes_nothing(tmp_path):
+    scene = tmp_path / "bad.yaml"
+    scene.write_text("marker: {array: thesis_48h12_24in}\npose: {range_m: 2ft, tilt_deg: 3}\n")
+    res = _run(str(scene), "-o", str(tmp_path / "out"))
+    assert res.returncode == 2
+    assert res.stderr.strip().count("\n") == 0
+    assert "field 'pose.tilt_deg'" in res.stderr and "unknown field" in res.stderr and "Traceback" not in res.stderr
+    assert not (tmp_path / "out").exists()
+    res = _run(str(ROOT / "scenarios/render/thesis-hover.yaml"), "-o", str(tmp_path / "out"), "--set", "marker.array=nope")
+    assert res.returncode == 2 and "field 'marker.array'" in res.stderr
