@@ -1,10 +1,35 @@
 #!/usr/bin/env bash
-# The main job on its built-in default scenario.
+# The main job on its built-in default scenario (make demo; set-up is done by make):
+#   1. the families the thesis uses: tagCustom24h13 generated, Table 3.1's theory;
+#   2. the thesis configuration's emulated JeVois A33 cost against its 48 Hz;
+#   3. the thesis-hover scenario at its small default size (the 24-inch tagCustom48h12 array
+#      0.5-5 m away in the wave conditions of thesis Table 5.2, plus frames without a marker),
+#      rendered, detected and scored;
+#   4. the thesis-reproduction and layout-selection reports of that run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DM=.venv/bin/deckmark
-mkdir -p out/demo
-$DM families list
+OUT=out/demo
+mkdir -p "$OUT"
+
+echo "== families"
 $DM families generate --layout custom_ddddddddbbbbbddbwwwbddbwxwbddbwwwbddbbbbbdddddddd \
-    --min-hamming 13 --seed-convention public -o out/demo/tagCustom24h13.json
-for fam in tagCustom48h12 out/demo/tagCustom24h13.json "tagCustom48h12[0-3]"; do $DM families theory "$fam"; done
+    --min-hamming 13 --seed-convention public -o "$OUT/tagCustom24h13.json"
+$DM families theory tagCustom48h12 --no-measure
+$DM families theory "$OUT/tagCustom24h13.json" --no-measure
+
+echo "== emulated JeVois A33 cost of the thesis configuration"
+$DM armcost thesis || echo "demo: the ARM cost model is not available here (see the message above)"
+
+echo "== bench: thesis-hover"
+$DM bench scenarios/thesis-hover.yaml -o "$OUT" "$@"
+
+echo "== reports"
+for kind in thesis layout; do
+  $DM report "$kind" "$OUT" -o "$OUT/report-$kind.html"
+done
+echo
+echo "bench results: $OUT/results.parquet, $OUT/frames.parquet, $OUT/poses.parquet, $OUT/summary.csv"
+for kind in thesis layout; do
+  echo "report: $OUT/report-$kind.html"
+done
