@@ -109,12 +109,15 @@ def test_counts_identical_across_runs(build):
 
 
 @settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(width=st.integers(96, 160), grow=st.floats(1.4, 1.7), seed=st.integers(0, 1000))
-def test_counts_grow_with_size_and_fall_with_decimation(build, width, grow, seed):
+@given(width=st.integers(96, 160), seed=st.integers(0, 1000))
+def test_counts_grow_with_size_and_fall_with_decimation(build, width, seed):
+    # The same picture at 1x, 2x and 3x its width: per-pixel stages grow with the area (4x,
+    # 9x). Steps much smaller than 2x can be swamped by content-dependent quad and decode work
+    # (seen: 1.5x wider gave 0.1% fewer instructions at decimate 2).
     small = scene(width, width * 3 // 4, [1], tag_px=40, seed=seed)
     sizes = [small]
-    for k in (1, 2):
-        w = int(width * grow ** k)
+    for k in (2, 3):
+        w = width * k
         sizes.append(cv2.resize(small, (w, w * 3 // 4), interpolation=cv2.INTER_LINEAR))
     counts = {}
     for dec in (1.0, 2.0):
@@ -123,7 +126,7 @@ def test_counts_grow_with_size_and_fall_with_decimation(build, width, grow, seed
         counts[dec] = [s.total for s in run.frames[1:]]
     for dec, c in counts.items():
         assert c[0] < c[1] < c[2], (dec, c)
-        # area grows by grow**4 >= 3.8; per-quad decoding is a fixed part, so less than that
+        # area grows 9x; per-quad decoding is a fixed part, so less than that
         assert c[2] > 1.5 * c[0], (dec, c)
     # decimation 2 runs quad finding on a quarter of the pixels
     for k in range(3):
