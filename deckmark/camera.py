@@ -85,6 +85,25 @@ class CameraModel:
         return bool(np.any(self.dist != 0.0))
 
     @property
+    def fold_radius(self) -> float:
+        """Undistorted normalized radius where the radial polynomial turns back (``inf`` if never).
+
+        Beyond it r_d(r) = r (1 + k1 r^2 + k2 r^4 + k3 r^6) decreases, so a distorted position
+        no longer has a unique ray: the calibration is not valid there. The thesis's 125-degree
+        calibration (Table 3.2) folds at r = 1.286 (52 degrees off axis), which maps to a
+        distorted radius of 0.798, inside its 640-pixel-wide image (half-width 0.812).
+        Searched up to 89 degrees off axis.
+        """
+        # dr_d/dr = 1 + 3 k1 s + 5 k2 s^2 + 7 k3 s^3 with s = r^2; its smallest positive root.
+        coefficients = [7.0 * self.k3, 5.0 * self.k2, 3.0 * self.k1, 1.0]
+        while coefficients and coefficients[0] == 0.0:
+            coefficients.pop(0)
+        s_max = math.tan(math.radians(89.0)) ** 2
+        roots = np.roots(coefficients) if len(coefficients) > 1 else np.array([])
+        real = [r.real for r in roots if abs(r.imag) < 1e-12 and 0.0 < r.real <= s_max]
+        return math.sqrt(min(real)) if real else math.inf
+
+    @property
     def fov_x_rad(self) -> float:
         """Horizontal field of view of the undistorted pinhole (radians)."""
         return 2.0 * math.atan(self.width_px / (2.0 * self.fx))

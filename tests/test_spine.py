@@ -124,3 +124,15 @@ def test_atomic_files_get_the_usual_mode(tmp_path):
         os.umask(mask)
     assert (path.stat().st_mode & 0o777) == 0o644
     assert ((tmp_path / "b.bin").stat().st_mode & 0o777) == 0o644
+
+
+def test_fold_radius_of_the_thesis_lens():
+    c = cam.JEVOIS_AR0135_125DEG
+    r = c.fold_radius
+    # the radial derivative vanishes there, and the distorted radius peaks
+    assert 1.28 < r < 1.29
+    f = lambda x: x * (1 + c.k1 * x**2 + c.k2 * x**4 + c.k3 * x**6)
+    assert f(r) > f(r * 0.99) and f(r) > f(r * 1.01)
+    assert cam.camera_from_fov("pin", 640, 480, 90.0).fold_radius == math.inf
+    # barrel-only k1 < 0 folds at 1/sqrt(-3 k1)
+    assert cam.CameraModel("k1", 640, 480, 300, 300, 320, 240, k1=-0.1).fold_radius == pytest.approx(1 / math.sqrt(0.3))
