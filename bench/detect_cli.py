@@ -94,20 +94,30 @@ def _table(rows: list[dict], columns: list[tuple[str, str, str]]) -> str:
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
 @click.argument("images", nargs=-1, required=True)
-@click.option("--detector", type=click.Choice(DETECTORS), default="apriltag", show_default=True)
+@click.option("--detector", type=click.Choice(DETECTORS), default="apriltag", show_default=True,
+              help="libapriltag 3.4.5 (apriltag) or OpenCV (aruco, charuco).")
 @click.option("--family", default="tagCustom48h12[0-3]", show_default=True,
               help="Family, family JSON, subset (NAME[0-3]) or OpenCV dictionary (DICT_4X4_50).")
-@click.option("--bits-corrected", type=int, default=2, show_default=True)
-@click.option("--decimate", "quad_decimate", type=float, default=2.0, show_default=True)
+@click.option("--bits-corrected", type=int, default=2, show_default=True,
+              help="Most bit errors corrected (AprilTag; the library accepts 0-3; the decode table grows with it).")
+@click.option("--decimate", "quad_decimate", type=float, default=2.0, show_default=True,
+              help="quad_decimate: quads are found on an image this many times smaller (>= 1).")
 @click.option("--sigma", "quad_sigma", type=float, default=0.0, show_default=True, help="quad_sigma, pixels.")
-@click.option("--refine-edges/--no-refine-edges", default=True, show_default=True)
-@click.option("--sharpening", "decode_sharpening", type=float, default=0.25, show_default=True)
-@click.option("--threads", "nthreads", type=int, default=1, show_default=True)
-@click.option("--min-cluster-pixels", type=int, default=5, show_default=True)
-@click.option("--max-line-fit-mse", type=float, default=10.0, show_default=True)
-@click.option("--critical-angle-deg", type=float, default=10.0, show_default=True)
-@click.option("--min-white-black-diff", type=int, default=5, show_default=True)
-@click.option("--corner-refinement", type=click.Choice(CORNER_REFINEMENTS), default="none", show_default=True)
+@click.option("--refine-edges/--no-refine-edges", default=True, show_default=True,
+              help="Snap quad edges to the strongest gradient of the full-resolution image.")
+@click.option("--sharpening", "decode_sharpening", type=float, default=0.25, show_default=True,
+              help="decode_sharpening: sharpening of the sampled bits (dimensionless, 0 = none).")
+@click.option("--threads", "nthreads", type=int, default=1, show_default=True, help="Detector threads.")
+@click.option("--min-cluster-pixels", type=int, default=5, show_default=True,
+              help="Smallest edge cluster kept as a quad candidate, pixels.")
+@click.option("--max-line-fit-mse", type=float, default=10.0, show_default=True,
+              help="Largest mean squared error of a quad side's line fit, pixels^2.")
+@click.option("--critical-angle-deg", type=float, default=10.0, show_default=True,
+              help="Quads with a corner angle within this of 0 or 180 degrees are rejected, degrees.")
+@click.option("--min-white-black-diff", type=int, default=5, show_default=True,
+              help="Least difference between white and black sides of an edge, 8-bit levels.")
+@click.option("--corner-refinement", type=click.Choice(CORNER_REFINEMENTS), default="none", show_default=True,
+              help="edges: re-estimate each corner from sub-pixel border edges (host-side, after the detector).")
 @click.option("--aruco-param", "aruco_param", multiple=True, help=_ARUCO_HELP)
 @click.option("--array", "array_spec", default=None, help="Array spec (*.array.json) for the array pose.")
 @click.option("--camera", default="jevois-ar0135-125deg", show_default=True,
