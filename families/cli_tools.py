@@ -88,7 +88,8 @@ def generate_cmd(layout_spec, min_hamming, seed_convention, min_complexity, seed
 
 @click.command("export")
 @click.argument("family_spec")
-@click.option("--format", "fmt", type=click.Choice(["json", "c", "opencv"]), required=True)
+@click.option("--format", "fmt", type=click.Choice(["json", "c", "opencv"]), required=True,
+              help="json: deckmark family file; c: libapriltag family .c/.h; opencv: cv2.aruco dictionary (square, non-reversed layouts).")
 @click.option("-o", "--output", required=True,
               help="json: FILE.json; c: a folder for <name>.c/.h; opencv: FILE.yml/.yaml/.json (cv::FileStorage).")
 @click.option("--minimal-header", is_flag=True,

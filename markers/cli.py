@@ -190,10 +190,10 @@ def recursive_cmd(family, ids, size, size_at_border, quiet_zone, output, formats
 
 
 @array_group.command("grid")
-@click.option("--family", required=True)
+@click.option("--family", required=True, help="Family of every tag: a libapriltag family, a generated one, a family JSON or aruco:DICT_*.")
 @click.option("--ids", required=True, help="rows*cols ids, row-major from the top left: 0-15.")
-@click.option("--rows", type=int, required=True)
-@click.option("--cols", type=int, required=True)
+@click.option("--rows", type=int, required=True, help="Tags down the grid.")
+@click.option("--cols", type=int, required=True, help="Tags across the grid.")
 @click.option("--tag-size", required=True, help=f"Total width of each tag, {_UNITS}.")
 @click.option("--gap", default="0mm", show_default=True, help=f"Space between tags, {_UNITS}.")
 @click.option("--margin", default="0mm", show_default=True, help=f"White margin around the grid, {_UNITS}.")
@@ -211,7 +211,7 @@ def grid_cmd(family, ids, rows, cols, tag_size, gap, margin, output, formats, dp
 
 
 @array_group.command("bundle")
-@click.option("--family", required=True)
+@click.option("--family", required=True, help="Family of every tag: a libapriltag family, a generated one, a family JSON or aruco:DICT_*.")
 @click.option("--tag", "tags", multiple=True, required=True,
               help="ID:X:Y:SIZE, centre in the array frame (x right, y down from the centre) and total width, "
                    "e.g. 3:-10cm:5cm:8cm. Repeat for each tag.")
@@ -244,7 +244,7 @@ def bundle_cmd(family, tags, width, height, output, formats, dpi, label, scale_b
 @click.option("--marker-length", required=True, help=f"Marker side (outer black edge), {_UNITS}.")
 @click.option("--separation", required=True, help=f"Gap between markers, {_UNITS}.")
 @click.option("--margin", default="0mm", show_default=True, help=f"White margin around the grid, {_UNITS}.")
-@click.option("--first-id", type=int, default=0, show_default=True)
+@click.option("--first-id", type=int, default=0, show_default=True, help="Id of the first marker; the others follow row by row.")
 @_print_options
 def aruco_grid_cmd(dictionary, markers, marker_length, separation, margin, first_id, output, formats, dpi, label,
                    scale_bar):
