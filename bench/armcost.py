@@ -18,7 +18,11 @@ compiled for ARMv7 and counts what it executes:
    executed, per guest thread, between marker calls placed around the detector set-up (the
    decode table) and around every ``apriltag_detector_detect`` call. The tasks build runs the
    library's workerpool tasks one after another between task markers, so every count is exact
-   and identical run to run.
+   and identical run to run. The configuration is the bench's own
+   (``deckmark.bench.detect.DetectorConfig``): the driver sets every libapriltag field of it
+   (``DRIVER_FIELDS``, the quad threshold parameters included), so the ARM build runs
+   exactly the host detector's configuration. What it cannot run is refused (ArUco/ChArUco)
+   or flagged (``corner_refinement="edges"``, host post-processing: see ``not_counted``).
 3. **Model** (``frame_costs``): the measured tasks of each workerpool phase are placed on
    ``nthreads`` cores the way the pool's workers take them (in order, each free worker takes
    the next one); the frame's critical path is the serial part plus each phase's longest
@@ -58,6 +62,8 @@ import numpy as np
 from deckmark.errors import DeckmarkError, MissingToolError
 from deckmark.store import content_hash, write_json
 
+from .detect import DetectorConfig
+
 # --- the model's stated constants -------------------------------------------------------
 
 APRILTAG_VERSION = "3.4.5"
@@ -90,7 +96,7 @@ QUICK_DECODE_ENTRY_BYTES = 16
 MIB = 1024 * 1024
 
 #: Bumped whenever the driver, plugin or model changes what a cached result means.
-CODE_VERSION = "armcost-1"
+CODE_VERSION = "armcost-2"
 
 _C_DIR = Path(__file__).resolve().parent / "armcost_c"
 _C_SOURCES = ("armcost_driver.c", "armcost_markers.c", "armcost_alloc.c", "armcost_tasks.c",
@@ -193,56 +199,104 @@ def parse_budget(text: str, *, base: Budget = DEFAULT_BUDGET, source: str = "--b
         raise DeckmarkError(exc.message, source=source, field=exc.field) from None
 
 
-@dataclass(frozen=True)
-class DetectorConfig:
-    """AprilTag 3 detector settings (libapriltag's names in brackets).
+# The one detector configuration of the bench (deckmark.bench.detect.DetectorConfig): the
+# ARM driver is given every field that libapriltag reads, so it runs the host's detector.
 
-    Parameters
-    ----------
-    decimate : float
-        [quad_decimate] input decimation for quad finding, >= 1.
-    sigma : float
-        [quad_sigma] Gaussian blur of the input, pixels (0 = none).
-    refine_edges : bool
-        [refine_edges] snap quad edges to strong gradients.
-    decode_sharpening : float
-        [decode_sharpening] sharpening of the sampled bits.
-    nthreads : int
-        [nthreads] detector threads.
-    bits_corrected : int
-        Maximum Hamming distance corrected, 0..3 (the decode table's size grows with it).
+#: DetectorConfig fields the ARM driver sets, and the driver option of each (armcost_driver.c).
+_DRIVER_OPTIONS: tuple[tuple[str, str], ...] = (
+    ("quad_decimate", "-d"), ("quad_sigma", "-s"), ("refine_edges", "-r"), ("decode_sharpening", "-k"),
+    ("nthreads", "-t"), ("bits_corrected", "-b"), ("min_cluster_pixels", "-c"), ("max_nmaxima", "-n"),
+    ("critical_angle_rad", "-a"), ("max_line_fit_mse", "-e"), ("min_white_black_diff", "-w"), ("deglitch", "-g"))
+#: What the ARM run depends on besides the family, the images and the memory cap.
+DRIVER_FIELDS: tuple[str, ...] = tuple(name for name, _ in _DRIVER_OPTIONS)
+#: The other DetectorConfig fields, and why none of them is an option of the driver:
+#: ``detector`` must be "apriltag" and ``family`` is the family run (both checked);
+#: ``corner_refinement`` is host post-processing (``not_counted``); ``aruco_params`` are
+#: OpenCV's, unused by libapriltag; ``max_decode_table_mb`` is the host's own resource limit
+#: (on the ARM target the budget's memory is the limit, the driver's heap cap).
+HOST_ONLY_FIELDS: tuple[str, ...] = ("detector", "family", "corner_refinement", "aruco_params",
+                                     "max_decode_table_mb")
+#: libapriltag 3.4.5 accepts more, but builds no decode table above 3 bits (never decodes).
+MAX_BITS_CORRECTED = 3
+#: The plugin counts this many guest threads apart (armcost_plugin.c: MAX_VCPUS).
+_MAX_VCPUS = 256
+CONFIG_SOURCE = "detector configuration"
+
+
+def as_config(config: Any, *, source: str = CONFIG_SOURCE) -> DetectorConfig:
+    """The bench's ``DetectorConfig`` from itself or a mapping of its fields, checked for the ARM build.
+
+    Refused (``DeckmarkError`` naming the field): a detector other than ``"apriltag"`` (the
+    ARM build is libapriltag's C code; OpenCV's ArUco/ChArUco are not in it) and
+    ``bits_corrected`` above ``MAX_BITS_CORRECTED``. ``corner_refinement="edges"`` is
+    accepted and flagged: see ``not_counted``.
     """
+    if isinstance(config, dict):
+        config = DetectorConfig.from_dict(config, source=source)
+    if not isinstance(config, DetectorConfig):
+        raise DeckmarkError(f"expected a deckmark.bench.detect.DetectorConfig or a mapping of its fields, got "
+                            f"{type(config).__name__}", source=source, field="config")
+    if config.detector != "apriltag":
+        raise DeckmarkError(f"detector {config.detector!r} cannot be costed: the ARM build runs libapriltag "
+                            f"{APRILTAG_VERSION} only; expected 'apriltag'", source=source, field="detector")
+    if config.bits_corrected > MAX_BITS_CORRECTED:
+        raise DeckmarkError(f"{config.bits_corrected}; libapriltag corrects 0 to {MAX_BITS_CORRECTED} bits",
+                            source=source, field="bits_corrected")
+    return config
 
-    decimate: float = 2.0
-    sigma: float = 0.0
-    refine_edges: bool = True
-    decode_sharpening: float = 0.25
-    nthreads: int = 1
-    bits_corrected: int = 2
 
-    def __post_init__(self) -> None:
-        where = "detector configuration"
-        if not isinstance(self.decimate, (int, float)) or not math.isfinite(self.decimate) or self.decimate < 1:
-            raise DeckmarkError(f"{self.decimate!r}; expected a number >= 1", source=where, field="decimate")
-        if not isinstance(self.sigma, (int, float)) or not math.isfinite(self.sigma) or self.sigma < 0:
-            raise DeckmarkError(f"{self.sigma!r}; expected a number >= 0 (pixels)", source=where, field="sigma")
-        if not isinstance(self.decode_sharpening, (int, float)) or not math.isfinite(self.decode_sharpening) \
-                or self.decode_sharpening < 0:
-            raise DeckmarkError(f"{self.decode_sharpening!r}; expected a number >= 0", source=where,
-                                field="decode_sharpening")
-        if not isinstance(self.nthreads, (int, np.integer)) or isinstance(self.nthreads, bool) \
-                or not 1 <= int(self.nthreads) <= 64:
-            raise DeckmarkError(f"{self.nthreads!r}; expected a whole number from 1 to 64", source=where,
-                                field="nthreads")
-        if not isinstance(self.bits_corrected, (int, np.integer)) or isinstance(self.bits_corrected, bool) \
-                or not 0 <= int(self.bits_corrected) <= 3:
-            raise DeckmarkError(f"{self.bits_corrected!r}; libapriltag corrects 0 to 3 bits", source=where,
-                                field="bits_corrected")
+def driver_args(config: DetectorConfig) -> list[str]:
+    """The driver's options for every field in ``DRIVER_FIELDS`` (floats as exact repr)."""
+    args = []
+    for name, option in _DRIVER_OPTIONS:
+        value = getattr(config, name)
+        if isinstance(value, bool):
+            text = str(int(value))
+        elif isinstance(value, float):
+            text = repr(value)       # round-trips: the driver's strtod gets the host's double
+        else:
+            text = str(int(value))
+        args += [option, text]
+    return args
 
-    def driver_args(self) -> list[str]:
-        return ["-d", repr(float(self.decimate)), "-s", repr(float(self.sigma)), "-r", str(int(bool(self.refine_edges))),
-                "-k", repr(float(self.decode_sharpening)), "-t", str(int(self.nthreads)),
-                "-b", str(int(self.bits_corrected))]
+
+def driver_key(config: DetectorConfig) -> dict[str, Any]:
+    """The fields that change the ARM run (the cache key's part of the configuration)."""
+    return {name: getattr(config, name) for name in DRIVER_FIELDS}
+
+
+def not_counted(config: DetectorConfig) -> str:
+    """What of the host detector's work the ARM count leaves out ('' if nothing).
+
+    ``corner_refinement="edges"`` re-fits the corners in host Python (numpy and OpenCV
+    after libapriltag returns); it is not part of the ARM build, so the cost is that of
+    libapriltag's detection alone, which every record then says in ``not_counted`` and
+    ``reason``.
+    """
+    if config.corner_refinement == "edges":
+        return ("not counted: corner_refinement 'edges' is host Python post-processing, not in the ARM build; "
+                "the cost is libapriltag's detection alone")
+    return ""
+
+
+def _resolve_family(config: DetectorConfig, family: Any, source: str):
+    """The family the driver runs: the config's, or a ``Family`` object of the same name."""
+    from deckmark.families.family import Family, load_family
+    if family is None:
+        return _load_family(config.family)
+    if not isinstance(family, Family):
+        raise DeckmarkError(f"family= takes a Family object, got {type(family).__name__}; give a family name or "
+                            f"path as the configuration's family", source=source, field="family")
+    same = config.family == family.name
+    if not same:
+        try:
+            same = load_family(config.family).name == family.name
+        except DeckmarkError:
+            same = False
+    if not same:
+        raise DeckmarkError(f"the configuration names family {config.family!r} but the Family object given is "
+                            f"{family.name!r}; expected the same family", source=source, field="family")
+    return family
 
 
 # --- tools and build --------------------------------------------------------------------
@@ -610,6 +664,7 @@ class DriverRun:
     setup: Segment | None
     frames: list[Segment]
     detections: list[list[dict]]      # per frame: id (the family's original id), hamming, margin, center, corners
+    nquads: list[int]                 # per frame: candidate quads examined (libapriltag's td->nquads)
     heap_peak_bytes: int
     image_bytes: int
     wall_s: float
@@ -637,9 +692,10 @@ def _parse_plugin(text: str) -> list[Segment]:
     return segments
 
 
-def _parse_driver(stdout: str, ids: np.ndarray) -> tuple[str, str, list[list[dict]], int]:
+def _parse_driver(stdout: str, ids: np.ndarray) -> tuple[str, str, list[list[dict]], list[int], int]:
     status, name, heap = "", "", 0
     frames: list[list[dict]] = []
+    nquads: list[int] = []
     for line in stdout.splitlines():
         parts = line.split()
         if not parts:
@@ -650,6 +706,7 @@ def _parse_driver(stdout: str, ids: np.ndarray) -> tuple[str, str, list[list[dic
             status = parts[1]
         elif parts[0] == "frame":
             frames.append([])
+            nquads.append(int(parts[3]))
         elif parts[0] == "det":
             v = [float(x) for x in parts[4:]]
             index = int(parts[2])
@@ -662,10 +719,10 @@ def _parse_driver(stdout: str, ids: np.ndarray) -> tuple[str, str, list[list[dic
             })
         elif parts[0] == "heap":
             heap = int(parts[1])
-    return status, name, frames, heap
+    return status, name, frames, nquads, heap
 
 
-def run_driver(images: Sequence[Any], family: Any, config: DetectorConfig = DetectorConfig(), *,
+def run_driver(images: Sequence[Any], config: DetectorConfig | dict, *, family: Any = None,
                memory_mb: float = DEFAULT_BUDGET.memory_mb, threads: str = "tasks", count: bool = True,
                timeout_s: float | None = None, per_vcpu: bool | None = None,
                flags: Sequence[str] = CORTEX_A7_FLAGS) -> DriverRun:
@@ -674,8 +731,13 @@ def run_driver(images: Sequence[Any], family: Any, config: DetectorConfig = Dete
     Parameters
     ----------
     images : sequence of (H, W) uint8 arrays or PGM/PNG paths
-    family : str or Family
-    config : DetectorConfig
+    config : deckmark.bench.detect.DetectorConfig or dict of its fields
+        The driver runs ``config.family`` with every libapriltag field of the config
+        (``DRIVER_FIELDS``), as the host's ``make_detector(config)`` does; see ``as_config``
+        for what is refused. ``corner_refinement`` is host post-processing and not run.
+    family : Family, optional
+        A family object (e.g. built in memory) to run instead of loading ``config.family``;
+        its name must be the configuration's family.
     memory_mb : float
         Heap cap, MiB: an allocation beyond it fails (as on a camera with that much RAM).
     threads : {"tasks", "real"}
@@ -688,14 +750,31 @@ def run_driver(images: Sequence[Any], family: Any, config: DetectorConfig = Dete
         (the tasks build has one guest thread, counted exactly by the faster inline add).
     flags : sequence of str
         ARM compiler flags of the build to run (``CORTEX_A7_FLAGS``, the model's).
+
+    Returns
+    -------
+    DriverRun
+        Its detections carry libapriltag's own pixel coordinates (pixel centres at
+        ``i + 0.5``); the host's ``Detection`` records are 0.5 px lower (OpenCV's convention).
     """
-    b = build(flags=flags)
-    fam = _load_family(family)
+    from .apriltag_detector import MIN_DECIMATED_SIDE_PX
+    config = as_config(config)
+    fam = _resolve_family(config, family, CONFIG_SOURCE)
     if fam.ncodes >= 65536:
         raise DeckmarkError(f"{fam.ncodes} codes; libapriltag decodes at most 65535", source=fam.name, field="codes")
+    if threads == "real" and config.nthreads >= _MAX_VCPUS:
+        raise DeckmarkError(f"{config.nthreads}; the real-threads run counts at most {_MAX_VCPUS - 1} workers",
+                            source=CONFIG_SOURCE, field="nthreads")
     loaded = [_read_image(im, i) for i, im in enumerate(images)]
     if not loaded:
         raise DeckmarkError("no images given; expected at least one", source="images")
+    for image, where in loaded:
+        # the host detector refuses these too (libapriltag 3.4.5 crashes on them)
+        if min(image.shape) < MIN_DECIMATED_SIDE_PX * max(1.0, config.quad_decimate):
+            raise DeckmarkError(f"size {image.shape[1]}x{image.shape[0]} is too small for quad_decimate = "
+                                f"{config.quad_decimate:g}; expected at least {MIN_DECIMATED_SIDE_PX} pixels a side "
+                                f"after decimation", source=where, field="shape")
+    b = build(flags=flags)
     driver = {"tasks": b.driver_tasks, "real": b.driver_threads}.get(threads)
     if driver is None:
         raise DeckmarkError(f"{threads!r}; expected 'tasks' or 'real'", source="run_driver", field="threads")
@@ -721,7 +800,7 @@ def run_driver(images: Sequence[Any], family: Any, config: DetectorConfig = Dete
             arg = ",".join([f"{b.plugin}", f"out={counts_path}", f"per_vcpu={int(threads == 'real' if per_vcpu is None else per_vcpu)}"]
                            + [f"{m}={markers[m]:#x}" for m in _MARKERS])
             cmd += ["-plugin", arg, "-d", "plugin"]
-        cmd += [str(driver), *config.driver_args(), "-m", repr(float(memory_mb)), *fam_args, *paths]
+        cmd += [str(driver), *driver_args(config), "-m", repr(float(memory_mb)), *fam_args, *paths]
         t0 = time.perf_counter()
         try:
             res = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
@@ -729,7 +808,7 @@ def run_driver(images: Sequence[Any], family: Any, config: DetectorConfig = Dete
             raise DeckmarkError(f"the emulated run took longer than {timeout:.0f} s and was stopped; use fewer or "
                                 f"smaller images, or a larger timeout", source="armcost", field="timeout_s") from None
         wall = time.perf_counter() - t0
-        status, name, detections, heap = _parse_driver(res.stdout, fam.ids)
+        status, name, detections, nquads, heap = _parse_driver(res.stdout, fam.ids)
         if res.returncode not in (0, 3) or status not in ("ok", "nomem"):
             message = (res.stderr.strip().splitlines() or [f"exit status {res.returncode}"])[-1]
             raise DeckmarkError(f"the ARM driver failed: {message}", source=fam.name, field="family")
@@ -739,7 +818,7 @@ def run_driver(images: Sequence[Any], family: Any, config: DetectorConfig = Dete
     if count and status == "ok" and len(frames) != len(loaded):
         raise DeckmarkError(f"counted {len(frames)} frames of {len(loaded)}", source="armcost", field="plugin")
     return DriverRun(status=status, family_name=name, setup=setup, frames=frames, detections=detections,
-                     heap_peak_bytes=heap, image_bytes=b.image_bytes[driver.name], wall_s=wall)
+                     nquads=nquads, heap_peak_bytes=heap, image_bytes=b.image_bytes[driver.name], wall_s=wall)
 
 
 # --- the cost model ---------------------------------------------------------------------
@@ -804,49 +883,54 @@ def _image_key(image: np.ndarray) -> str:
     return hashlib.sha256(np.asarray(image.shape, dtype=np.int64).tobytes() + image.tobytes()).hexdigest()[:16]
 
 
-def frame_costs(images: Sequence[Any], family: Any, config: DetectorConfig | dict = DetectorConfig(),
-                budget: Budget | str = DEFAULT_BUDGET, *, use_cache: bool = True,
-                timeout_s: float | None = None) -> list[dict]:
-    """Emulated A33 cost of detecting ``family`` in each image: one tidy record per frame.
+def frame_costs(images: Sequence[Any], config: DetectorConfig | dict, budget: Budget | str = DEFAULT_BUDGET, *,
+                family: Any = None, use_cache: bool = True, timeout_s: float | None = None) -> list[dict]:
+    """Emulated A33 cost of the host detector ``config`` on each image: one tidy record per frame.
 
     Parameters
     ----------
     images : sequence of (H, W) uint8 arrays or PGM/PNG paths
-    family : str or Family
-        A built-in name, ``NAME[ids]`` subset, generated name, family JSON path, or a ``Family``.
-    config : DetectorConfig or dict of its fields
+    config : deckmark.bench.detect.DetectorConfig or dict of its fields
+        The bench's configuration, run as it is on the host (``run_driver``); its family is
+        the family costed. ``detector`` other than ``"apriltag"`` is refused;
+        ``corner_refinement="edges"`` is costed without the refinement and flagged in
+        ``not_counted`` and ``reason`` (see ``not_counted``).
     budget : Budget or str (``"48hz,256mb"``, see ``parse_budget``)
+    family : Family, optional
+        As in ``run_driver``: a family object of the configuration's family name.
     use_cache : bool
         Reuse the counts of an identical earlier run, kept under ``.cache/armcost/results/``
-        by the content hash of the images, family, configuration, memory cap and build.
+        by the content hash of the images, family, the configuration's ``DRIVER_FIELDS``,
+        memory cap and build.
 
     Returns
     -------
     list of dict, one per frame, with keys ``frame``, ``image``, ``width_px``, ``height_px``,
-    ``family``, the configuration's fields, ``arm_flags``, ``setup_instructions`` (building
-    the decode table, once per detector), ``instructions_total``, ``instructions_per_thread``
-    (list: calling thread, then each worker), ``instructions_critical``, ``ipc``,
-    ``clock_hz``, ``cores``, ``emulated_time_s``, ``emulated_fps`` (Hz), ``peak_rss_mb``
-    (MiB), ``decode_table_mb`` (MiB), ``ndetections``, ``detected_ids``, ``budget_hz``,
-    ``budget_mb``, ``margin_hz`` (emulated_fps - budget_hz), ``margin_mb``
-    (budget_mb - peak_rss_mb), ``fits_budget`` and ``reason`` (why not; empty when it fits).
+    the configuration's fields (its names, without ``aruco_params``) and ``config_id``,
+    ``family`` (the family run, its name normalised), ``ncodes``, ``arm_flags``,
+    ``setup_instructions`` (adding the family: its decode table, once per detector),
+    ``instructions_total``, ``instructions_per_thread`` (list: calling thread, then each
+    worker), ``instructions_critical``, ``ipc``, ``clock_hz``, ``cores``,
+    ``emulated_time_s``, ``emulated_fps`` (Hz), ``peak_rss_mb`` (MiB), ``decode_table_mb``
+    (MiB), ``ndetections``, ``detected_ids``, ``budget_hz``, ``budget_mb``, ``margin_hz``
+    (emulated_fps - budget_hz), ``margin_mb`` (budget_mb - peak_rss_mb), ``fits_budget``,
+    ``not_counted`` (what of the host's work the count leaves out; '' if nothing) and
+    ``reason`` (why it does not fit, then ``not_counted``; '' when it fits and all is counted).
     """
-    if isinstance(config, dict):
-        unknown = set(config) - {f.name for f in dataclasses.fields(DetectorConfig)}
-        if unknown:
-            raise DeckmarkError(f"unknown settings {sorted(unknown)}; expected "
-                                f"{[f.name for f in dataclasses.fields(DetectorConfig)]}",
-                                source="detector configuration", field=sorted(unknown)[0])
-        config = DetectorConfig(**config)
+    config = as_config(config)
     if isinstance(budget, str):
         budget = parse_budget(budget, source="budget")
-    fam = _load_family(family)
+    if not isinstance(budget, Budget):
+        raise DeckmarkError(f"expected a Budget or a text like 48hz,256mb, got {type(budget).__name__}",
+                            source="budget", field="budget")
+    fam = _resolve_family(config, family, CONFIG_SOURCE)
     loaded = [_read_image(im, i) for i, im in enumerate(images)]
     if not loaded:
         raise DeckmarkError("no images given; expected at least one", source="images")
     table = decode_table_bytes(fam.ncodes, fam.nbits, int(config.bits_corrected))
+    note = not_counted(config)
     b = build()
-    key = content_hash(CODE_VERSION, b.id, _family_key(fam), dataclasses.asdict(config), float(budget.memory_mb),
+    key = content_hash(CODE_VERSION, b.id, _family_key(fam), driver_key(config), float(budget.memory_mb),
                        [_image_key(im) for im, _ in loaded])
     cached = cache_dir() / "results" / f"{key}.json"
     run: dict | None = None
@@ -860,7 +944,8 @@ def frame_costs(images: Sequence[Any], family: Any, config: DetectorConfig | dic
             run = {"status": "too_big", "frames": [], "setup": None, "detections": [], "heap_peak_bytes": 0,
                    "image_bytes": b.image_bytes["armcost_driver_tasks"]}
         else:
-            r = run_driver([im for im, _ in loaded], fam, config, memory_mb=budget.memory_mb, timeout_s=timeout_s)
+            r = run_driver([im for im, _ in loaded], config, family=fam, memory_mb=budget.memory_mb,
+                           timeout_s=timeout_s)
             run = {"status": r.status,
                    "setup": r.setup.total if r.setup else None,
                    "frames": [{"per_vcpu": {str(k): v for k, v in s.per_vcpu.items()}, "phases": s.phases}
@@ -869,16 +954,17 @@ def frame_costs(images: Sequence[Any], family: Any, config: DetectorConfig | dic
                    "heap_peak_bytes": r.heap_peak_bytes, "image_bytes": r.image_bytes}
         if use_cache:
             write_json(cached, run)
+    settings = {k: v for k, v in config.to_dict().items() if k != "aruco_params"}
     records = []
     peak_mb = (run["heap_peak_bytes"] + run["image_bytes"]) / MIB
     for k, (image, where) in enumerate(loaded):
         rec: dict[str, Any] = {
             "frame": k, "image": where, "width_px": int(image.shape[1]), "height_px": int(image.shape[0]),
-            "family": fam.name, "ncodes": fam.ncodes, **dataclasses.asdict(config),
+            **settings, "config_id": config.config_id, "family": fam.name, "ncodes": fam.ncodes,
             "arm_flags": " ".join(CORTEX_A7_FLAGS), "apriltag_version": APRILTAG_VERSION,
             "setup_instructions": run["setup"], "ipc": budget.ipc, "clock_hz": budget.clock_hz,
             "cores": budget.cores, "decode_table_mb": table / MIB,
-            "budget_hz": budget.rate_hz, "budget_mb": budget.memory_mb,
+            "budget_hz": budget.rate_hz, "budget_mb": budget.memory_mb, "not_counted": note,
         }
         if run["status"] != "ok":
             if run["status"] == "too_big":
@@ -889,7 +975,8 @@ def frame_costs(images: Sequence[Any], family: Any, config: DetectorConfig | dic
                           f"{budget.memory_mb:g} MB")
             rec.update(instructions_total=None, instructions_per_thread=None, instructions_critical=None,
                        emulated_time_s=math.nan, emulated_fps=math.nan, peak_rss_mb=math.nan, ndetections=0,
-                       detected_ids=[], margin_hz=math.nan, margin_mb=math.nan, fits_budget=False, reason=reason)
+                       detected_ids=[], margin_hz=math.nan, margin_mb=math.nan, fits_budget=False,
+                       reason="; ".join(r for r in (reason, note) if r))
             records.append(rec)
             continue
         seg = Segment({int(v): n for v, n in run["frames"][k]["per_vcpu"].items()}, run["frames"][k]["phases"])
@@ -901,11 +988,14 @@ def frame_costs(images: Sequence[Any], family: Any, config: DetectorConfig | dic
             reasons.append(f"emulated {fps:.1f} Hz is below the {budget.rate_hz:g} Hz budget")
         if peak_mb > budget.memory_mb:
             reasons.append(f"peak memory {peak_mb:.1f} MB exceeds {budget.memory_mb:g} MB")
+        fits = not reasons
+        if note:
+            reasons.append(note)
         dets = run["detections"][k]
         rec.update(instructions_total=seg.total, instructions_per_thread=per_thread, instructions_critical=critical,
                    emulated_time_s=t, emulated_fps=fps, peak_rss_mb=peak_mb, ndetections=len(dets),
                    detected_ids=sorted(d["id"] for d in dets), margin_hz=fps - budget.rate_hz,
-                   margin_mb=budget.memory_mb - peak_mb, fits_budget=not reasons, reason="; ".join(reasons))
+                   margin_mb=budget.memory_mb - peak_mb, fits_budget=fits, reason="; ".join(reasons))
         records.append(rec)
     return records
 
@@ -976,27 +1066,42 @@ def recursive_array_image(family: Any = THESIS_FAMILY, *, width_px: int = 640, h
     return np.clip(np.rint(image), 0, 255).astype(np.uint8)
 
 
+#: The thesis's detector: the 4-code subset, bits corrected 2, decimate 2 (section 3.3).
+THESIS_CONFIG = DetectorConfig(detector="apriltag", family=THESIS_FAMILY, bits_corrected=THESIS_BITS_CORRECTED,
+                               quad_decimate=2.0)
+
+
 def thesis_anchors(budget: Budget = DEFAULT_BUDGET, *, threads: Iterable[int] = (1, 2, 3, 4),
-                   decimate: float = 2.0) -> list[dict]:
+                   config: DetectorConfig | dict = THESIS_CONFIG) -> list[dict]:
     """The thesis configuration next to its 48 Hz, and the full family that cannot fit.
 
-    One record (as ``frame_costs``) per thread count for the 4-code subset on the thesis's
-    recursive array frame, with ``thesis_hz`` (48) and ``implied_ipc`` (the IPC at which the
-    model would give 48 Hz); then one for the full 42,211-code family at bits corrected 2,
-    which is reported as not fitting (its decode table exceeds the 32-bit address space).
+    One record (as ``frame_costs``) per thread count for ``config`` (its ``nthreads``
+    replaced; its family must be the thesis's 4-code subset, ``THESIS_FAMILY``) on the
+    thesis's recursive array frame, with ``thesis_hz`` (48) and ``implied_ipc`` (the IPC at
+    which the model would give 48 Hz); then one for the same settings with the full
+    42,211-code family, which at bits corrected 2 is reported as not fitting (its decode
+    table exceeds the 32-bit address space).
     """
+    from deckmark.families.family import load_family
+    config = as_config(config)
+    threads = [int(nt) for nt in threads]
+    if not threads:
+        raise DeckmarkError("no thread counts given; expected e.g. 1, 2, 3, 4", source="thesis_anchors",
+                            field="threads")
+    if load_family(config.family).name != load_family(THESIS_FAMILY).name:
+        raise DeckmarkError(f"family {config.family!r}; the thesis frame shows {THESIS_FAMILY}", source=CONFIG_SOURCE,
+                            field="family")
     image = recursive_array_image(THESIS_FAMILY)
     records = []
     for nt in threads:
-        config = DetectorConfig(decimate=decimate, nthreads=int(nt), bits_corrected=THESIS_BITS_CORRECTED)
-        rec = frame_costs([image], THESIS_FAMILY, config, budget)[0]
+        rec = frame_costs([image], config.replace(nthreads=nt), budget)[0]
         rec["image"] = "thesis recursive array, 640x480"
         rec["thesis_hz"] = THESIS_RATE_HZ
         rec["implied_ipc"] = (calibrate_ipc(rec["instructions_critical"], THESIS_RATE_HZ, budget.clock_hz)
                               if rec["instructions_critical"] else math.nan)
         records.append(rec)
-    config = DetectorConfig(decimate=decimate, nthreads=max(threads), bits_corrected=THESIS_BITS_CORRECTED)
-    rec = frame_costs([image], THESIS_FULL_FAMILY, config, budget)[0]
+    full = config.replace(family=THESIS_FULL_FAMILY, nthreads=max(threads))
+    rec = frame_costs([image], full, budget)[0]
     rec["image"] = "thesis recursive array, 640x480"
     rec["thesis_hz"] = THESIS_RATE_HZ
     rec["implied_ipc"] = math.nan
@@ -1006,21 +1111,23 @@ def thesis_anchors(budget: Budget = DEFAULT_BUDGET, *, threads: Iterable[int] = 
 
 # --- cross-check of the counting ---------------------------------------------------------
 
-def callgrind_instructions(images: Sequence[Any], family: str, config: DetectorConfig = DetectorConfig(), *,
+def callgrind_instructions(images: Sequence[Any], config: DetectorConfig | dict, *, family: Any = None,
                            timeout_s: float = 300.0) -> int:
     """x86-64 instructions of the same detect calls, counted by valgrind's callgrind.
 
-    The host build of the same driver, run single-threaded with collection switched on only
-    inside ``apriltag_detector_detect``. A sanity check of the ARM counts, not a model input.
+    The host build of the same driver, with the same options (``driver_args(config)``), run
+    single-threaded with collection switched on only inside ``apriltag_detector_detect``. A
+    sanity check of the ARM counts, not a model input.
     """
-    valgrind = shutil.which("valgrind")
-    if valgrind is None:
-        raise MissingToolError("valgrind not found; apt-get install valgrind", source="armcost", field="tools")
+    config = as_config(config)
     if config.nthreads != 1:
         raise DeckmarkError("callgrind comparison runs single-threaded; expected nthreads 1", source="callgrind",
                             field="nthreads")
+    fam = _resolve_family(config, family, CONFIG_SOURCE)
+    valgrind = shutil.which("valgrind")
+    if valgrind is None:
+        raise MissingToolError("valgrind not found; apt-get install valgrind", source="armcost", field="tools")
     b = build()
-    fam = _load_family(family)
     loaded = [_read_image(im, i) for i, im in enumerate(images)]
     with tempfile.TemporaryDirectory(prefix="armcost-cg-") as tmp:
         tmpdir = Path(tmp)
@@ -1037,7 +1144,7 @@ def callgrind_instructions(images: Sequence[Any], family: str, config: DetectorC
             fam_args = ["-F", str(tmpdir / "family.txt")]
         out = tmpdir / "callgrind.out"
         cmd = [valgrind, "--tool=callgrind", "--toggle-collect=apriltag_detector_detect",
-               f"--callgrind-out-file={out}", str(b.host_driver), *config.driver_args(), *fam_args, *paths]
+               f"--callgrind-out-file={out}", str(b.host_driver), *driver_args(config), *fam_args, *paths]
         res = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
         if res.returncode != 0:
             raise DeckmarkError(f"callgrind run failed: {res.stderr.strip()[-300:]}", source="callgrind")
@@ -1049,27 +1156,29 @@ def callgrind_instructions(images: Sequence[Any], family: str, config: DetectorC
 
 # --- per configuration ------------------------------------------------------------------
 
-_CONFIG_KEYS = ("family", "decimate", "sigma", "refine_edges", "decode_sharpening", "nthreads", "bits_corrected")
+#: Record fields that name a configuration (``config_id`` identifies it; the rest say what it is).
+_CONFIG_KEYS = ("family", "config_id", "detector", *DRIVER_FIELDS, "corner_refinement")
 
 
 def summarize(records: Sequence[dict]) -> list[dict]:
     """One record per (family, detector configuration) over its frames: does the image set fit?
 
-    ``fits_budget`` only if every frame fits; ``emulated_fps_min`` is the slowest frame and
+    Frames are grouped by ``family`` and ``config_id``; the configuration's fields are
+    copied from the group's first record. ``fits_budget`` only if every frame fits; ``emulated_fps_min`` is the slowest frame and
     ``margin_hz`` its margin (the budget must hold for every frame, not on average);
     ``peak_rss_mb_max`` and ``margin_mb`` likewise; ``reason`` is the first frame's reason.
     """
     groups: dict[tuple, list[dict]] = {}
     for r in records:
-        groups.setdefault(tuple(r[k] for k in _CONFIG_KEYS), []).append(r)
+        groups.setdefault((r["family"], r["config_id"]), []).append(r)
     out = []
-    for key, rows in groups.items():
+    for rows in groups.values():
         fps = [r["emulated_fps"] for r in rows if not math.isnan(r["emulated_fps"])]
         peak = [r["peak_rss_mb"] for r in rows if not math.isnan(r["peak_rss_mb"])]
         first = rows[0]
         worst = min(fps) if len(fps) == len(rows) else math.nan
         out.append({
-            **dict(zip(_CONFIG_KEYS, key)), "nframes": len(rows),
+            **{k: first.get(k) for k in _CONFIG_KEYS}, "nframes": len(rows),
             "emulated_fps_median": float(np.median(fps)) if fps else math.nan,
             "emulated_fps_min": worst,
             "peak_rss_mb_max": max(peak) if len(peak) == len(rows) else math.nan,
@@ -1077,6 +1186,7 @@ def summarize(records: Sequence[dict]) -> list[dict]:
             "margin_hz": worst - first["budget_hz"],
             "margin_mb": (first["budget_mb"] - max(peak)) if len(peak) == len(rows) else math.nan,
             "fits_budget": all(r["fits_budget"] for r in rows),
+            "not_counted": first.get("not_counted", ""),
             "reason": next((r["reason"] for r in rows if r["reason"]), ""),
         })
     return out

@@ -1,22 +1,27 @@
 """``deckmark armcost``: emulated JeVois A33 (Cortex-A7) cost of detector configurations.
 
     deckmark armcost IMAGES... --family tagCustom48h12[0-3] --decimate 2 --threads 4 --budget 48hz,256mb
+    deckmark armcost IMAGES... --config detector.yaml --min-white-black-diff 20
     deckmark armcost thesis                 # the thesis configuration next to its 48 Hz
     deckmark armcost calibrate IMAGES... --family ... --measured-hz 48
     deckmark armcost build                  # fetch and build once (make test does this)
 
-The first form is also ``deckmark armcost run IMAGES...``.
+The first form is also ``deckmark armcost run IMAGES...``. The configuration is the bench's
+``DetectorConfig``: ``--config`` reads a YAML/JSON mapping of its fields (or the ``config`` of
+a ``deckmark detect --json`` file); options given on the command line replace its fields.
 """
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import click
 
 from deckmark.errors import DeckmarkError
 
 from . import armcost
+from .detect import CORNER_REFINEMENTS, DetectorConfig
 
 
 class _DefaultRun(click.Group):
@@ -42,10 +47,52 @@ def _budget(budget: str | None, clock: str | None, cores: int | None, ipc: float
     return b
 
 
-def _configs(decimate, threads, sigma, refine_edges, sharpening, bits) -> list[armcost.DetectorConfig]:
-    return [armcost.DetectorConfig(decimate=d, sigma=sigma, refine_edges=refine_edges, decode_sharpening=sharpening,
-                                   nthreads=t, bits_corrected=bits)
-            for d in (decimate or (2.0,)) for t in (threads or (1,))]
+def _read_config_file(path: str) -> dict:
+    """The mapping of DetectorConfig fields in a YAML/JSON file (or its ``config`` mapping)."""
+    import yaml
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except OSError as exc:
+        raise DeckmarkError(f"cannot read it ({exc.strerror}); expected a YAML or JSON file", source=path,
+                            field="config") from None
+    except yaml.YAMLError as exc:
+        raise DeckmarkError(f"not valid YAML/JSON ({str(exc).splitlines()[0]})", source=path, field="config") from None
+    if isinstance(data, dict) and isinstance(data.get("config"), dict) and "config_id" in data:
+        data = data["config"]      # a `deckmark detect --json` file
+    if not isinstance(data, dict):
+        raise DeckmarkError(f"expected a mapping of detector settings, got {type(data).__name__}", source=path,
+                            field="config")
+    return dict(data)
+
+
+def _configs(config_path: str | None, family: str | None, decimate: tuple, threads: tuple,
+             settings: dict) -> list[DetectorConfig]:
+    """One DetectorConfig per --decimate x --threads value; options replace the file's fields."""
+    base = _read_config_file(config_path) if config_path else {}
+    source = config_path or "command line"
+    if family is not None:
+        base["family"] = family
+    elif "family" not in base:
+        raise DeckmarkError("no family; give --family NAME or a --config file with a family", source="--family",
+                            field="family")
+    base.update({k: v for k, v in settings.items() if v is not None})
+    decimates = decimate or (base.get("quad_decimate", DetectorConfig.quad_decimate),)
+    threads = threads or (base.get("nthreads", DetectorConfig.nthreads),)
+    configs = []
+    for d in decimates:
+        for t in threads:
+            config = DetectorConfig.from_dict({**base, "quad_decimate": d, "nthreads": t}, source=source)
+            configs.append(armcost.as_config(config, source=source))
+    return configs
+
+
+def _settings(sigma, refine_edges, sharpening, bits, min_cluster_pixels, max_nmaxima, critical_angle_deg,
+              max_line_fit_mse, min_white_black_diff, deglitch, corner_refinement) -> dict:
+    return {"quad_sigma": sigma, "refine_edges": refine_edges, "decode_sharpening": sharpening,
+            "bits_corrected": bits, "min_cluster_pixels": min_cluster_pixels, "max_nmaxima": max_nmaxima,
+            "critical_angle_rad": None if critical_angle_deg is None else math.radians(critical_angle_deg),
+            "max_line_fit_mse": max_line_fit_mse, "min_white_black_diff": min_white_black_diff,
+            "deglitch": deglitch, "corner_refinement": corner_refinement}
 
 
 def _fmt(v, spec: str) -> str:
@@ -55,7 +102,8 @@ def _fmt(v, spec: str) -> str:
 
 
 def _print_records(records: list[dict], extra: list[tuple[str, str, str]] = ()) -> None:
-    cols = [("family", "family", "s"), ("dec", "decimate", "g"), ("thr", "nthreads", "d"),
+    cols = [("family", "family", "s"), ("config", "config_id", "s"), ("dec", "quad_decimate", "g"),
+            ("thr", "nthreads", "d"),
             ("bits", "bits_corrected", "d"), ("frame", "frame", "d"), ("size", None, "s"),
             ("Minstr_crit", "instructions_critical", ".2f"), ("Minstr_per_thread", "instructions_per_thread", ""), ("fps_Hz", "emulated_fps", ".1f"),
             ("budget_Hz", "budget_hz", "g"), ("margin_Hz", "margin_hz", "+.1f"), ("peak_MB", "peak_rss_mb", ".1f"),
@@ -75,6 +123,8 @@ def _print_records(records: list[dict], extra: list[tuple[str, str, str]] = ()) 
                 row.append(",".join(str(i) for i in r[key]) or "-")
             elif key == "fits_budget":
                 row.append("yes" if r[key] else "no")
+            elif key == "config_id":
+                row.append(r[key][:8])
             else:
                 row.append(_fmt(r.get(key), spec))
         rows.append(row)
@@ -84,14 +134,15 @@ def _print_records(records: list[dict], extra: list[tuple[str, str, str]] = ()) 
         click.echo("  ".join(v.ljust(w) for v, w in zip(row, widths)))
     for r in records:
         if r["reason"]:
-            click.echo(f"  {r['family']} decimate {r['decimate']:g} threads {r['nthreads']} frame {r['frame']}: "
-                       f"{r['reason']}")
+            click.echo(f"  {r['family']} config {r['config_id'][:8]} decimate {r['quad_decimate']:g} threads "
+                       f"{r['nthreads']} frame {r['frame']}: {r['reason']}")
 
 
 def _print_summary(summary: list[dict]) -> None:
-    head = ["family", "dec", "thr", "bits", "frames", "fps_median_Hz", "fps_min_Hz", "margin_Hz", "peak_MB",
-            "margin_MB", "fits"]
-    rows = [[s["family"], f"{s['decimate']:g}", str(s["nthreads"]), str(s["bits_corrected"]), str(s["nframes"]),
+    head = ["family", "config", "dec", "thr", "bits", "frames", "fps_median_Hz", "fps_min_Hz", "margin_Hz",
+            "peak_MB", "margin_MB", "fits"]
+    rows = [[s["family"], s["config_id"][:8], f"{s['quad_decimate']:g}", str(s["nthreads"]), str(s["bits_corrected"]),
+             str(s["nframes"]),
              _fmt(s["emulated_fps_median"], ".1f"), _fmt(s["emulated_fps_min"], ".1f"), _fmt(s["margin_hz"], "+.1f"),
              _fmt(s["peak_rss_mb_max"], ".1f"), _fmt(s["margin_mb"], "+.1f"), "yes" if s["fits_budget"] else "no"]
             for s in summary]
@@ -108,13 +159,23 @@ def _model_line(budget: armcost.Budget) -> str:
 
 
 _common = [
-    click.option("--family", "-f", required=True, help="family name, NAME[ids] subset, or family JSON path"),
+    click.option("--config", "config_path", default=None,
+                 help="YAML/JSON mapping of DetectorConfig fields (or a `deckmark detect --json` file)"),
+    click.option("--family", "-f", default=None, help="family name, NAME[ids] subset, or family JSON path"),
     click.option("--decimate", type=float, multiple=True, help="quad_decimate (repeat for several; default 2)"),
     click.option("--threads", type=int, multiple=True, help="detector threads (repeat for several; default 1)"),
-    click.option("--sigma", type=float, default=0.0, show_default=True, help="quad_sigma, pixels"),
-    click.option("--refine-edges/--no-refine-edges", default=True, show_default=True),
-    click.option("--sharpening", type=float, default=0.25, show_default=True, help="decode_sharpening"),
-    click.option("--bits-corrected", "bits", type=int, default=2, show_default=True, help="max Hamming distance"),
+    click.option("--sigma", type=float, default=None, help="quad_sigma, pixels (default 0)"),
+    click.option("--refine-edges/--no-refine-edges", default=None, help="refine_edges (default on)"),
+    click.option("--sharpening", type=float, default=None, help="decode_sharpening (default 0.25)"),
+    click.option("--bits-corrected", "bits", type=int, default=None, help="max Hamming distance (default 2)"),
+    click.option("--min-cluster-pixels", type=int, default=None, help="quad threshold parameter (default 5)"),
+    click.option("--max-nmaxima", type=int, default=None, help="quad threshold parameter (default 10)"),
+    click.option("--critical-angle-deg", type=float, default=None, help="quad threshold parameter, degrees (default 10)"),
+    click.option("--max-line-fit-mse", type=float, default=None, help="quad threshold parameter (default 10)"),
+    click.option("--min-white-black-diff", type=int, default=None, help="quad threshold parameter (default 5)"),
+    click.option("--deglitch/--no-deglitch", default=None, help="quad threshold parameter (default off)"),
+    click.option("--corner-refinement", type=click.Choice(CORNER_REFINEMENTS), default=None,
+                 help="'edges' is host post-processing: costed without it, and flagged"),
     click.option("--budget", default=None, help="e.g. 48hz,256mb (default: the thesis camera, 48hz,256mb)"),
     click.option("--clock", default=None, help="core clock, e.g. 1.35ghz (default A33)"),
     click.option("--cores", type=int, default=None, help="cores (default 4)"),
@@ -137,13 +198,12 @@ def cli() -> None:
 @click.argument("images", nargs=-1, required=True)
 @_with_common
 @click.option("--csv", "csv_path", default=None, help="also write the per-frame records to this CSV")
-def run_cmd(images, family, decimate, threads, sigma, refine_edges, sharpening, bits, budget, clock, cores, ipc,
-            csv_path) -> None:
+def run_cmd(images, config_path, family, decimate, threads, budget, clock, cores, ipc, csv_path, **settings) -> None:
     """Fits / does not fit, emulated frame rate and margin, per configuration and frame."""
     b = _budget(budget, clock, cores, ipc)
     records = []
-    for config in _configs(decimate, threads, sigma, refine_edges, sharpening, bits):
-        records += armcost.frame_costs(list(images), family, config, b)
+    for config in _configs(config_path, family, decimate, threads, _settings(**settings)):
+        records += armcost.frame_costs(list(images), config, b)
     click.echo(_model_line(b))
     _print_records(records)
     click.echo("")
@@ -158,14 +218,19 @@ def run_cmd(images, family, decimate, threads, sigma, refine_edges, sharpening, 
 
 
 @cli.command("thesis")
+@click.option("--config", "config_path", default=None,
+              help="YAML/JSON mapping of DetectorConfig fields replacing the thesis's (family: the 4-code subset)")
 @click.option("--budget", default=None, help="e.g. 48hz,256mb")
 @click.option("--clock", default=None)
 @click.option("--cores", type=int, default=None)
 @click.option("--ipc", type=float, default=None)
-def thesis_cmd(budget, clock, cores, ipc) -> None:
+def thesis_cmd(config_path, budget, clock, cores, ipc) -> None:
     """The thesis configuration (4-code tagCustom48h12 array, 640x480, 2 bits) next to its 48 Hz."""
     b = _budget(budget, clock, cores, ipc)
-    records = armcost.thesis_anchors(b)
+    config = armcost.THESIS_CONFIG
+    if config_path:
+        config = DetectorConfig.from_dict({**config.to_dict(), **_read_config_file(config_path)}, source=config_path)
+    records = armcost.thesis_anchors(b, config=armcost.as_config(config, source=config_path or "thesis"))
     click.echo(_model_line(b))
     click.echo("thesis (Nicholson 2022, sec. 3.3): 48 Hz at 640x480 on the A33, 4 of 42,211 codes, 432 KB")
     _print_records(records, [("thesis_Hz", "thesis_hz", "g"), ("implied_IPC", "implied_ipc", ".2f")])
@@ -175,15 +240,15 @@ def thesis_cmd(budget, clock, cores, ipc) -> None:
 @click.argument("images", nargs=-1, required=True)
 @_with_common
 @click.option("--measured-hz", type=float, required=True, help="frame rate measured on the real camera, Hz")
-def calibrate_cmd(images, family, decimate, threads, sigma, refine_edges, sharpening, bits, budget, clock, cores, ipc,
-                  measured_hz) -> None:
+def calibrate_cmd(images, config_path, family, decimate, threads, budget, clock, cores, ipc, measured_hz,
+                  **settings) -> None:
     """The IPC that makes the model reproduce a frame rate measured on a real camera for these images."""
     b = _budget(budget, clock, cores, ipc)
-    configs = _configs(decimate, threads, sigma, refine_edges, sharpening, bits)
+    configs = _configs(config_path, family, decimate, threads, _settings(**settings))
     if len(configs) != 1:
         raise DeckmarkError("calibrate takes one configuration; give --decimate and --threads once",
                             source="calibrate", field="decimate")
-    records = armcost.frame_costs(list(images), family, configs[0], b)
+    records = armcost.frame_costs(list(images), configs[0], b)
     crit = [r["instructions_critical"] for r in records if r["instructions_critical"]]
     if not crit:
         raise DeckmarkError(records[0]["reason"] or "nothing counted", source="calibrate", field="family")
@@ -191,6 +256,8 @@ def calibrate_cmd(images, family, decimate, threads, sigma, refine_edges, sharpe
     ipc_value = armcost.calibrate_ipc(mean, measured_hz, b.clock_hz)
     click.echo(f"mean critical path {mean / 1e6:.3f} M instructions per frame over {len(crit)} frames; "
                f"measured {measured_hz:g} Hz at {b.clock_hz / 1e9:g} GHz")
+    if records[0]["not_counted"]:
+        click.echo(f"note: {records[0]['not_counted']}")
     click.echo(f"IPC = {ipc_value:.3f}   (use --ipc {ipc_value:.3f})")
 
 

@@ -42,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args(argv)
     b = armcost.build(quiet=False)
-    config = armcost.DetectorConfig(decimate=2.0, nthreads=1, bits_corrected=2)
+    config = armcost.THESIS_CONFIG      # the bench's DetectorConfig: decimate 2, 1 thread, 2 bits
     with tempfile.TemporaryDirectory(prefix="armcost-speed-") as tmp:
         tmpdir = Path(tmp)
         frame = tmpdir / "frame.pgm"
@@ -55,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
         marks = [f"{m}={markers[m]:#x}" for m in armcost._MARKERS]
         plugin = ",".join([str(b.plugin), f"out={counts}", "per_vcpu=0", *marks])
         plugin_vcpu = ",".join([str(b.plugin), f"out={counts}.vcpu", "per_vcpu=1", *marks])
-        tail = [*config.driver_args(), "-F", str(fam_file)]
+        tail = [*armcost.driver_args(config), "-F", str(fam_file)]
         variants = {
             "native x86-64": [str(b.host_driver), *tail],
             "qemu-arm": [b.qemu_arm, str(b.driver_tasks), *tail],
@@ -72,8 +72,8 @@ def main(argv: list[str] | None = None) -> int:
                 per_frame_cpu[name].append((many[1] - one[1]) / args.frames)
         instructions = armcost._parse_plugin(counts.read_text())[1].total
     image = armcost.recursive_array_image()
-    generic = armcost.run_driver([image], armcost.THESIS_FAMILY, config, flags=armcost.GENERIC_ARMHF_FLAGS)
-    tuned = armcost.run_driver([image], armcost.THESIS_FAMILY, config)
+    generic = armcost.run_driver([image], config, flags=armcost.GENERIC_ARMHF_FLAGS)
+    tuned = armcost.run_driver([image], config)
     med = {k: statistics.median(v) for k, v in per_frame.items()}
     cpu = {k: statistics.median(v) for k, v in per_frame_cpu.items()}
     print(f"one 640x480 frame, {armcost.THESIS_FAMILY}, decimate 2, 1 thread, bits corrected 2; "

@@ -40,7 +40,9 @@ from deckmark.store import content_hash, write_json
 from . import metrics, results
 from .scenario_run import Plan, build_plan
 
-BENCH_VERSION = "bench/1"  # part ids change with it: bump when scoring changes
+# part ids change with it: bump when scoring changes (2: edge refinement given the camera,
+# the ARM cost run with the full detector configuration)
+BENCH_VERSION = "bench/2"
 
 _render_lock = threading.Lock()
 _local = threading.local()
@@ -115,19 +117,29 @@ class PartTask:
                             list(self.armcost_frames), list(self.pose_methods), self.array_spec, self.armcost)
 
 
-def _detector(config: Any, spec: Any = None) -> Any:
+def _detector(config: Any, spec: Any = None, camera: Any = None) -> Any:
+    """This thread's detector for ``config`` (and the board, and the camera where they matter).
+
+    The camera changes what a detector returns only with ``corner_refinement="edges"``: the
+    sides are undistorted before the lines are fitted (without it, barrel distortion bends
+    them and biases the corners; tests/test_bench_sweep_detector.py measures 1.9-3.0 px off
+    without the camera and 0.04-0.13 px with it, for a tag near the corner of a 320x240
+    image with k1 = -0.35). So only then is it passed and part of the key: other detectors,
+    and their decode tables, are shared by every camera.
+    """
     from .detect import make_detector
 
     cache = getattr(_local, "detectors", None)
     if cache is None:
         cache = _local.detectors = {}
-    key = (config.config_id, getattr(spec, "name", None) if config.detector == "charuco" else None)
+    board = spec if config.detector == "charuco" else None  # a ChArUco detector needs its board
+    cam = camera if config.corner_refinement == "edges" else None
+    key = (config.config_id, getattr(board, "name", None), cam)  # CameraModel: frozen, compared by value
     if key not in cache:
         if len(cache) >= 4:  # a thread keeps a few detectors (their decode tables cost memory)
             old = next(iter(cache))
             cache.pop(old).close()
-        # a ChArUco detector needs its board, which the layout's array spec describes
-        cache[key] = make_detector(config, board=spec) if config.detector == "charuco" else make_detector(config)
+        cache[key] = make_detector(config, board=board, camera=cam)
     return cache[key]
 
 
@@ -213,15 +225,12 @@ def _armcost_records(task: PartTask, images: list[np.ndarray]) -> list[dict] | s
 
     from . import armcost
 
-    c = task.config
     budget = armcost.parse_budget(task.armcost.get("budget", "48hz,256mb"), source="armcost.budget")
-    cfg = armcost.DetectorConfig(decimate=c.quad_decimate, sigma=c.quad_sigma, refine_edges=c.refine_edges,
-                                 decode_sharpening=c.decode_sharpening, nthreads=c.nthreads,
-                                 bits_corrected=c.bits_corrected)
     try:
         with _armcost_built:  # the first call builds the ARM detector once: not twice at a time
             armcost.build()
-        return armcost.frame_costs(images, c.family, cfg, budget, timeout_s=task.armcost.get("timeout_s"))
+        # the bench's own config: the ARM driver runs every libapriltag field of it
+        return armcost.frame_costs(images, task.config, budget, timeout_s=task.armcost.get("timeout_s"))
     except MissingToolError as exc:
         return f"armcost unavailable: {exc}"
 
@@ -237,7 +246,6 @@ def score_part(task: PartTask, *records: Any) -> dict[str, Any]:
     if results.part_done(task.out_dir, part_id):
         return {"part_id": part_id, "written": False}
     spec = _array_spec(task.array_spec)
-    detector = _detector(task.config, spec)
     config_cols = _config_columns(task.config)
     keys = {"scenario": task.scenario, "config_id": task.config_id}
     res_rows, frame_rows, pose_rows = [], [], []
@@ -254,7 +262,9 @@ def score_part(task: PartTask, *records: Any) -> dict[str, Any]:
     previous: dict[str, Any] = {m: None for m in task.pose_methods}
     for k, (record, image) in enumerate(zip(records, images)):
         truth = _truth(record)
-        fd = detector.detect(image)
+        camera = (CameraModel.from_dict(truth["camera"], source=str(record.json_path))
+                  if truth.get("camera") else None)
+        fd = _detector(task.config, spec, camera).detect(image)
         tags = [] if task.negatives[k] else list(truth.get("tags") or [])
         scores, false, _ = metrics.match_detections(tags, fd.detections)
         base = {**keys, "frame_id": record.frame_id, "layout": task.layout}
@@ -292,7 +302,9 @@ def score_part(task: PartTask, *records: Any) -> dict[str, Any]:
                            "nsegments": int(fd.nsegments), "host_time_s": float(fd.host_time_s), **emul})
         if task.negatives[k] or spec is None:
             continue
-        camera = CameraModel.from_dict(truth["camera"], source=str(record.json_path))
+        if camera is None:
+            raise DeckmarkError("the frame's truth has no camera; expected the camera that rendered it",
+                                source=str(record.json_path), field="camera")
         T_true = np.asarray(truth["T_cam_array"], dtype=float)
         for method in task.pose_methods:
             kwargs = {"previous": previous[method]} if method == "joint_tracked" else {}

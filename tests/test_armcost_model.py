@@ -73,14 +73,47 @@ def test_time_and_calibration_are_inverse():
         armcost.calibrate_ipc(1e6, 0.0)
 
 
-@pytest.mark.parametrize("kwargs,field", [
-    ({"decimate": 0.5}, "decimate"), ({"sigma": -1}, "sigma"), ({"nthreads": 0}, "nthreads"),
-    ({"bits_corrected": 4}, "bits_corrected"), ({"decode_sharpening": math.nan}, "decode_sharpening"),
+@pytest.mark.parametrize("config,field", [
+    ({"family": "tag36h11", "quad_decimate": 0.5}, "quad_decimate"),     # the bench config's own checks
+    ({"family": "tag36h11", "decimate": 2.0}, "decimate"),               # the removed copy's names: unknown
+    ({"family": "tag36h11", "bits_corrected": 4}, "bits_corrected"),     # libapriltag corrects at most 3
+    ({"detector": "aruco", "family": "DICT_4X4_50"}, "detector"),        # not in the ARM build
+    ({"detector": "charuco", "family": "DICT_4X4_50"}, "detector"),
+    ("tag36h11", "config"),
 ])
-def test_detector_config_rejects(kwargs, field):
+def test_as_config_refuses_what_the_arm_build_cannot_run(config, field):
     with pytest.raises(DeckmarkError) as err:
-        armcost.DetectorConfig(**kwargs)
+        armcost.as_config(config)
     assert err.value.field == field
+
+
+def test_driver_args_carry_every_libapriltag_field_exactly():
+    from dataclasses import fields
+
+    from deckmark.bench.detect import DetectorConfig
+    # every field of the bench's config is either given to the driver or handled on purpose
+    handled = set(armcost.DRIVER_FIELDS) | set(armcost.HOST_ONLY_FIELDS)
+    assert {f.name for f in fields(DetectorConfig)} - handled == set()
+    config = DetectorConfig(family="tag36h11", quad_decimate=1.5, quad_sigma=0.8, refine_edges=False,
+                            decode_sharpening=0.1, nthreads=3, bits_corrected=1, min_cluster_pixels=17,
+                            max_nmaxima=4, critical_angle_rad=math.radians(25.0), max_line_fit_mse=0.3,
+                            min_white_black_diff=40, deglitch=True)
+    args = armcost.driver_args(config)
+    options = dict(zip(args[::2], args[1::2]))
+    assert len(options) == len(armcost.DRIVER_FIELDS)
+    assert options == {"-d": "1.5", "-s": "0.8", "-r": "0", "-k": "0.1", "-t": "3", "-b": "1", "-c": "17",
+                       "-n": "4", "-a": repr(math.radians(25.0)), "-e": "0.3", "-w": "40", "-g": "1"}
+    # the angle reaches the driver as the same double (repr round-trips)
+    assert float(options["-a"]) == config.critical_angle_rad
+    # the cache key sees every field that changes the run, and not the host-only ones
+    key = armcost.driver_key(config)
+    for name in armcost.DRIVER_FIELDS:
+        assert key != armcost.driver_key(config.replace(**{name: not getattr(config, name)
+                                                             if isinstance(getattr(config, name), bool)
+                                                             else getattr(config, name) + 1}))
+    assert key == armcost.driver_key(config.replace(corner_refinement="edges"))
+    assert armcost.not_counted(config) == ""
+    assert "host Python" in armcost.not_counted(config.replace(corner_refinement="edges"))
 
 
 def test_family_text_format(tmp_path):
@@ -111,11 +144,11 @@ def test_recursive_array_image_is_detected_by_the_host_library():
 
 
 def test_summarize_needs_every_frame_to_fit():
-    base = {"family": "f", "decimate": 2.0, "sigma": 0.0, "refine_edges": True, "decode_sharpening": 0.25,
-            "nthreads": 1, "bits_corrected": 2, "budget_hz": 48.0, "budget_mb": 256.0}
+    base = {"family": "f", "config_id": "c1", "quad_decimate": 2.0, "nthreads": 1, "bits_corrected": 2,
+            "budget_hz": 48.0, "budget_mb": 256.0}
     recs = [{**base, "emulated_fps": 60.0, "peak_rss_mb": 10.0, "fits_budget": True, "reason": ""},
             {**base, "emulated_fps": 40.0, "peak_rss_mb": 12.0, "fits_budget": False, "reason": "slow"},
-            {**base, "nthreads": 2, "emulated_fps": 90.0, "peak_rss_mb": 12.0, "fits_budget": True, "reason": ""}]
+            {**base, "config_id": "c2", "nthreads": 2, "emulated_fps": 90.0, "peak_rss_mb": 12.0, "fits_budget": True, "reason": ""}]
     one, two = armcost.summarize(recs)
     assert one["nframes"] == 2 and one["fits_budget"] is False and one["reason"] == "slow"
     assert one["emulated_fps_min"] == 40.0 and one["margin_hz"] == -8.0 and one["emulated_fps_median"] == 50.0

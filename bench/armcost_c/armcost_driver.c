@@ -1,23 +1,30 @@
 /* deckmark's ARM cost driver: runs AprilTag 3 detection on a list of 8-bit PGM images.
  *
  *   armcost_driver [options] (-f NAME | -F FAMILY.txt) IMAGE.pgm...
- *     -d decimate  -s sigma  -r refine_edges(0/1)  -k decode_sharpening
+ *     -d quad_decimate  -s quad_sigma  -r refine_edges(0/1)  -k decode_sharpening
  *     -t nthreads  -b bits_corrected  -m heap_cap_mb
+ *   the quad threshold parameters (apriltag_quad_thresh_params):
+ *     -c min_cluster_pixels  -n max_nmaxima  -a critical_angle_rad  -e max_line_fit_mse
+ *     -w min_white_black_diff  -g deglitch(0/1)
+ *   Options not given keep apriltag_detector_create's defaults. deckmark passes every one,
+ *   so the ARM run is set up field for field as the host detector (apriltag_detector.py).
  *
- * Counted segments (between armcost_segment_begin/_end): first the detector set-up (the
- * family's decode table is built there), then one per image around apriltag_detector_detect.
+ * Counted segments (between armcost_segment_begin/_end): first the detector set-up (adding
+ * the family, which builds its decode table), then one per image around
+ * apriltag_detector_detect. Creating the detector and setting its fields are not counted.
  * Reading an image and printing detections stay outside, as a camera hands over a frame
  * buffer and consumes the result elsewhere.
  *
  * Prints one line per fact, so the Python side can parse it without a JSON library here:
  *   family NAME NCODES NBITS
  *   setup ok | setup nomem | setup error MESSAGE
- *   frame I NDET
+ *   frame I NDET NQUADS      (NQUADS: the detector's nquads, candidate quads examined)
  *   det I INDEX HAMMING MARGIN CX CY X0 Y0 X1 Y1 X2 Y2 X3 Y3
  *   heap PEAK_BYTES CAP_BYTES
  * Exit status: 0 ok, 2 bad arguments or input, 3 decode table did not fit.
  */
 #include <errno.h>
+#include <math.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -137,24 +144,62 @@ static image_u8_t *read_pgm(const char *path)
     return im;
 }
 
+/* Numbers are parsed strictly: a typo must not silently become 0 and change the run. */
+static double parse_double(const char *opt, const char *v)
+{
+    char *end;
+    errno = 0;
+    double x = strtod(v, &end);
+    if (errno != 0 || end == v || *end != '\0')
+        die(2, opt, "expected a number");
+    return x;
+}
+
+static int parse_int(const char *opt, const char *v)
+{
+    char *end;
+    errno = 0;
+    long x = strtol(v, &end, 10);
+    if (errno != 0 || end == v || *end != '\0' || x < -2147483647L || x > 2147483647L)
+        die(2, opt, "expected a whole number");
+    return (int) x;
+}
+
 int main(int argc, char **argv)
 {
-    double decimate = 2.0, sigma = 0.0, sharpening = 0.25;
-    int refine = 1, nthreads = 1, bits = 2;
     const char *family_name = NULL, *family_file = NULL;
+    /* The family is compiled into the camera's program and the detector's fields are plain
+     * stores: neither is counted. The detector is created first so that every option not
+     * given keeps the library's own default. */
+    apriltag_detector_t *td = apriltag_detector_create();
+    int bits = 2;
     int i = 1;
     for (; i < argc && argv[i][0] == '-'; i += 2) {
         if (i + 1 >= argc)
             die(2, "option needs a value", argv[i]);
-        const char *v = argv[i + 1];
+        if (argv[i][1] == '\0' || argv[i][2] != '\0')
+            die(2, "unknown option", argv[i]);
+        const char *o = argv[i], *v = argv[i + 1];
+        double critical;
         switch (argv[i][1]) {
-        case 'd': decimate = atof(v); break;
-        case 's': sigma = atof(v); break;
-        case 'r': refine = atoi(v); break;
-        case 'k': sharpening = atof(v); break;
-        case 't': nthreads = atoi(v); break;
-        case 'b': bits = atoi(v); break;
-        case 'm': armcost_heap_cap = (size_t) (atof(v) * 1024.0 * 1024.0); break;
+        case 'd': td->quad_decimate = (float) parse_double(o, v); break;
+        case 's': td->quad_sigma = (float) parse_double(o, v); break;
+        case 'r': td->refine_edges = parse_int(o, v) != 0; break;
+        case 'k': td->decode_sharpening = parse_double(o, v); break;
+        case 't': td->nthreads = parse_int(o, v); break;
+        case 'b': bits = parse_int(o, v); break;
+        case 'c': td->qtp.min_cluster_pixels = parse_int(o, v); break;
+        case 'n': td->qtp.max_nmaxima = parse_int(o, v); break;
+        case 'a':
+            /* as the host sets it: the cosine of the double angle, both stored as float */
+            critical = parse_double(o, v);
+            td->qtp.critical_rad = (float) critical;
+            td->qtp.cos_critical_rad = (float) cos(critical);
+            break;
+        case 'e': td->qtp.max_line_fit_mse = (float) parse_double(o, v); break;
+        case 'w': td->qtp.min_white_black_diff = parse_int(o, v); break;
+        case 'g': td->qtp.deglitch = parse_int(o, v) != 0; break;
+        case 'm': armcost_heap_cap = (size_t) (parse_double(o, v) * 1024.0 * 1024.0); break;
         case 'f': family_name = v; break;
         case 'F': family_file = v; break;
         default: die(2, "unknown option", argv[i]);
@@ -164,16 +209,12 @@ int main(int argc, char **argv)
         die(2, "arguments", "give exactly one of -f NAME or -F FILE");
     if (i >= argc)
         die(2, "arguments", "no images");
+    if (td->quad_decimate < 1.0f || td->nthreads < 1 || bits < 0 || td->qtp.max_nmaxima < 1)
+        die(2, "arguments", "expected decimate >= 1, nthreads >= 1, bits_corrected >= 0, max_nmaxima >= 1");
 
-    /* The family is compiled into the camera's program: reading it is not counted. */
     apriltag_family_t *fam = family_file ? read_family_text(family_file) : builtin_family(family_name);
+    /* Counted: building the decode table (the library sizes it by bits_corrected). */
     armcost_segment_begin();
-    apriltag_detector_t *td = apriltag_detector_create();
-    td->quad_decimate = (float) decimate;
-    td->quad_sigma = (float) sigma;
-    td->refine_edges = refine != 0;
-    td->decode_sharpening = sharpening;
-    td->nthreads = nthreads;
     errno = 0;
     apriltag_detector_add_family_bits(td, fam, bits);
     armcost_segment_end();
@@ -200,7 +241,7 @@ int main(int argc, char **argv)
         zarray_t *dets = apriltag_detector_detect(td, im);
         armcost_segment_end();
         int frame = k - i;
-        printf("frame %d %d\n", frame, zarray_size(dets));
+        printf("frame %d %d %u\n", frame, zarray_size(dets), td->nquads);
         for (int j = 0; j < zarray_size(dets); j++) {
             apriltag_detection_t *det;
             zarray_get(dets, j, &det);
