@@ -54,7 +54,7 @@ EXTRA = {
         "deck_heave_m": ("float64", "deck heave at that time, metres (up)"),
         "emulated": ("bool", "the frame's cost was emulated (armcost sample)"),
         "instructions_critical_path": ("float64", "emulated Cortex-A7 instructions on the critical path"),
-        "armcost_reason": ("string", "why the emulated configuration does not fit ('' if it does)"),
+        "armcost_reason": ("string", "why the emulated configuration does not fit, then what the cost leaves out ('' if it fits and all is counted)"),
     },
     "poses": {
         "layout": ("string", "layout name in the scenario"),
