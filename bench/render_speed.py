@@ -8,10 +8,14 @@ Prints medians (seconds and frames per second) of, at 640x480:
   the same dictionary, at 16 and 64 spp: our overhead;
 - the cost of lens distortion (the Python Brown-Conrady sensor), of 3,000 spray drops and of
   haze (path-traced volume, and Koschmieder's law per pixel), relative to the base, at 16 spp;
+- our own per-frame work stage by stage (sensor model, ground truth, scene dictionary, EXR,
+  PNG, JSON), each beside the way it was done before where that changed (PNG row filters,
+  OpenEXR's compression threads, the marker's texture rebuilt every frame), alternated in one
+  run, with the files' sizes;
 - the Monte Carlo noise of the default 16 spp against the sensor's own noise (shot + read), in
   8-bit numbers, from two renders with different seeds.
 
-Run: ``.venv/bin/python bench/render_speed.py [--reps N] [--variant V]``.
+Run: ``.venv/bin/python bench/render_speed.py [--reps N] [--variant V] [--stages-only]``.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ def main() -> None:
     ap.add_argument("--variant", default=None)
     ap.add_argument("--width", type=int, default=640)
     ap.add_argument("--height", type=int, default=480)
+    ap.add_argument("--stages-only", action="store_true", help="only the table of our own work by stage")
     args = ap.parse_args()
 
     from deckmark.render.build import scene_dict
@@ -50,6 +55,9 @@ def main() -> None:
     size = {"camera.width_px": args.width, "camera.height_px": args.height}
     hover = ROOT / "scenarios/render/thesis-hover.yaml"
     base = load_scene(hover, overrides={**size, "camera.distortion": False})
+    if args.stages_only:
+        stages(base, hover, size, args.reps * 4)
+        return
 
     def bare(spec, spp):
         geo = scene_geometry(spec)
@@ -113,6 +121,8 @@ def main() -> None:
             extra = f"   ({len(scene_geometry(spec).drops.radii_m)} drops, max_depth 6)"
         print(f"{name:<34}{o:>12.3f}{o / base_ours[16]:>8.2f}{extra}")
 
+    stages(base, hover, size, args.reps * 4)
+
     # Monte Carlo noise at the default spp against the sensor's noise, in DN.
     spec = load_scene(hover, overrides=size)
     geo = scene_geometry(spec)
@@ -128,6 +138,94 @@ def main() -> None:
     print(f"\nMonte Carlo noise at {spec.render.spp} spp (thesis hover, {args.width}x{args.height}): "
           f"rms {mc_rms:.3f} DN; median {np.median(mc):.3f} DN; sensor noise rms {sensor_rms:.3f} DN; "
           f"ratio rms {mc_rms / sensor_rms:.3f}; pixels where it exceeds the sensor's: {np.mean(mc > np.sqrt(g * mean_dn[seen] + (g * spec.sensor.read_noise_e) ** 2)) * 100:.2f} %")
+
+
+def stages(base, hover: Path, size: dict, reps: int) -> None:
+    """Our own work per frame, stage by stage, now and (where it changed) before, alternated."""
+    import cv2
+    import OpenEXR
+
+    from deckmark.render import build, output
+    from deckmark.render.frame import render_radiance
+    from deckmark.render.geometry import rng_for, scene_geometry
+    from deckmark.render.groundtruth import ground_truth
+    from deckmark.render.sensor import sensor_image
+
+    geo = scene_geometry(base)
+    radiance, _ = render_radiance(base, geo, 16)
+    image = sensor_image(radiance, base, geo.exposure_s, rng=rng_for(base.seed, "sensor"))
+    truth = output.finite({"scene": base.to_dict(), **ground_truth(base, geo)})
+    output._exr_threads()    # what write_exr sets up
+    threads = OpenEXR.global_thread_count()
+    old_png = [cv2.IMWRITE_PNG_COMPRESSION, 1]
+
+    def exr(n_threads):
+        def run(path):
+            before = OpenEXR.global_thread_count()
+            OpenEXR.set_global_thread_count(n_threads)
+            try:
+                with OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage},
+                                  {"Y": radiance}) as f:
+                    f.write(str(path))
+            finally:
+                OpenEXR.set_global_thread_count(before)
+        return run
+
+    def png(params):
+        def run(path):
+            path.write_bytes(cv2.imencode(".png", image, params)[1].tobytes())
+        return run
+
+    def dict_rebuilt(_):
+        build._REFLECTANCES.clear()     # the texture scaled and copied into a Bitmap again
+        build.scene_dict(base, geo)
+
+    rows = [
+        ("sensor model (noise on)", "", lambda _: sensor_image(radiance, base, geo.exposure_s, rng=rng_for(1, "sensor"))),
+        ("ground truth", "", lambda _: ground_truth(base, geo)),
+        ("scene dictionary", "now: texture cached", lambda _: build.scene_dict(base, geo)),
+        ("scene dictionary", "before: rebuilt", dict_rebuilt),
+        ("EXR (ZIP, lossless)", f"now: {threads} threads", exr(threads)),
+        ("EXR (ZIP, lossless)", "before: no threads", exr(0)),
+        ("PNG (zlib level 1)", "now: rows unfiltered", png(output.png_params())),
+        ("PNG (zlib level 1)", "before: adaptive filters", png(old_png)),
+        ("JSON (ground truth)", "", lambda path: output.write_truth(path, truth)),
+    ]
+    times: dict[int, list[float]] = {i: [] for i in range(len(rows))}
+    sizes: dict[int, int] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for rep in range(reps + 1):
+            for i, (_, _, fn) in enumerate(rows):   # alternated: load changes hit every row alike
+                path = Path(tmp) / f"stage{i}.{rep}"
+                t0 = time.perf_counter()
+                fn(path)
+                if rep:
+                    times[i].append(time.perf_counter() - t0)
+                if path.exists():
+                    sizes[i] = path.stat().st_size
+                    path.unlink()
+    print(f"\nour own work per frame, by stage (thesis hover, {base.camera_model().width_px}x"
+          f"{base.camera_model().height_px}, medians of {reps})")
+    print(f"{'stage':<26}{'how':<28}{'ms':>8}{'bytes':>10}")
+    now_total = 0.0
+    for i, (stage, how, _) in enumerate(rows):
+        ms = statistics.median(times[i]) * 1000
+        if not how.startswith("before"):
+            now_total += ms
+        print(f"{stage:<26}{how:<28}{ms:>8.2f}{sizes.get(i, ''):>10}")
+    print(f"{'sum of the stages now':<54}{now_total:>8.2f}")
+    # The PNG filter choice on other content: a face-on print and a hazy frame.
+    from deckmark.render.scene import load_scene
+
+    for name, overrides in (("thesis-faceon", {}), ("hover, Koschmieder haze 20 m", {"haze.visibility_m": 20,
+                                                                                  "haze.model": "koschmieder"})):
+        path = ROOT / "scenarios/render" / ("thesis-faceon.yaml" if name == "thesis-faceon" else hover.name)
+        spec = load_scene(path, overrides={**size, **overrides})
+        g = scene_geometry(spec)
+        r, _ = render_radiance(spec, g, 16)
+        img = sensor_image(r, spec, g.exposure_s, rng=rng_for(spec.seed, "sensor"))
+        a, b = len(cv2.imencode(".png", img, output.png_params())[1]), len(cv2.imencode(".png", img, old_png)[1])
+        print(f"PNG bytes, {name}: rows unfiltered {a}, adaptive filters {b} ({(a / b - 1) * 100:+.1f} %)")
 
 
 if __name__ == "__main__":

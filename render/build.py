@@ -18,14 +18,16 @@ def marker_texture(spec: SceneSpec, array) -> tuple[np.ndarray, np.ndarray]:
     One texel per cell of the finest tag: with nearest-texel lookup that is exact to every cell
     edge at any viewing distance, and small (1,250 texels across for the thesis's four-level
     array). Boards whose cells are not uniform (ChArUco squares that are not a whole number of
-    marker cells) are sampled at ``marker.texture_max_px`` across instead.
+    marker cells) are sampled at ``marker.texture_max_px`` across instead. The map is cached
+    (shared between calls): do not write to it.
     """
-    refl, A = _texture_cached(array, spec.marker.texture_max_px)
     m = spec.marker
-    return (m.black_reflectance + (m.white_reflectance - m.black_reflectance) * refl).astype(np.float32), A
+    refl, A, _ = _reflectance_cached(array, m.texture_max_px, m.black_reflectance, m.white_reflectance)
+    return refl, A
 
 
 _TEXTURES: dict = {}
+_REFLECTANCES: dict = {}
 
 
 def _texture_cached(array, max_px: int) -> tuple[np.ndarray, np.ndarray]:
@@ -42,6 +44,29 @@ def _texture_cached(array, max_px: int) -> tuple[np.ndarray, np.ndarray]:
             _TEXTURES.clear()
         _TEXTURES[key] = (raster.astype(np.float32) / 255.0, A)
     return _TEXTURES[key]
+
+
+def _reflectance_cached(array, max_px: int, black: float, white: float):
+    """(reflectance map, its matrix, its mi.Bitmap or None): built once per array and inks, as a
+    sweep renders the same print frame after frame (2 ms of a 640x480 frame's own work)."""
+    key = (json.dumps(array.to_dict(), sort_keys=True), max_px, black, white)
+    if key not in _REFLECTANCES:
+        raster, A = _texture_cached(array, max_px)
+        refl = (black + (white - black) * raster).astype(np.float32)
+        if len(_REFLECTANCES) > 8:
+            _REFLECTANCES.clear()
+        _REFLECTANCES[key] = [refl, A, None]
+    return _REFLECTANCES[key]
+
+
+def _marker_bitmap(spec: SceneSpec, array):
+    import mitsuba as mi
+
+    m = spec.marker
+    entry = _reflectance_cached(array, m.texture_max_px, m.black_reflectance, m.white_reflectance)
+    if entry[2] is None:
+        entry[2] = mi.Bitmap(np.ascontiguousarray(entry[0][:, :, None]))
+    return entry[2], entry[0].shape, entry[1]
 
 
 def _rect_shape(rect: Rect, bsdf: dict, **extra) -> dict:
@@ -94,15 +119,14 @@ def scene_dict(spec: SceneSpec, geo: Geometry, *, force_plugin: bool = False) ->
     d["sea"] = _rect_shape(sea, env.surface_bsdf(spec.deck.sea_reflectance), **ext)
 
     if spec.marker is not None and geo.array is not None:
-        refl, A = marker_texture(spec, geo.array)
-        Ht, Wt = refl.shape
+        bitmap, (Ht, Wt), A = _marker_bitmap(spec, geo.array)
         s_x, s_y = A[0, 0], A[1, 1]
         x0, y0 = A[0, 2] - 0.5 * s_x, A[1, 2] - 0.5 * s_y
         Wm, Hm = Wt * s_x, Ht * s_y
         # Mitsuba's rectangle is [-1, 1]^2 with normal +z; turn it over (normal up, toward the
         # camera, = -z of the array) and put its edges on the texture's outer pixel edges.
         M = np.array([[Wm / 2, 0, 0, x0 + Wm / 2], [0, -Hm / 2, 0, y0 + Hm / 2], [0, 0, -1, 0], [0, 0, 0, 1.0]])
-        tex = {"type": "bitmap", "bitmap": mi.Bitmap(refl[:, :, None]), "raw": True, "filter_type": "nearest",
+        tex = {"type": "bitmap", "bitmap": bitmap, "raw": True, "filter_type": "nearest",
                "wrap_mode": "clamp",
                # local y = -1 (image row 0 by default) is the array's bottom here: flip v
                "to_uv": mi.ScalarTransform4f([[1, 0, 0, 0], [0, -1, 0, 1], [0, 0, 1, 0], [0, 0, 0, 1]])}

@@ -3,8 +3,12 @@
 No Mitsuba sensor models lens distortion, a rolling shutter or motion during the exposure,
 so this module registers a Python sensor plugin (``deckmark_camera``) that generates each
 ray directly: film position -> OpenCV pixel (u, v) -> undistorted normalized (x, y) by
-Newton's method on the same polynomial ``deckmark.camera.CameraModel`` projects with ->
-direction (x, y, 1) in the camera frame -> world, at the ray's own time.
+Newton's method on the same polynomial ``deckmark.camera.CameraModel`` projects with (in
+double precision, :func:`undistort_newton`) -> direction (x, y, 1) in the camera frame ->
+world, at the ray's own time. Inside 99 % of the fold radius each ray projects back onto
+the film position it came from within 1e-4 px (measured on llvm_ad_mono: 3.5e-5 px in the
+camera frame, 9.6e-5 px after the float32 rotation into the world;
+``tests/test_render_raymodel.py``).
 
 A camera with no distortion, square pixels, a centred principal point, a global shutter and
 no motion renders with Mitsuba's built-in ``perspective`` sensor instead (same geometry,
@@ -20,8 +24,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from functools import lru_cache
 from itertools import count
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -75,25 +79,68 @@ def rodrigues(rotvec: np.ndarray) -> np.ndarray:
 
 
 def fold_radius(camera: CameraModel) -> float:
-    """Undistorted radius (normalized) beyond which the radial polynomial turns back.
+    """``camera.fold_radius`` (kept so that older imports of this name keep working).
 
-    Past it r_d(r) = r (1 + k1 r^2 + k2 r^4 + k3 r^6) decreases, so distorted positions no
-    longer have a unique ray; the thesis's 125-degree calibration folds at r = 1.3 (about 52
-    degrees off axis), inside the image's left and right edges. Rays are generated only for
-    r below it and ground-truth corners beyond it are flagged as not in the image. Returns
-    ``inf`` for a lens that does not fold within 89 degrees.
+    Past the fold the radial polynomial turns back, so distorted positions no longer have a
+    unique ray; rays are generated only inside it and ground-truth corners beyond it are
+    flagged as not in the image.
     """
-    return _fold_radius(camera.k1, camera.k2, camera.k3)
+    return camera.fold_radius
 
 
-@lru_cache(maxsize=64)
-def _fold_radius(k1: float, k2: float, k3: float) -> float:
-    # d r_d / d r = 1 + 3 k1 x + 5 k2 x^2 + 7 k3 x^3 with x = r^2: its smallest positive root
-    roots = np.roots(np.trim_zeros([7.0 * k3, 5.0 * k2, 3.0 * k1, 1.0], "f")) if (k1 or k2 or k3) else []
-    x = [float(z.real) for z in np.atleast_1d(roots) if abs(z.imag) < 1e-12 and z.real > 0]
-    r_max = math.tan(math.radians(89.0))
-    r = math.sqrt(min(x)) if x else math.inf
-    return r if r < r_max else math.inf
+def _fold_r2(camera: CameraModel) -> float:
+    fold = camera.fold_radius
+    return float(fold * fold) if math.isfinite(fold) else 1e6
+
+
+NUMPY_OPS = SimpleNamespace(select=np.where, abs=np.abs, sqrt=np.sqrt, maximum=np.maximum)
+
+
+def undistort_newton(xd, yd, camera: CameraModel, ops=NUMPY_OPS, iterations: int = NEWTON_ITERATIONS):
+    """Undistorted normalized (x, y) of distorted normalized (xd, yd), and whether each has a ray.
+
+    Newton's method on the 2-D Brown-Conrady map of ``CameraModel.distort_normalized`` (its
+    Jacobian is symmetric), the iterate held inside the fold. One body serves numpy (float64,
+    ``ops=NUMPY_OPS``) and the sensor plugin (Dr.Jit arrays of the active variant,
+    ``ops=drjit``), so the pixels the renderer traces and those the numpy side treats as
+    imaged come from the same iteration. ``valid`` is False where no ray inside the fold maps
+    to the position (the residual stays above 1e-5 in normalized units, 0.004 px for the
+    thesis lens).
+
+    Parameters
+    ----------
+    xd, yd : arrays
+        Distorted normalized coordinates ((u - cx) / fx, (v - cy) / fy).
+    camera : CameraModel
+    ops : namespace with ``select``, ``abs``, ``sqrt``, ``maximum``
+        The array library's functions (``NUMPY_OPS`` or the ``drjit`` module).
+    """
+    k1, k2, k3, p1, p2 = camera.k1, camera.k2, camera.k3, camera.p1, camera.p2
+    r2_max = _fold_r2(camera)
+    x, y = xd, yd
+    for _ in range(iterations):
+        r2 = x * x + y * y
+        rad = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        D = k1 + r2 * (2.0 * k2 + r2 * 3.0 * k3)        # d rad / d r2
+        fx = x * rad + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x) - xd
+        fy = y * rad + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y - yd
+        a = rad + 2.0 * x * x * D + 2.0 * p1 * y + 6.0 * p2 * x
+        b = 2.0 * x * y * D + 2.0 * p1 * x + 2.0 * p2 * y
+        d = rad + 2.0 * y * y * D + 6.0 * p1 * y + 2.0 * p2 * x
+        det = a * d - b * b
+        det = ops.select(ops.abs(det) > 1e-12, det, 1e-12)
+        x = x - (d * fx - b * fy) / det
+        y = y - (a * fy - b * fx) / det
+        # Keep the iterate on the lens's valid branch (inside the fold).
+        r2 = x * x + y * y
+        shrink = ops.select(r2 > r2_max, ops.sqrt(r2_max / ops.maximum(r2, 1e-20)) * 0.999, 1.0)
+        x, y = x * shrink, y * shrink
+    r2 = x * x + y * y
+    rad = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    ex = x * rad + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x) - xd
+    ey = y * rad + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y - yd
+    valid = (ex * ex + ey * ey < 1e-10) & (r2 < r2_max)
+    return x, y, valid
 
 
 def perspective_ok(model: RayModel) -> bool:
@@ -135,10 +182,8 @@ def _make_class():
             c = model.camera
             self.W, self.H = float(c.width_px), float(c.height_px)
             self.fx, self.fy, self.cx, self.cy = c.fx, c.fy, c.cx, c.cy
-            self.k1, self.k2, self.k3, self.p1, self.p2 = c.k1, c.k2, c.k3, c.p1, c.p2
+            self.lens = c
             self.distorted = c.has_distortion
-            fold = fold_radius(c)
-            self.r2_max = float(fold * fold) if math.isfinite(fold) else 1e6
             self.R0 = [[float(v) for v in row] for row in model.T_world_cam[:3, :3]]
             self.p0 = [float(v) for v in model.T_world_cam[:3, 3]]
             self.exposure = float(model.exposure_s)
@@ -149,43 +194,18 @@ def _make_class():
             self.k = [float(x) for x in (w / self.w_norm if self.w_norm > 0 else w)]
             self.timed = model.moves
 
-        def _undistort(self, xd, yd):
-            k1, k2, k3, p1, p2 = self.k1, self.k2, self.k3, self.p1, self.p2
-            x, y = mi.Float(xd), mi.Float(yd)
-            for _ in range(NEWTON_ITERATIONS):
-                r2 = x * x + y * y
-                rad = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-                D = k1 + r2 * (2.0 * k2 + r2 * 3.0 * k3)
-                fx = x * rad + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x) - xd
-                fy = y * rad + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y - yd
-                a = rad + 2.0 * x * x * D + 2.0 * p1 * y + 6.0 * p2 * x
-                b = 2.0 * x * y * D + 2.0 * p1 * x + 2.0 * p2 * y
-                d = rad + 2.0 * y * y * D + 6.0 * p1 * y + 2.0 * p2 * x
-                det = a * d - b * b
-                det = dr.select(dr.abs(det) > 1e-12, det, 1e-12)
-                x = x - (d * fx - b * fy) / det
-                y = y - (a * fy - b * fx) / det
-                # Keep the iterate on the lens's valid branch (inside the fold).
-                r2 = x * x + y * y
-                shrink = dr.select(r2 > self.r2_max, dr.sqrt(self.r2_max / dr.maximum(r2, 1e-20)) * 0.999, 1.0)
-                x, y = x * shrink, y * shrink
-            r2 = x * x + y * y
-            rad = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-            ex = x * rad + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x) - xd
-            ey = y * rad + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y - yd
-            valid = (ex * ex + ey * ey < 1e-10) & (r2 < self.r2_max)
-            return x, y, valid
-
         def sample_ray(self, time, sample1, sample2, sample3, active=True):
-            u = sample2.x * self.W - 0.5
-            v = sample2.y * self.H - 0.5
-            xd = (u - self.cx) / self.fx
-            yd = (v - self.cy) / self.fy
+            # The lens in double precision (float32 rounding alone leaves up to 1e-4 px between a
+            # ray and its pixel), then the ray in the variant's float32.
+            F64 = mi.Float64
+            xd = (F64(sample2.x) * self.W - 0.5 - self.cx) / self.fx
+            yd = (F64(sample2.y) * self.H - 0.5 - self.cy) / self.fy
             if self.distorted:
-                x, y, valid = self._undistort(xd, yd)
+                x, y, valid = undistort_newton(xd, yd, self.lens, dr)
             else:
                 x, y, valid = xd, yd, mi.Bool(True)
-            d = dr.normalize(mi.Vector3f(x, y, 1.0))
+            n = dr.rsqrt(x * x + y * y + 1.0)
+            d = mi.Vector3f(mi.Float(x * n), mi.Float(y * n), mi.Float(n))
             o = mi.Point3f(*self.p0)
             if self.timed or self.line_time > 0:
                 row = dr.floor(sample2.y * self.H)

@@ -92,17 +92,22 @@ def render_radiance(scene: SceneSpec, geo, spp: int, *, force_plugin: bool = Fal
 @lru_cache(maxsize=8)
 def pixel_directions(camera) -> tuple[np.ndarray, np.ndarray]:
     """(H, W, 3) unit ray directions of every pixel centre (camera frame), and (H, W) whether the
-    lens images that pixel at all (inside its fold, where the renderer traces rays)."""
-    from .camera_sensor import fold_radius
+    lens images that pixel at all (inside its fold, where the renderer traces rays).
+
+    The same Newton iteration as the sensor plugin (``camera_sensor.undistort_newton``), in
+    float64, so the two agree on which pixels are imaged.
+    """
+    from .camera_sensor import undistort_newton
 
     vv, uu = np.mgrid[0:camera.height_px, 0:camera.width_px]
-    pix = np.stack([uu.ravel(), vv.ravel()], axis=1).astype(float)
-    n = camera.undistort_pixels(pix)
-    d = np.concatenate([n, np.ones((len(n), 1))], axis=1)
-    back = camera.project(d)
-    imaged = (np.hypot(n[:, 0], n[:, 1]) < fold_radius(camera)) & (np.max(np.abs(back - pix), axis=1) < 1e-3)
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
-    return d.reshape(camera.height_px, camera.width_px, 3), imaged.reshape(camera.height_px, camera.width_px)
+    xd, yd = (uu - camera.cx) / camera.fx, (vv - camera.cy) / camera.fy
+    if camera.has_distortion:
+        x, y, imaged = undistort_newton(xd, yd, camera)
+    else:
+        x, y, imaged = xd, yd, np.ones(xd.shape, bool)
+    d = np.stack([x, y, np.ones_like(x)], axis=-1)
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    return d, imaged
 
 
 def _record(out: Path, fid: str, truth: dict, **kw) -> FrameRecord:
@@ -147,8 +152,9 @@ def render_frame(scene: SceneSpec | str | Path | dict, out_dir: str | Path, *, s
     truth = {"frame_id": fid, "scene": scene.to_dict(), **ground_truth(scene, geo),
              "render": {"spp": spp, "variant": v, "code_version": code_version()},
              "files": {"png": f"{fid}.png", "exr": f"{fid}.exr"}}
+    truth = finite(truth)
     write_exr(out / f"{fid}.exr", radiance)
     write_png(out / f"{fid}.png", image)
     write_truth(rec_json, truth)
-    return _record(out, fid, finite(truth), rendered=True, render_s=render_s,
+    return _record(out, fid, truth, rendered=True, render_s=render_s,
                    total_s=time.perf_counter() - t_start)

@@ -17,7 +17,7 @@ from deckmark.errors import DeckmarkError
 from deckmark.frames import euler321_to_matrix, invert_T, make_T, rot_z, transform_points
 
 from . import seastate
-from .camera_sensor import RayModel, fold_radius, rodrigues
+from .camera_sensor import RayModel, rodrigues
 from .scene import SceneSpec, load_marker
 
 # Separate random streams per purpose, so adding clutter does not move the spray.
@@ -147,7 +147,7 @@ def frustum_extent(camera: CameraModel) -> tuple[float, float]:
     border = np.concatenate([np.stack([np.linspace(-0.5, W - 0.5, 65), np.full(65, v)], 1) for v in (-0.5, H - 0.5)]
                             + [np.stack([np.full(49, u), np.linspace(-0.5, H - 0.5, 49)], 1) for u in (-0.5, W - 0.5)])
     n = camera.undistort_pixels(border)
-    fold = fold_radius(camera)
+    fold = camera.fold_radius
     r = np.hypot(n[:, 0], n[:, 1])
     if math.isfinite(fold):
         n = np.where((r > fold)[:, None], n * (fold / np.maximum(r, 1e-12))[:, None], n)

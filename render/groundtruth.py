@@ -4,7 +4,7 @@ Corners are projected through ``CameraModel.project`` (the distortion the sensor
 inverts). With a rolling shutter or motion, each corner is projected with the camera's pose at
 the middle of the exposure of the row it lands on (found by fixed-point iteration), which is
 where the centre of its blurred image lies. A corner beyond the lens's fold
-(``camera_sensor.fold_radius``) is not in the image, whatever ``project`` says.
+(``CameraModel.fold_radius``) is not in the image, whatever ``project`` says.
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ import numpy as np
 
 from deckmark.frames import invert_T, transform_points
 
-from .camera_sensor import fold_radius
 from .environment import dome_drop_mask
 from .geometry import Geometry, Rect
 from .scene import SceneSpec
@@ -29,7 +28,7 @@ def project_L(geo: Geometry, points_L: np.ndarray) -> tuple[np.ndarray, np.ndarr
     pts = np.asarray(points_L, float).reshape(-1, 3)
     timed = ray.moves or ray.line_time_s > 0
     t = np.zeros(len(pts))
-    fold = fold_radius(cam)
+    fold = cam.fold_radius
     for _ in range(6 if timed else 1):
         uv = np.empty((len(pts), 2))
         pc = np.empty((len(pts), 3))

@@ -7,17 +7,37 @@ last, so a frame whose JSON exists is complete.
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import numpy as np
 
 from deckmark.store import atomic_path, write_json
 
+# OpenEXR compresses 16-scanline ZIP blocks independently, so the bytes do not depend on how
+# many threads compress them (checked: identical files with 0, 2 and 8). Measured on a
+# 640x480 frame, 2 shared cores, ext4 (bench/render_speed.py, medians of 20): 10.5 ms with 2
+# threads against 11.9 ms with none. Mitsuba already uses every core for a frame (see
+# bench/sweep.py), so this adds no new contention between frames.
+EXR_MAX_THREADS = 8
 
-def write_exr(path: str | Path, radiance: np.ndarray) -> Path:
-    """One-channel (``Y``) float32 EXR, ZIP-compressed, written atomically."""
+
+def _exr_threads() -> None:
     import OpenEXR
 
+    if OpenEXR.global_thread_count() == 0:   # leave a count someone else chose
+        try:
+            cores = len(os.sched_getaffinity(0))
+        except AttributeError:     # not on Linux
+            cores = os.cpu_count() or 1
+        OpenEXR.set_global_thread_count(max(1, min(EXR_MAX_THREADS, cores)))
+
+
+def write_exr(path: str | Path, radiance: np.ndarray) -> Path:
+    """One-channel (``Y``) float32 EXR, ZIP-compressed (lossless), written atomically."""
+    import OpenEXR
+
+    _exr_threads()
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
     with atomic_path(path) as tmp:
         with OpenEXR.File(header, {"Y": np.ascontiguousarray(radiance, dtype=np.float32)}) as f:
@@ -32,11 +52,23 @@ def read_exr(path: str | Path) -> np.ndarray:
         return np.array(f.channels()["Y"].pixels, dtype=np.float32)
 
 
-def write_png(path: str | Path, image: np.ndarray) -> Path:
+def png_params() -> list[int]:
+    """cv2.imencode parameters of the frame PNGs: zlib level 1, rows unfiltered (lossless).
+
+    Level 1 rather than libpng's default 3 and no row filter rather than the adaptive
+    choice: on these renders (flat print, sharp edges, sensor noise) both cost time and save
+    little. ``bench/render_speed.py`` prints the comparison.
+    """
     import cv2
 
-    # level 1: lossless like any PNG, 3x faster to write than the default 3 at a few % more bytes
-    ok, data = cv2.imencode(".png", np.ascontiguousarray(image), [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    return [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE]
+
+
+def write_png(path: str | Path, image: np.ndarray) -> Path:
+    """An 8-bit PNG (lossless), written atomically; see ``png_params``."""
+    import cv2
+
+    ok, data = cv2.imencode(".png", np.ascontiguousarray(image), png_params())
     if not ok:
         raise RuntimeError(f"PNG encoding failed for {path}")
     with atomic_path(path) as tmp:

@@ -155,3 +155,17 @@ def test_wet_deck_and_gloss_laminate_render_and_still_decode(out):
     dry = render_frame(load_scene(FACEON, overrides=ahead), out)
     assert cv2.imread(str(glint.png_path), cv2.IMREAD_GRAYSCALE).max() == 255
     assert cv2.imread(str(dry.png_path), cv2.IMREAD_GRAYSCALE).max() < 200
+
+
+def test_frame_files_round_trip_exactly(tmp_path):
+    # EXR (ZIP, compressed by OpenEXR's threads) and PNG (level 1, rows unfiltered) are lossless
+    from deckmark.render.output import read_exr, write_exr, write_png
+
+    rng = np.random.default_rng(3)
+    radiance = (rng.gamma(2.0, 10.0, (97, 131)) * (rng.random((97, 131)) > 0.2)).astype(np.float32)
+    image = rng.integers(0, 256, (97, 131), dtype=np.uint8)
+    image[20:60, 30:90] = 200
+    write_exr(tmp_path / "a.exr", radiance)
+    write_png(tmp_path / "a.png", image)
+    assert np.array_equal(read_exr(tmp_path / "a.exr"), radiance)
+    assert np.array_equal(cv2.imread(str(tmp_path / "a.png"), cv2.IMREAD_UNCHANGED), image)
