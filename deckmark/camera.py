@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from .errors import DeckmarkError
+from .store import read_mapping
 
 
 @dataclass(frozen=True)
@@ -254,17 +255,9 @@ def load_camera(name_or_path: str | Path) -> CameraModel:
     text = str(name_or_path)
     if text in PRESETS:
         return PRESETS[text]
-    path = Path(text)
-    if not path.exists():
+    if not Path(text).is_file():
         raise DeckmarkError(f"no such camera file or preset; presets are {sorted(PRESETS)}", source=text)
-    import yaml  # local: only files need it
-
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise DeckmarkError(f"not valid YAML/JSON: {exc}", source=text) from None
-    if not isinstance(data, dict):
-        raise DeckmarkError("expected a mapping of camera fields", source=text)
+    data = read_mapping(text, what="camera")
     if "preset" in data:
         preset = data.pop("preset")
         if preset not in PRESETS:

@@ -59,6 +59,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from .errors import DeckmarkError
+from .store import read_mapping
 
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 _DOTTED = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
@@ -342,18 +343,8 @@ def load_scenario(path_or_dict: str | Path | dict[str, Any], *, source: str | No
     if isinstance(path_or_dict, dict):
         data, src = dict(path_or_dict), source
     else:
-        path = Path(path_or_dict)
-        src = str(path)
-        if not path.is_file():
-            raise DeckmarkError("no such scenario file", source=src)
-        import yaml
-
-        try:
-            data = yaml.safe_load(path.read_text())
-        except yaml.YAMLError as exc:
-            raise DeckmarkError(f"not valid YAML: {exc}", source=src) from None
-        if not isinstance(data, dict):
-            raise DeckmarkError("expected a mapping of scenario fields at the top level", source=src)
+        src = str(path_or_dict)
+        data = read_mapping(path_or_dict, what="scenario")
     if "source" in data:
         raise DeckmarkError("'source' is set by the loader, not by the file", source=src, field="source")
     try:

@@ -102,3 +102,33 @@ class _AtomicPath:
             os.replace(self.tmp, self.path)
         elif self.tmp.exists():
             self.tmp.unlink()
+
+
+def read_mapping(path: str | os.PathLike, *, what: str, allow_empty: bool = False) -> dict:
+    """The top-level mapping of a YAML (or JSON) file, or a DeckmarkError naming the file.
+
+    Parameters
+    ----------
+    path : path
+        The file.
+    what : str
+        What the file holds, for the messages ("scene", "camera", "scenario").
+    allow_empty : bool
+        Whether an empty file stands for an empty mapping.
+    """
+    import yaml  # local: only file readers need it
+
+    from .errors import DeckmarkError
+
+    path = Path(path)
+    if not path.is_file():
+        raise DeckmarkError(f"no such {what} file", source=str(path))
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise DeckmarkError(f"not valid YAML: {exc}", source=str(path)) from None
+    if data is None and allow_empty:
+        return {}
+    if not isinstance(data, dict):
+        raise DeckmarkError(f"expected a mapping of {what} fields at the top level", source=str(path))
+    return data

@@ -23,11 +23,11 @@ import re
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-import yaml
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
 
 from deckmark.camera import PRESETS, CameraModel, load_camera
 from deckmark.errors import DeckmarkError
+from deckmark.store import read_mapping
 from deckmark.units import parse_length
 
 _REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -419,18 +419,8 @@ def load_scene(path_or_dict: str | Path | dict, *, overrides: dict | None = None
         data, source = path_or_dict, "scene"
     else:
         source = str(path_or_dict)
-        path = Path(path_or_dict)
-        if not path.is_file():
-            raise DeckmarkError("no such scene file", source=source)
-        try:
-            data = yaml.safe_load(path.read_text())
-        except yaml.YAMLError as exc:
-            raise DeckmarkError(f"not valid YAML: {exc}", source=source) from None
-        if data is None:
-            data = {}
-        if not isinstance(data, dict):
-            raise DeckmarkError("expected a mapping of scene sections", source=source)
-        data.setdefault("name", path.stem)
+        data = read_mapping(path_or_dict, what="scene", allow_empty=True)
+        data.setdefault("name", Path(path_or_dict).stem)
     data = apply_overrides(data, overrides, source=source)
     data = {k: v for k, v in data.items() if k != "source"}
     try:
