@@ -221,9 +221,9 @@ def run_cmd(images, config_path, family, decimate, threads, budget, clock, cores
 @click.option("--config", "config_path", default=None,
               help="YAML/JSON mapping of DetectorConfig fields replacing the thesis's (family: the 4-code subset)")
 @click.option("--budget", default=None, help="e.g. 48hz,256mb")
-@click.option("--clock", default=None)
-@click.option("--cores", type=int, default=None)
-@click.option("--ipc", type=float, default=None)
+@click.option("--clock", default=None, help="Core clock, e.g. 1.35ghz (default: the A33's 1.35 GHz).")
+@click.option("--cores", type=int, default=None, help="Cores (default: the A33's 4).")
+@click.option("--ipc", type=float, default=None, help=f"Instructions per cycle (default {armcost.DEFAULT_IPC}, nominal).")
 def thesis_cmd(config_path, budget, clock, cores, ipc) -> None:
     """The thesis configuration (4-code tagCustom48h12 array, 640x480, 2 bits) next to its 48 Hz."""
     b = _budget(budget, clock, cores, ipc)
