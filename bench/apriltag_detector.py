@@ -13,15 +13,25 @@ Lifetimes: the detector owns one ``CFamily`` per family (libapriltag keeps its d
 in the family's ``impl`` and frees it in ``apriltag_detector_destroy``); each frame's
 ``zarray`` of detections is copied into Python records and freed at once with
 ``apriltag_detections_destroy``.
+
+Memory: every family's decode table is sized before the library builds it
+(:func:`decode_table_bytes`) and a configuration whose table exceeds the limit
+(:func:`decode_table_limit_bytes`: ``DetectorConfig.max_decode_table_mb``, else
+``$DECKMARK_MAX_DECODE_TABLE_MB``, else 1024 MiB) is refused with the size and its formula.
+
+The functions are bound privately (``CDLL[name]`` gives a fresh function object), so code
+elsewhere that re-declares the shared handle's ``argtypes``/``restype`` cannot change them.
 """
 
 from __future__ import annotations
 
 import ctypes
 import math
+import os
 import struct
 import threading
 import time
+from types import SimpleNamespace
 from typing import Sequence
 
 import numpy as np
@@ -40,6 +50,11 @@ MAX_BITS_CORRECTED = 3
 # struct quick_decode_entry {uint64_t rcode; uint16_t id; uint8_t hamming; uint8_t rotation;}
 # padded to 16 bytes; the table holds 3 entries per slot of capacity (apriltag.c).
 DECODE_ENTRY_BYTES = 16
+# The decode-table limit (MiB): fixed, not a share of the memory free at the moment, so a
+# configuration runs or is refused the same way on every machine; overridable per config
+# (DetectorConfig.max_decode_table_mb) or per process (this environment variable).
+DEFAULT_MAX_DECODE_TABLE_MB = 1024.0
+MAX_DECODE_TABLE_ENV = "DECKMARK_MAX_DECODE_TABLE_MB"
 # quick_decode_entry.id is a uint16_t and 65535 marks "no decode".
 MAX_CODES = 65535
 INT32_MAX = 2**31 - 1
@@ -48,8 +63,6 @@ MIN_DECIMATED_SIDE_PX = 4
 # libapriltag's image coordinates put the centre of pixel (i, j) at (i + 0.5, j + 0.5);
 # Detection records use OpenCV's (centre at (i, j)): subtract this on the way out.
 LIBAPRILTAG_PIXEL_OFFSET = 0.5
-_TO_PIXEL_CENTRES = np.array([[1.0, 0.0, -LIBAPRILTAG_PIXEL_OFFSET], [0.0, 1.0, -LIBAPRILTAG_PIXEL_OFFSET],
-                              [0.0, 0.0, 1.0]])
 
 
 class zarray_t(ctypes.Structure):
@@ -132,75 +145,97 @@ class apriltag_pose_t(ctypes.Structure):
 
 _PTR = ctypes.sizeof(ctypes.c_void_p)
 _U8P = ctypes.POINTER(ctypes.c_uint8)
-# numpy views of apriltag_detection_t and matd_t, offsets taken from the ctypes structs
-_DET_DTYPE = np.dtype({
-    "names": ["family", "id", "hamming", "decision_margin", "H", "c", "p"],
-    "formats": [np.uintp, np.int32, np.int32, np.float32, np.uintp, (np.float64, (2,)), (np.float64, (4, 2))],
-    "offsets": [getattr(apriltag_detection_t, f).offset for f in ("family", "id", "hamming", "decision_margin", "H",
-                                                                  "c", "p")],
-    "itemsize": ctypes.sizeof(apriltag_detection_t)})
+_U8 = np.dtype(np.uint8)
+
+# -- the per-frame readout ---------------------------------------------------------------------
+# Right after apriltag_detector_detect has run over a frame, the caches hold the image, not
+# Python: each distinct kind of operation (a ctypes call, a struct unpack, a numpy function)
+# then costs microseconds the first time. The readout therefore uses few kinds, each once per
+# frame or in a loop: ctypes types made once to copy C memory, struct to parse and pack it,
+# one numpy array per frame, and per detection a record of views of it (detect_speed.py).
 _MATD_DATA_OFFSET = matd_t.data.offset
 _DET_SIZE = ctypes.sizeof(apriltag_detection_t)
-# c[2] then p[4][2] are contiguous doubles; their index among the record's 8-byte words
-_C_WORD = apriltag_detection_t.c.offset // 8
-_C_OFFSET = apriltag_detection_t.c.offset
+_ZARRAY_SIZE_OFFSET = zarray_t.size.offset
+_ZARRAY_DATA_OFFSET = zarray_t.data.offset
+# readers of C memory at an address: .value (an int) or .raw (the bytes)
+_INT_AT = ctypes.c_int.from_address
+_POINTER_AT = ctypes.c_void_p.from_address
+_DET_BYTES = ctypes.c_char * _DET_SIZE
+_H_BYTES = ctypes.c_char * (9 * 8)
+# image_u8_t: width, height, stride, buf (packed per frame and handed to C as a bytes buffer)
+_IMAGE_U8 = struct.Struct("@iiiP")
+# A detection's record, parsed whole: family pointer, id, hamming, decision_margin, H pointer,
+# c[2], p[4][2] (native layout, padding as in C); then its homography's 9 doubles (row-major).
+_D = apriltag_detection_t
+_DET_RECORD = struct.Struct("@Piif" + "x" * (_D.H.offset - _D.decision_margin.offset - 4) + "P"
+                            + "x" * (_D.c.offset - _D.H.offset - _PTR) + "10d")
+_H_DOUBLES = struct.Struct("@9d")
+# One row per detection out, [c (2), p (8), H (9)] in deckmark's pixel convention.
 # libapriltag puts pixel centres at +0.5 (apriltag.c value_for_pixel, the decimation rescale);
-# deckmark's convention (OpenCV's) puts them at integers. On [c, p, H (row-major)] that is
-# c - 0.5, p - 0.5 and H' = S @ H with S = [[1, 0, -0.5], [0, 1, -0.5], [0, 0, 1]]: one
-# affine map, v' = v @ _READOUT_M + _READOUT_B.
-_READOUT_M = np.eye(19)
-_READOUT_B = np.zeros(19)
-_READOUT_B[:10] = -LIBAPRILTAG_PIXEL_OFFSET
-for _row in (0, 1):
-    for _col in range(3):
-        _READOUT_M[10 + 6 + _col, 10 + 3 * _row + _col] = -LIBAPRILTAG_PIXEL_OFFSET
-# family pointer, id, hamming, decision_margin, H pointer (native layout, padding as in C)
-_DET_STRUCT = struct.Struct("@Piif" + "x" * (apriltag_detection_t.H.offset - apriltag_detection_t.decision_margin.offset - 4)
-                            + "P" + "x" * (_DET_SIZE - apriltag_detection_t.H.offset - _PTR))
-assert apriltag_detection_t.p.offset == apriltag_detection_t.c.offset + 16 and _DET_SIZE % 8 == 0
+# OpenCV's convention puts them at integers: c - 0.5, p - 0.5 and H' = S @ H with
+# S = [[1, 0, -0.5], [0, 1, -0.5], [0, 0, 1]] (H maps tag coordinates to pixels), done in
+# plain float arithmetic: cheaper, right after the C call, than a numpy product.
+_ROW = struct.Struct("@19d")
+_ROW_DTYPE = np.dtype([("c", np.float64, (2,)), ("p", np.float64, (4, 2)), ("H", np.float64, (3, 3))])
+# apriltag_detector_t's per-frame counters nedges, nsegments, nquads (consecutive uint32_t)
+_COUNTS_OFFSET = apriltag_detector_t.nedges.offset
+# the struct formats must read what the ctypes declarations describe (both native layout)
+if not (_D.p.offset == _D.c.offset + 16 and _DET_RECORD.size == _DET_SIZE == _D.p.offset + 64
+        and _ROW.size == _ROW_DTYPE.itemsize
+        and _IMAGE_U8.size == ctypes.sizeof(image_u8_t) and image_u8_t.buf.offset == _IMAGE_U8.size - _PTR
+        and apriltag_detector_t.nsegments.offset == _COUNTS_OFFSET + 4
+        and apriltag_detector_t.nquads.offset == _COUNTS_OFFSET + 8):  # pragma: no cover - a platform ABI
+    raise ImportError("deckmark.bench.apriltag_detector: struct formats disagree with the ctypes layouts")
 
-_DECLARED = False
+_LIB: SimpleNamespace | None = None
 _DECLARE_LOCK = threading.Lock()
 
 
-def _lib() -> ctypes.CDLL:
-    """libapriltag with the detector and pose functions declared, layouts checked once."""
-    global _DECLARED
-    lib = load_library()
-    if _DECLARED:
-        return lib
+def _bind(cdll: ctypes.CDLL, name: str, restype, argtypes) -> ctypes._CFuncPtr:
+    # CDLL[name] makes a new function object; CDLL.name is shared with every other user of
+    # the cached handle, who may re-declare its types.
+    fn = cdll[name]
+    fn.restype = restype
+    fn.argtypes = argtypes
+    return fn
+
+
+def _lib() -> SimpleNamespace:
+    """libapriltag's detector and pose functions, declared privately; layouts checked once."""
+    global _LIB
+    if _LIB is not None:
+        return _LIB
     with _DECLARE_LOCK:
-        if _DECLARED:
-            return lib
+        if _LIB is not None:
+            return _LIB
+        cdll = load_library()
         P = ctypes.POINTER
-        lib.apriltag_detector_create.restype = P(apriltag_detector_t)
-        lib.apriltag_detector_create.argtypes = []
-        lib.apriltag_detector_destroy.restype = None
-        lib.apriltag_detector_destroy.argtypes = [P(apriltag_detector_t)]
-        lib.apriltag_detector_add_family_bits.restype = None
-        lib.apriltag_detector_add_family_bits.argtypes = [P(apriltag_detector_t), P(apriltag_family_t), ctypes.c_int]
-        lib.apriltag_detector_detect.restype = P(zarray_t)
-        lib.apriltag_detector_detect.argtypes = [P(apriltag_detector_t), P(image_u8_t)]
-        lib.apriltag_detections_destroy.restype = None
-        lib.apriltag_detections_destroy.argtypes = [P(zarray_t)]
-        lib.matd_create_data.restype = P(matd_t)
-        lib.matd_create_data.argtypes = [ctypes.c_int, ctypes.c_int, P(ctypes.c_double)]
-        lib.matd_destroy.restype = None
-        lib.matd_destroy.argtypes = [P(matd_t)]
-        lib.estimate_tag_pose_orthogonal_iteration.restype = None
-        lib.estimate_tag_pose_orthogonal_iteration.argtypes = [
-            P(apriltag_detection_info_t), P(ctypes.c_double), P(apriltag_pose_t), P(ctypes.c_double),
-            P(apriltag_pose_t), ctypes.c_int]
-        lib.apriltag_to_image.restype = P(image_u8_t)
-        lib.apriltag_to_image.argtypes = [P(apriltag_family_t), ctypes.c_int]
-        lib.image_u8_destroy.restype = None
-        lib.image_u8_destroy.argtypes = [P(image_u8_t)]
+        lib = SimpleNamespace(
+            apriltag_detector_create=_bind(cdll, "apriltag_detector_create", P(apriltag_detector_t), []),
+            apriltag_detector_destroy=_bind(cdll, "apriltag_detector_destroy", None, [P(apriltag_detector_t)]),
+            apriltag_detector_add_family_bits=_bind(cdll, "apriltag_detector_add_family_bits", None,
+                                                    [P(apriltag_detector_t), P(apriltag_family_t), ctypes.c_int]),
+            apriltag_detector_detect=_bind(cdll, "apriltag_detector_detect", P(zarray_t),
+                                           [P(apriltag_detector_t), P(image_u8_t)]),
+            apriltag_detections_destroy=_bind(cdll, "apriltag_detections_destroy", None, [P(zarray_t)]),
+            # the per-frame path: addresses as plain ints, no pointer objects built or checked
+            detect_raw=_bind(cdll, "apriltag_detector_detect", ctypes.c_void_p, [ctypes.c_void_p, ctypes.c_void_p]),
+            destroy_raw=_bind(cdll, "apriltag_detections_destroy", None, [ctypes.c_void_p]),
+            matd_create_data=_bind(cdll, "matd_create_data", P(matd_t), [ctypes.c_int, ctypes.c_int, P(ctypes.c_double)]),
+            matd_destroy=_bind(cdll, "matd_destroy", None, [P(matd_t)]),
+            estimate_tag_pose_orthogonal_iteration=_bind(
+                cdll, "estimate_tag_pose_orthogonal_iteration", None,
+                [P(apriltag_detection_info_t), P(ctypes.c_double), P(apriltag_pose_t), P(ctypes.c_double),
+                 P(apriltag_pose_t), ctypes.c_int]),
+            apriltag_to_image=_bind(cdll, "apriltag_to_image", P(image_u8_t), [P(apriltag_family_t), ctypes.c_int]),
+            image_u8_destroy=_bind(cdll, "image_u8_destroy", None, [P(image_u8_t)]),
+        )
         _check_layout(lib)
-        _DECLARED = True
+        _LIB = lib
     return lib
 
 
-def _check_layout(lib: ctypes.CDLL) -> None:
+def _check_layout(lib: SimpleNamespace) -> None:
     # apriltag_detector_create writes known defaults (apriltag.c); reading them back at the
     # offsets declared above proves the layout before anything is written through it.
     td = lib.apriltag_detector_create()
@@ -236,37 +271,73 @@ def decode_table_bytes(ncodes: int, nbits: int, bits_corrected: int) -> int:
 
     Follows ``quick_decode_init``: capacity ncodes * (1 + nbits + nbits(nbits-1) +
     nbits(nbits-1)(nbits-2)) up to the level corrected, three slots per entry of capacity,
-    16 bytes a slot. tagCustom48h12 (42211 codes, 48 bits) at 2 bits: 4.67e9 bytes.
+    16 bytes a slot. tagCustom48h12 (42211 codes, 48 bits) at 2 bits: 4.67e9 bytes; its
+    4-code subset at 2 bits: 442,560 bytes (432 KiB, the thesis's "432 Kb", section 3.6).
     """
-    capacity = ncodes
-    if bits_corrected >= 1:
-        capacity += ncodes * nbits
-    if bits_corrected >= 2:
-        capacity += ncodes * nbits * (nbits - 1)
-    if bits_corrected >= 3:
-        capacity += ncodes * nbits * (nbits - 1) * (nbits - 2)
-    return 3 * capacity * DECODE_ENTRY_BYTES
+    return 3 * DECODE_ENTRY_BYTES * ncodes * _capacity_per_code(nbits, bits_corrected)
 
 
-def default_decode_table_limit_bytes() -> int:
-    """Half the memory available now: a table larger than that would push the machine into swap."""
-    try:
-        import psutil
+def _capacity_per_code(nbits: int, bits_corrected: int) -> int:
+    terms = [1, nbits, nbits * (nbits - 1), nbits * (nbits - 1) * (nbits - 2)]
+    return sum(terms[:bits_corrected + 1])
 
-        return int(psutil.virtual_memory().available // 2)
-    except Exception:  # pragma: no cover - psutil is a dependency
-        return 4 * 2**30
+
+def _capacity_formula(nbits: int, bits_corrected: int) -> str:
+    terms = ["1", f"{nbits}", f"{nbits}*{nbits - 1}", f"{nbits}*{nbits - 1}*{nbits - 2}"]
+    return " + ".join(terms[:bits_corrected + 1])
+
+
+def _mib(nbytes: int) -> str:
+    x = nbytes / 2**20
+    return f"{x:.0f}" if x >= 10 else f"{x:.2g}" if x < 0.1 else f"{x:.2f}"
+
+
+def decode_table_limit_bytes(max_decode_table_mb: float | None = None) -> int:
+    """The largest decode table a detector may build, bytes.
+
+    ``max_decode_table_mb`` (MiB, 2**20 bytes) if given, else the environment variable
+    ``DECKMARK_MAX_DECODE_TABLE_MB``, else :data:`DEFAULT_MAX_DECODE_TABLE_MB` (1024 MiB):
+    a fixed limit, so that whether a configuration runs does not depend on what else the
+    machine is doing. The thesis's own configuration needs 0.42 MiB.
+
+    Raises
+    ------
+    DeckmarkError
+        The environment variable is not a positive number.
+    """
+    if max_decode_table_mb is None:
+        env = os.environ.get(MAX_DECODE_TABLE_ENV)
+        if env is None or not env.strip():
+            max_decode_table_mb = DEFAULT_MAX_DECODE_TABLE_MB
+        else:
+            try:
+                max_decode_table_mb = float(env)
+            except ValueError:
+                max_decode_table_mb = math.nan
+            if not math.isfinite(max_decode_table_mb) or max_decode_table_mb <= 0:
+                raise DeckmarkError(f"expected a positive number of MiB (2**20 bytes), got {env!r}",
+                                    source="environment", field=MAX_DECODE_TABLE_ENV)
+    return int(float(max_decode_table_mb) * 2**20)
 
 
 def check_bits_corrected(family: Family, bits_corrected: int, *, max_table_bytes: int | None = None) -> int:
     """Validate ``bits_corrected`` for ``family`` against libapriltag's limits; returns the table size.
 
+    Nothing is allocated: the size comes from :func:`decode_table_bytes`.
+
+    Parameters
+    ----------
+    family : Family
+    bits_corrected : int
+    max_table_bytes : int, optional
+        Refuse a larger decode table (default :func:`decode_table_limit_bytes`: 1024 MiB
+        unless ``DECKMARK_MAX_DECODE_TABLE_MB`` says otherwise).
+
     Raises
     ------
     DeckmarkError
         Above the library's limit of 3 (it would accept the family and never decode it), a
-        table whose slot count overflows the library's ``int``, or one larger than
-        ``max_table_bytes`` (default: half the available memory).
+        table whose slot count overflows the library's ``int``, or one larger than the limit.
     """
     if isinstance(bits_corrected, bool) or not isinstance(bits_corrected, (int, np.integer)) or bits_corrected < 0:
         raise DeckmarkError(f"expected a whole number from 0 to {MAX_BITS_CORRECTED}, got {bits_corrected!r}",
@@ -280,21 +351,43 @@ def check_bits_corrected(family: Family, bits_corrected: int, *, max_table_bytes
     if family.ncodes > MAX_CODES:
         raise DeckmarkError(f"family {family.name} has {family.ncodes} codes; libapriltag decodes at most "
                             f"{MAX_CODES} (16-bit ids)", source=family.name, field="codes")
-    nbytes = decode_table_bytes(family.ncodes, family.nbits, int(bits_corrected))
+    k = int(bits_corrected)
+    nbytes = decode_table_bytes(family.ncodes, family.nbits, k)
     slots = nbytes // DECODE_ENTRY_BYTES
+    subset = f"'{family.base_name}[0-3]'"
     if slots > INT32_MAX:
         raise DeckmarkError(f"bits_corrected = {bits_corrected} for {family.name} ({family.ncodes} codes of "
                             f"{family.nbits} bits) needs {slots} decode-table slots, beyond libapriltag's int "
-                            f"({INT32_MAX}); lower bits_corrected or use a subset, e.g. "
-                            f"'{family.base_name}[0-3]'", source=CONFIG_SOURCE, field="bits_corrected")
-    limit = default_decode_table_limit_bytes() if max_table_bytes is None else int(max_table_bytes)
-    if nbytes > limit:
-        raise DeckmarkError(f"bits_corrected = {bits_corrected} for {family.name} ({family.ncodes} codes of "
-                            f"{family.nbits} bits) builds a {nbytes / 1e9:.2f} GB decode table, above the "
-                            f"limit of {limit / 1e9:.2f} GB; lower bits_corrected, use a subset (e.g. "
-                            f"'{family.base_name}[0-3]') or raise max_decode_table_bytes",
+                            f"({INT32_MAX}); lower bits_corrected or use a subset, e.g. {subset}",
                             source=CONFIG_SOURCE, field="bits_corrected")
+    limit = decode_table_limit_bytes() if max_table_bytes is None else int(max_table_bytes)
+    if nbytes > limit:
+        small = decode_table_bytes(min(4, family.ncodes), family.nbits, k)
+        thesis = ", the thesis's configuration" if family.base_name == "tagCustom48h12" and k == 2 else ""
+        raise DeckmarkError(
+            f"bits_corrected = {k} for {family.name} ({family.ncodes} codes of {family.nbits} bits) builds a "
+            f"decode table of {_mib(nbytes)} MiB ({nbytes / 1e9:.2f} GB): 3 slots x {DECODE_ENTRY_BYTES} "
+            f"bytes x {family.ncodes} codes x ({_capacity_formula(family.nbits, k)}) = {nbytes} bytes "
+            f"(libapriltag 3.4.5 quick_decode_init), above the limit of {_mib(limit)} MiB "
+            f"(max_decode_table_mb, or ${MAX_DECODE_TABLE_ENV}; default {DEFAULT_MAX_DECODE_TABLE_MB:.0f}); lower "
+            f"bits_corrected, load only the printed codes (e.g. {subset}: {_mib(small)} MiB{thesis}) or "
+            f"raise max_decode_table_mb", source=CONFIG_SOURCE, field="bits_corrected")
     return nbytes
+
+
+def check_config(config: DetectorConfig, *, max_decode_table_bytes: int | None = None) -> int:
+    """Check an ``apriltag`` config without building anything; returns its decode-table bytes.
+
+    For planners (a sweep can refuse a configuration before it renders a frame). Raises the
+    DeckmarkError :class:`AprilTagDetector` would raise for the family or ``bits_corrected``.
+    """
+    if config.detector != "apriltag":
+        raise DeckmarkError(f"detector {config.detector!r} is not 'apriltag'", source=CONFIG_SOURCE,
+                            field="detector")
+    if max_decode_table_bytes is None and config.max_decode_table_mb is not None:
+        max_decode_table_bytes = decode_table_limit_bytes(config.max_decode_table_mb)
+    return check_bits_corrected(load_family(config.family), config.bits_corrected,
+                                max_table_bytes=max_decode_table_bytes)
 
 
 def _matd_to_numpy(m: "ctypes._Pointer[matd_t]") -> np.ndarray:
@@ -387,7 +480,8 @@ class AprilTagDetector:
     camera : CameraModel, optional
         Lets the ``"edges"`` refinement undistort the sides before fitting them.
     max_decode_table_bytes : int, optional
-        Refuse decode tables larger than this (default: half the available memory).
+        Refuse decode tables larger than this (default: ``config.max_decode_table_mb``, else
+        :func:`decode_table_limit_bytes`).
     config : DetectorConfig, optional
         Kept as ``self.config`` (``from_config`` sets it).
     """
@@ -416,6 +510,8 @@ class AprilTagDetector:
             critical_angle_rad=critical_angle_rad, max_line_fit_mse=max_line_fit_mse,
             min_white_black_diff=min_white_black_diff, deglitch=deglitch, corner_refinement=corner_refinement)
         c = self.config
+        if max_decode_table_bytes is None and c.max_decode_table_mb is not None:
+            max_decode_table_bytes = decode_table_limit_bytes(c.max_decode_table_mb)
         # Everything is validated before the library allocates anything.
         self.decode_table_bytes = [check_bits_corrected(f, b, max_table_bytes=max_decode_table_bytes)
                                    for f, b in zip(fams, bits)]
@@ -425,14 +521,20 @@ class AprilTagDetector:
         self._lock = threading.Lock()
         self.families = fams
         self.bits_corrected = [int(b) for b in bits]
-        self._im = image_u8_t(0, 0, 0, None)
-        self._im_ref = ctypes.pointer(self._im)
-        self._detect = lib.apriltag_detector_detect
-        self._destroy = lib.apriltag_detections_destroy
+        self._detect = lib.detect_raw
+        self._destroy = lib.destroy_raw
+        # images that need no checking or copying: 8-bit, C-contiguous, large enough
+        self._min_side_px = max(8.0, MIN_DECIMATED_SIDE_PX * max(1.0, c.quad_decimate))
+        # apriltag_detector_detect blurs the undecimated input in place: work on a copy then
+        self._copy_input = c.quad_sigma != 0.0 and c.quad_decimate <= 1.0
+        self._refine_edges = c.corner_refinement == "edges"
         td = lib.apriltag_detector_create()
         if not td:
             raise MissingToolError("apriltag_detector_create returned NULL", source="libapriltag")
         self._td = td
+        self._td_addr = ctypes.addressof(td.contents)
+        # nedges, nsegments, nquads read in place (valid while the detector lives)
+        self._counts = (ctypes.c_uint32 * 3).from_address(self._td_addr + _COUNTS_OFFSET)
         d = td.contents
         d.nthreads = c.nthreads
         d.quad_decimate = c.quad_decimate
@@ -475,67 +577,81 @@ class AprilTagDetector:
 
     # -- detection --------------------------------------------------------------------------
     def detect(self, image: np.ndarray) -> FrameDetections:
-        """Detect tags in an 8-bit grayscale image (H, W)."""
-        img = as_image_u8(image)
-        c = self.config
-        if min(img.shape) < MIN_DECIMATED_SIDE_PX * max(1.0, c.quad_decimate):
-            # libapriltag 3.4.5 crashes (segmentation fault) on a decimated image 2 pixels high
-            raise DeckmarkError(f"image of {img.shape[1]}x{img.shape[0]} pixels is too small for quad_decimate = "
-                                f"{c.quad_decimate:g}; expected at least {MIN_DECIMATED_SIDE_PX} pixels on each side "
-                                f"after decimation", source="image", field="image")
-        if c.quad_sigma != 0.0 and c.quad_decimate <= 1.0:
-            # apriltag_detector_detect blurs the undecimated input in place: work on a copy.
+        """Detect tags in an 8-bit grayscale image (H, W).
+
+        A C-contiguous uint8 array is handed to the library as it is; anything else goes
+        through :func:`~deckmark.bench.detect.as_image_u8` (checked, made contiguous).
+        """
+        if (type(image) is np.ndarray and image.dtype is _U8 and image.ndim == 2 and image.flags.c_contiguous
+                and min(image.shape) >= self._min_side_px):
+            img = image
+        else:
+            img = self._checked_image(image)
+        if self._copy_input:
             img = img.copy()
         h, w = img.shape
-        im = self._im
+        try:
+            buf = ctypes.addressof(ctypes.c_char.from_buffer(img))
+        except (TypeError, ValueError):  # a read-only array: the library only reads it
+            buf = img.__array_interface__["data"][0]
         with self._lock:
             if self._td is None:
                 raise DeckmarkError("the detector is closed", source="detector")
             t0 = time.perf_counter()
-            im.width, im.height, im.stride = w, h, img.strides[0]
-            im.buf = img.__array_interface__["data"][0]
-            za = self._detect(self._td, self._im_ref)
+            # image_u8_t packed into a bytes object: the library reads it during the call only
+            za = self._detect(self._td_addr, _IMAGE_U8.pack(w, h, w, buf))
+            if not za:
+                raise MissingToolError("apriltag_detector_detect returned NULL", source="libapriltag")
             try:
                 detections = self._read(za)
             finally:
                 self._destroy(za)
-                im.buf = None
-            if c.corner_refinement == "edges":
+            nedges, nsegments, nquads = self._counts
+            if self._refine_edges:
                 detections = [refine_detection(img, d, self._width_at_border[d.family], camera=self.camera)
                               for d in detections]
             elapsed = time.perf_counter() - t0
-            d = self._td.contents
-            counts = d.nquads, d.nedges, d.nsegments
-        return FrameDetections(detections, counts[0], counts[1], counts[2], elapsed, w, h)
+        return FrameDetections(detections, nquads, nedges, nsegments, elapsed, w, h)
 
-    def _read(self, za) -> list[Detection]:
-        # One copy of each C record and its homography into one buffer, one affine map for
-        # every number, then plain Python values: a ctypes field access or a numpy call per
-        # value would cost more than decoding a small frame.
-        arr = za.contents
-        n = arr.size
+    def _checked_image(self, image) -> np.ndarray:
+        img = as_image_u8(image)
+        if min(img.shape) < MIN_DECIMATED_SIDE_PX * max(1.0, self.config.quad_decimate):
+            # libapriltag 3.4.5 crashes (segmentation fault) on a decimated image 2 pixels high
+            raise DeckmarkError(f"image of {img.shape[1]}x{img.shape[0]} pixels is too small for quad_decimate = "
+                                f"{self.config.quad_decimate:g}; expected at least {MIN_DECIMATED_SIDE_PX} pixels on "
+                                f"each side after decimation", source="image", field="image")
+        return img
+
+    def _read(self, za: int) -> list[Detection]:
+        """Copy the zarray of detections at address ``za`` into Detection records.
+
+        Per detection: its record and its homography's 9 doubles, each read once through a
+        ctypes type made in advance, parsed by one struct and moved to OpenCV's pixel centres
+        (``_ROW``); per frame one numpy array of [c, p, H] rows, which the records view.
+        """
+        n = _INT_AT(za + _ZARRAY_SIZE_OFFSET).value
         if n == 0:
             return []
-        string_at = ctypes.string_at
-        unpack = _DET_STRUCT.unpack_from
-        addr_of = ctypes.c_void_p.from_address
-        metas, blobs = [], []
-        for a in (ctypes.c_void_p * n).from_address(arr.data):
-            rec = string_at(a, _DET_SIZE)
-            m = unpack(rec)
-            metas.append(m)
-            blobs.append(rec[_C_OFFSET:_C_OFFSET + 80])
-            blobs.append(string_at(addr_of(m[4] + _MATD_DATA_OFFSET).value, 72))
-        # [c (2), p (8), H (9)] per detection, moved to OpenCV's pixel centres (see _READOUT)
-        v = np.frombuffer(b"".join(blobs), dtype=np.float64).reshape(n, 19) @ _READOUT_M + _READOUT_B
-        centres = v[:, :2]
-        corners = v[:, 2:10].reshape(n, 4, 2)
-        hs = v[:, 10:].reshape(n, 3, 3)
+        unpack_record, unpack_h, pack_row = _DET_RECORD.unpack, _H_DOUBLES.unpack, _ROW.pack
+        o = LIBAPRILTAG_PIXEL_OFFSET
+        metas, rows = [], []
+        for address in (ctypes.c_void_p * n).from_address(_POINTER_AT(za + _ZARRAY_DATA_OFFSET).value):
+            family, index, hamming, margin, h_ptr, c0, c1, x0, y0, x1, y1, x2, y2, x3, y3 = unpack_record(
+                _DET_BYTES.from_address(address).raw)
+            metas.append((family, index, hamming, margin))
+            h0, h1, h2, h3, h4, h5, h6, h7, h8 = unpack_h(
+                _H_BYTES.from_address(_POINTER_AT(h_ptr + _MATD_DATA_OFFSET).value).raw)
+            # c - o, p - o, H' = S @ H (see _ROW)
+            rows.append(pack_row(c0 - o, c1 - o, x0 - o, y0 - o, x1 - o, y1 - o, x2 - o, y2 - o, x3 - o, y3 - o,
+                                 h0 - o * h6, h1 - o * h7, h2 - o * h8, h3 - o * h6, h4 - o * h7, h5 - o * h8,
+                                 h6, h7, h8))
+        v = np.frombuffer(bytearray(b"".join(rows)), _ROW_DTYPE)
+        centres, corners, hs = v["c"], v["p"], v["H"]
         ids_of = self._ids
         out = []
-        for k, m in enumerate(metas):
-            name, ids = ids_of[m[0]]
-            out.append(Detection(name, ids[m[1]], m[2], m[3], corners[k], centres[k], hs[k]))
+        for k, (family, index, hamming, margin) in enumerate(metas):
+            name, ids = ids_of[family]
+            out.append(Detection(name, ids[index], hamming, margin, corners[k], centres[k], hs[k]))
         return out
 
     # -- lifetime ---------------------------------------------------------------------------

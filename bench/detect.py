@@ -29,6 +29,13 @@ from deckmark.store import content_hash
 DETECTORS = ("apriltag", "aruco", "charuco")
 CORNER_REFINEMENTS = ("none", "edges")
 CONFIG_SOURCE = "detector config"
+# The thesis's detector (Nicholson 2022, section 3.6): only the four tagCustom48h12 codes
+# printed on the 24-inch recursive array were loaded ("the other 42,207 markers were
+# commented out ... only four code words were loaded in memory", 432 Kb), at a maximum
+# Hamming distance of two ("set to two to improve occlusion resistance"). The full family at
+# 2 bits would need a 4.67e9-byte decode table (apriltag_detector.decode_table_bytes).
+THESIS_FAMILY = "tagCustom48h12[0-3]"
+THESIS_BITS_CORRECTED = 2
 
 
 def _fail(message: str, name: str) -> None:
@@ -59,12 +66,14 @@ class DetectorConfig:
     family : str
         For ``apriltag``: a family name, a family JSON path or a subset
         (``"tagCustom48h12[0-3]"``), as ``deckmark.families.family.load_family`` reads it.
+        The default is the thesis's: the 4 printed codes of tagCustom48h12 (section 3.6).
         For ``aruco``/``charuco``: an OpenCV dictionary (``"DICT_4X4_50"``, with or without an
         ``aruco:`` prefix, ``"DICT_APRILTAG_36h11"``), or a deckmark family with a classic
         layout, exported as an OpenCV dictionary.
     bits_corrected : int
         AprilTag: most bit errors corrected (libapriltag's decode table; the library's limit
-        is 3). ArUco: ignored (see ``aruco_params['errorCorrectionRate']``).
+        is 3; by default the thesis's 2). ArUco: ignored (see
+        ``aruco_params['errorCorrectionRate']``).
     quad_decimate, quad_sigma, refine_edges, decode_sharpening, nthreads
         libapriltag's detector fields (quad_sigma in pixels).
     min_cluster_pixels, max_nmaxima, critical_angle_rad, max_line_fit_mse,
@@ -78,11 +87,17 @@ class DetectorConfig:
     aruco_params : dict
         ``cv2.aruco.DetectorParameters`` fields by name (``cornerRefinementMethod`` may be given
         as ``"CORNER_REFINE_SUBPIX"`` etc.). Stored as sorted pairs so the config stays hashable.
+    max_decode_table_mb : float, optional
+        AprilTag: refuse a family whose decode table is larger than this many MiB (2**20
+        bytes); None: ``$DECKMARK_MAX_DECODE_TABLE_MB``, else 1024 MiB (see
+        ``apriltag_detector.decode_table_limit_bytes``). A resource limit, not a detector
+        setting: it takes no part in equality, hashing or :attr:`config_id`, and
+        :meth:`to_dict` writes it only when it is set.
     """
 
     detector: str = "apriltag"
-    family: str = "tagCustom48h12"
-    bits_corrected: int = 2
+    family: str = THESIS_FAMILY
+    bits_corrected: int = THESIS_BITS_CORRECTED
     quad_decimate: float = 2.0
     quad_sigma: float = 0.0
     refine_edges: bool = True
@@ -96,6 +111,7 @@ class DetectorConfig:
     deglitch: bool = False
     corner_refinement: str = "none"
     aruco_params: Any = field(default=())
+    max_decode_table_mb: float | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         if self.detector not in DETECTORS:
@@ -118,6 +134,9 @@ class DetectorConfig:
         for name in ("refine_edges", "deglitch"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 _fail(f"expected true or false, got {getattr(self, name)!r}", name)
+        if self.max_decode_table_mb is not None:
+            _check_number(self.max_decode_table_mb, "max_decode_table_mb", low=0.0, low_open=True)
+            object.__setattr__(self, "max_decode_table_mb", float(self.max_decode_table_mb))
         params = self.aruco_params
         if params is None:
             params = ()
@@ -147,6 +166,10 @@ class DetectorConfig:
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["aruco_params"] = self.aruco_params_dict
+        if d["max_decode_table_mb"] is None:
+            # unset, it stays out: the dicts (and the hashes of them) of configs from before
+            # the field existed are unchanged
+            del d["max_decode_table_mb"]
         return d
 
     @classmethod
@@ -170,7 +193,9 @@ class DetectorConfig:
     @property
     def config_id(self) -> str:
         """Content hash of the settings (names results; equal configs give equal ids)."""
-        return content_hash("detector-config/1", self.to_dict())
+        d = self.to_dict()
+        d.pop("max_decode_table_mb", None)  # a memory limit changes no result
+        return content_hash("detector-config/1", d)
 
     def replace(self, **changes: Any) -> "DetectorConfig":
         d = self.to_dict()

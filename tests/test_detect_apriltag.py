@@ -368,3 +368,80 @@ def test_threads_give_the_same_detections():
             fr = det.detect(img)
         found.append(sorted((d.id, tuple(np.round(d.corners_px.ravel(), 9))) for d in fr))
     assert found[0] == found[1] and len(found[0]) == 4
+
+
+# -- the per-frame readout ------------------------------------------------------------------------
+
+def _as_tuples(fr):
+    return sorted((d.family, d.id, d.hamming, d.decision_margin, d.corners_px.tobytes(), d.center_px.tobytes(),
+                   d.homography.tobytes()) for d in fr)
+
+
+def test_every_image_form_gives_the_same_detections():
+    # The fast path hands a C-contiguous uint8 array to the library as it is; read-only,
+    # Fortran-ordered, row-strided and (H, W, 1) images go through as_image_u8 first.
+    fam = load_family("tag36h11")
+    img = tag_scene(fam, [3, 8, 20], px_per_cell=6)
+    read_only = img.copy()
+    read_only.setflags(write=False)
+    wide = np.zeros((img.shape[0], img.shape[1] + 40), np.uint8)
+    wide[:, 20:20 + img.shape[1]] = img
+    forms = [read_only, np.asfortranarray(img), wide[:, 20:20 + img.shape[1]], img[:, :, None]]
+    assert not forms[2].flags.c_contiguous
+    with make_detector(DetectorConfig(family="tag36h11", bits_corrected=1)) as det:
+        want = _as_tuples(det.detect(img))
+        assert len(want) == 3
+        for form in forms:
+            assert _as_tuples(det.detect(form)) == want
+    assert not read_only.flags.writeable
+
+
+def test_records_are_copies_that_outlive_the_frame():
+    fam = load_family("tag36h11")
+    a, b = tag_scene(fam, [1, 2], px_per_cell=6, seed=1), tag_scene(fam, [5], px_per_cell=8, seed=2)
+    with make_detector(DetectorConfig(family="tag36h11", bits_corrected=1)) as det:
+        first = det.detect(a)
+        kept = _as_tuples(first)
+        for _ in range(5):
+            det.detect(b)
+        assert _as_tuples(first) == kept
+        empty = det.detect(np.full((120, 160), 128, np.uint8))
+    assert len(empty) == 0 and empty.detections == []
+    assert sorted(d.id for d in first) == [1, 2]
+    d = first[0]
+    # each record's arrays are its own rows (views of one per-frame array, not of C memory)
+    assert d.corners_px.shape == (4, 2) and d.center_px.shape == (2,) and d.homography.shape == (3, 3)
+    assert d.corners_px.flags.writeable and not np.shares_memory(d.corners_px, first[1].corners_px)
+
+
+def test_detector_keeps_its_own_function_types():
+    # Other code re-declares argtypes/restype on the shared, cached libapriltag handle (the
+    # families' and markers' tests do); the detector binds its own function objects.
+    from deckmark.families.libapriltag import load_library
+
+    shared = load_library()
+    names = ["apriltag_detector_create", "apriltag_detector_destroy", "apriltag_detector_detect",
+             "apriltag_detections_destroy", "apriltag_detector_add_family_bits"]
+    saved = {n: (getattr(shared, n).restype, getattr(shared, n).argtypes) for n in names}
+    fam = load_family("tag36h11")
+    img = tag_scene(fam, [4], px_per_cell=6)
+    try:
+        for n in names:
+            getattr(shared, n).restype = ctypes.c_void_p
+            getattr(shared, n).argtypes = [ctypes.c_void_p] * (3 if n.endswith("bits") else 2 if n.endswith("detect")
+                                                               else 1 if "destroy" in n else 0)
+        with make_detector(DetectorConfig(family="tag36h11", bits_corrected=1)) as det:
+            assert [d.id for d in det.detect(img)] == [4]
+    finally:
+        for n, (restype, argtypes) in saved.items():
+            getattr(shared, n).restype = restype
+            getattr(shared, n).argtypes = argtypes
+
+
+def test_speed_script_runs_both_bindings_on_the_same_frames():
+    # detect_speed.time_rows raises if the two bindings find different numbers of tags
+    from deckmark.bench import detect_speed
+
+    row = detect_speed.time_rows("tag36h11", detect_speed.frames("tag36h11", 2), 2.0, 1, 1)
+    assert row["frames"] == 2 and row["detections_per_frame"] >= 1
+    assert row["ours_median_ms"] > 0 and row["wheel_median_ms"] > 0 and row["bare_c_median_ms"] > 0
