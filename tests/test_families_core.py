@@ -20,6 +20,13 @@ from deckmark.families.layout import generated_layout_string, parse_layout
 from deckmark.families.libapriltag import (BUILTIN_NAMES, CFamily, apriltag_family_t, library_path, load_library,
                                            read_builtin)
 
+
+def _private_library():
+    # A CDLL object of our own: setting restype/argtypes on the shared load_library() handle
+    # would change the function types every other user of it relies on.
+    from deckmark.families.libapriltag import library_path
+    return ctypes.CDLL(str(library_path()))
+
 CUSTOM48 = ("dddddddddddbbbbbbbbddbwwwwwwbddbwddddwbddbwdxxdwbddbwdxxdwbddbwddddwbddbwwwwwwbddbbbbbbbbddddddddddd")
 
 # The layout each libapriltag family was generated from (the issue's list; apriltag-generation Tag*.java).
@@ -67,7 +74,7 @@ def test_layout_known_values():
 
 @pytest.mark.parametrize("name", BUILTIN_NAMES)
 def test_render_equals_apriltag_to_image_and_rotation_direction(name):
-    lib = load_library()
+    lib = _private_library()
     lib.apriltag_to_image.restype = ctypes.POINTER(_Image)
     lib.apriltag_to_image.argtypes = [ctypes.POINTER(apriltag_family_t), ctypes.c_uint32]
     lib.image_u8_destroy.argtypes = [ctypes.POINTER(_Image)]
@@ -244,6 +251,9 @@ def test_cfamily_detected_by_libapriltag():
 
 
 def test_register_generated(monkeypatch):
+    # Register the package's own generated families first, into the real registry: imported
+    # for the first time inside this test, they would land in the throw-away copy below.
+    family_names()
     monkeypatch.setattr(F, "_GENERATED", dict(F._GENERATED))
     monkeypatch.setattr(F, "_GENERATED_CACHE", {})
     calls = []
@@ -405,7 +415,7 @@ class _Detection(ctypes.Structure):
 
 def _detect_ids(fam: Family, tag_id: int) -> list[int]:
     """Render tag_id with libapriltag's apriltag_to_image, pad it white, detect it with a CFamily."""
-    lib = load_library()
+    lib = _private_library()
     lib.apriltag_to_image.restype = ctypes.POINTER(_Image)
     lib.apriltag_to_image.argtypes = [ctypes.POINTER(apriltag_family_t), ctypes.c_uint32]
     lib.image_u8_destroy.argtypes = [ctypes.POINTER(_Image)]

@@ -20,6 +20,13 @@ from deckmark.markers.draw import cells_to_image, family_geometry, tag_cells, ta
 from deckmark.markers.spec import load_array_spec
 from deckmark.markers.texture import array_texture, array_to_pixels, rasterize
 
+
+def _private_library():
+    # A CDLL object of our own: setting restype/argtypes on the shared load_library() handle
+    # would change the function types every other user of it relies on.
+    from deckmark.families.libapriltag import library_path
+    return ctypes.CDLL(str(library_path()))
+
 READY = Path(__file__).resolve().parents[1] / "scenarios" / "markers"
 # libapriltag puts pixel (0, 0)'s centre at (0.5, 0.5) (AprilRobotics/apriltag issue 121);
 # the spec and textures use OpenCV's convention (centre at (0, 0)). Measured below.
@@ -53,7 +60,7 @@ class MiniDetector:
     """libapriltag's detector for one family (a ``Family``), decimation 1, no blur, no bit correction."""
 
     def __init__(self, family, *, decimate: float = 1.0):
-        self.lib = lib = load_library()
+        self.lib = lib = _private_library()
         lib.apriltag_detector_create.restype = c_void_p
         lib.apriltag_detector_add_family_bits.argtypes = [c_void_p, c_void_p, c_int]
         lib.apriltag_detector_detect.restype = POINTER(_Zarray)
@@ -111,7 +118,7 @@ class _ImageU8(ctypes.Structure):
 
 @pytest.mark.parametrize("name", BUILTIN_NAMES)
 def test_drawn_cells_equal_libapriltag_apriltag_to_image(name):
-    lib = load_library()
+    lib = _private_library()
     create = getattr(lib, f"{name}_create")
     create.restype = POINTER(apriltag_family_t)
     destroy = getattr(lib, f"{name}_destroy")
