@@ -39,6 +39,7 @@ import numpy as np
 from deckmark.errors import DeckmarkError, MissingToolError
 from deckmark.families.family import Family, load_family
 from deckmark.families.libapriltag import CFamily, apriltag_family_t, load_library
+from deckmark.families.theory import decode_table_bytes
 
 from .detect import (CONFIG_SOURCE, Detection, DetectorConfig, FrameDetections, as_image_u8, homography_from_corners,
                      refine_detection)
@@ -264,22 +265,6 @@ def _check_layout(lib: SimpleNamespace) -> None:
     if back.shape != (2, 3) or not np.array_equal(back.ravel(), probe):
         raise MissingToolError("libapriltag's matd_t does not match AprilTag 3.4.5's layout; install "
                                "apriltag-python 3.4.5", source="libapriltag")
-
-
-def decode_table_bytes(ncodes: int, nbits: int, bits_corrected: int) -> int:
-    """Bytes libapriltag 3.4.5 allocates for one family's decode table.
-
-    Follows ``quick_decode_init``: capacity ncodes * (1 + nbits + nbits(nbits-1) +
-    nbits(nbits-1)(nbits-2)) up to the level corrected, three slots per entry of capacity,
-    16 bytes a slot. tagCustom48h12 (42211 codes, 48 bits) at 2 bits: 4.67e9 bytes; its
-    4-code subset at 2 bits: 442,560 bytes (432 KiB, the thesis's "432 Kb", section 3.6).
-    """
-    return 3 * DECODE_ENTRY_BYTES * ncodes * _capacity_per_code(nbits, bits_corrected)
-
-
-def _capacity_per_code(nbits: int, bits_corrected: int) -> int:
-    terms = [1, nbits, nbits * (nbits - 1), nbits * (nbits - 1) * (nbits - 2)]
-    return sum(terms[:bits_corrected + 1])
 
 
 def _capacity_formula(nbits: int, bits_corrected: int) -> str:

@@ -60,9 +60,10 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from deckmark.errors import DeckmarkError, MissingToolError
+from deckmark.families.theory import decode_table_bytes
 from deckmark.store import content_hash, write_json
 
-from .detect import DetectorConfig
+from .detect import THESIS_BITS_CORRECTED, THESIS_FAMILY, DetectorConfig
 
 # --- the model's stated constants -------------------------------------------------------
 
@@ -90,9 +91,9 @@ DEFAULT_IPC = 1.0
 
 #: The 32-bit target's whole address space: no allocation can be larger.
 ADDRESS_SPACE_BYTES = 2**32
-#: sizeof(struct quick_decode_entry) on ARM EABI: uint64 rcode, uint16 id, uint8 hamming,
-#: uint8 rotation, padded to the 8-byte alignment of uint64.
-QUICK_DECODE_ENTRY_BYTES = 16
+# sizeof(struct quick_decode_entry) is 16 bytes on ARM EABI too (uint64 rcode, uint16 id,
+# uint8 hamming, uint8 rotation, padded to the 8-byte alignment of uint64), so the host's
+# decode_table_bytes (families.theory) holds on the target.
 MIB = 1024 * 1024
 
 #: Bumped whenever the driver, plugin or model changes what a cached result means.
@@ -625,24 +626,6 @@ def _family_key(family) -> str:
                         np.asarray(family.ids).tolist())
 
 
-def decode_table_bytes(ncodes: int, nbits: int, bits_corrected: int) -> int:
-    """Bytes of libapriltag 3.4.5's quick-decode table on the 32-bit target.
-
-    ``quick_decode_init`` (apriltag.c) reserves ``3 x capacity`` entries of
-    ``QUICK_DECODE_ENTRY_BYTES``, capacity = ncodes x (1 + nbits + nbits(nbits-1) + ...)
-    up to ``bits_corrected`` terms (the library counts ordered bit pairs, twice the
-    combinations). tagCustom48h12 (42,211 codes, 48 bits) at 2 bits: 4.67e9 bytes.
-    """
-    capacity = ncodes
-    if bits_corrected >= 1:
-        capacity += ncodes * nbits
-    if bits_corrected >= 2:
-        capacity += ncodes * nbits * (nbits - 1)
-    if bits_corrected >= 3:
-        capacity += ncodes * nbits * (nbits - 1) * (nbits - 2)
-    return 3 * capacity * QUICK_DECODE_ENTRY_BYTES
-
-
 # --- running the driver -----------------------------------------------------------------
 
 @dataclass
@@ -1004,11 +987,10 @@ def frame_costs(images: Sequence[Any], config: DetectorConfig | dict, budget: Bu
 
 #: Nicholson (2022) section 3.3: the 24-inch recursive tagCustom48h12 array of ids 0..3
 #: (Figure 3.4), detected with pose estimation at 48 Hz at 640x480 on the JeVois A33, the
-#: family cut to those 4 codes (432 KB of memory), bits corrected 2.
-THESIS_FAMILY = "tagCustom48h12[0,1,2,3]"
+#: family cut to those 4 codes (432 KB of memory), bits corrected 2: the bench's default
+#: configuration (THESIS_FAMILY and THESIS_BITS_CORRECTED come from bench.detect).
 THESIS_FULL_FAMILY = "tagCustom48h12"
 THESIS_RATE_HZ = 48.0
-THESIS_BITS_CORRECTED = 2
 
 
 def recursive_array_image(family: Any = THESIS_FAMILY, *, width_px: int = 640, height_px: int = 480,

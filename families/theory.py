@@ -150,6 +150,20 @@ class DecodeTable:
         return asdict(self)
 
 
+def decode_table_bytes(ncodes: int, nbits: int, bits_corrected: int) -> int:
+    """Bytes libapriltag 3.4.5's formula asks for, in exact (unwrapped) arithmetic.
+
+    3 slots per entry of capacity, 16 bytes a slot, capacity = ncodes (1 + nbits + nbits(nbits-1)
+    + nbits(nbits-1)(nbits-2)) up to the level corrected (the library counts ordered bit
+    pairs). tagCustom48h12 at 2 bits: 4.67e9 bytes; its 4-code subset at 2 bits: 442,560 bytes
+    (432.2 KiB, the thesis's "432 Kb", section 3.6). Where the library's 32-bit arithmetic
+    wraps, :func:`decode_table` says what the library really does.
+    """
+    k = min(int(bits_corrected), MAX_BITS_CORRECTED)
+    per_code = 1 + (k >= 1) * nbits + (k >= 2) * nbits * (nbits - 1) + (k >= 3) * nbits * (nbits - 1) * (nbits - 2)
+    return LOAD_FACTOR_INV * ENTRY_BYTES * int(ncodes) * per_code
+
+
 def decode_table(ncodes: int, nbits: int, bits_corrected: int) -> DecodeTable:
     """The size and fate of libapriltag 3.4.5's decode table (see the module docstring)."""
     if isinstance(bits_corrected, bool) or not isinstance(bits_corrected, (int, np.integer)) or bits_corrected < 0:

@@ -4,7 +4,7 @@
 # Table 3.1, with and without the 4 rotations): see hamming_tradeoff.csv.
 #
 # Bits corrected per family stop where libapriltag's decode table gets large on the host:
-# the full tagCustom48h12 family at 2 bits builds a 4.45 GB table (and cannot be built on the
+# the full tagCustom48h12 family at 2 bits builds a 4.67 GB table (and cannot be built on the
 # 32-bit camera at all), so the full family runs at 0 and 1 bits and the thesis's 4-code
 # subset at 0..3; tag36h11 and tagStandard41h12 stop at 2 (3 bits: about 1.2 GB and 4.7 GB).
 name: negatives

@@ -163,3 +163,13 @@ def test_wrapped_capacity_really_hangs_the_library():
     assert time.perf_counter() - t0 < 6
     with pytest.raises(subprocess.TimeoutExpired):
         theory.measure_decode_table(fam, 3, refuse_hang=False, timeout_s=6)
+
+
+def test_decode_table_bytes_agrees_with_the_library_model_where_it_does_not_wrap():
+    from deckmark.families.theory import decode_table, decode_table_bytes
+    # thesis section 3.6: 4 codes at 2 bits corrected load "432 Kb"
+    assert decode_table_bytes(4, 48, 2) == 442_560
+    for ncodes, nbits, k in [(587, 36, 2), (42211, 48, 1), (42211, 48, 2), (2115, 41, 3), (30, 16, 5)]:
+        table = decode_table(ncodes, nbits, k)
+        if table.status in ("ok", "refused_k_above_3"):
+            assert decode_table_bytes(ncodes, nbits, k) == table.table_bytes
