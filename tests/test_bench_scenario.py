@@ -146,3 +146,20 @@ def test_random_detector_configurations_are_seeded():
     assert [c.settings for c in sr.config_plans(sc)] == [c.settings for c in plans]
     with pytest.raises(DeckmarkError, match="samples > 1"):
         load_scenario(_minimal(detectors={"samples": 2}), source="t.yaml")
+
+
+def test_an_oversized_decode_table_is_refused_before_rendering(tmp_path):
+    # the full tagCustom48h12 family at 2 bits asks libapriltag 3.4.5 for 4.67 GB
+    import yaml
+    from deckmark.bench.scenario_run import build_plan
+    from deckmark.scenario import load_scenario
+    data = yaml.safe_load(open(ROOT / "scenarios" / "tiny-test.yaml"))
+    data["scene"]["marker"] = {"array": "thesis_48h12_24in"}
+    data["layouts"] = [{"name": "full-48h12", "scene": {"marker.array": "thesis_48h12_24in"},
+                        "detector": {"family": "tagCustom48h12", "bits_corrected": 2}}]
+    data.pop("detectors", None)
+    path = tmp_path / "big.yaml"
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(DeckmarkError, match="decode table"):
+        build_plan(load_scenario(path))
+    assert not (tmp_path / "frames").exists()
