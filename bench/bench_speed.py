@@ -73,13 +73,14 @@ def main() -> None:
     t0 = time.perf_counter()
     first = run_scenario(sc, Path(tempfile.mkdtemp(prefix="bench-speed-warm-")), frames_dir=CACHE, progress=False,
                          workers=1)
+    fr = first.tables["frames"]
+    size = f"{int(fr['width_px'].iloc[0])}x{int(fr['height_px'].iloc[0])}"  # the scenario's camera, as rendered
     if first.frames_rendered:
-        print(f"rendered {first.frames_rendered} frames (640x480, 16 spp) in {time.perf_counter() - t0:.1f} s "
+        print(f"rendered {first.frames_rendered} frames ({size}, {sc.spp} spp) in {time.perf_counter() - t0:.1f} s "
               f"(once; cached under {CACHE})")
     plan = build_plan(sc)
     n_items = len(plan.frames) * len(plan.configs)
     pngs = sorted({str(p) for p in (CACHE / "frames").glob("*.png")})
-    fr = first.tables["frames"]
     ids = list(dict.fromkeys(fr["frame_id"]))
     images = [cv2.imread(str(CACHE / "frames" / f"{fid}.png"), cv2.IMREAD_GRAYSCALE) for fid in ids]
     assert len(images) == len(plan.frames) and len(pngs) >= len(images)
@@ -99,7 +100,7 @@ def main() -> None:
         run_scenario(sc, out, frames_dir=CACHE, progress=False, workers=1)
         rows["fixed"].append(time.perf_counter() - t)
     med = {k: statistics.median(v) for k, v in rows.items()}
-    print(f"{len(plan.frames)} frames x {len(plan.configs)} configurations = {n_items} items, 640x480, "
+    print(f"{len(plan.frames)} frames x {len(plan.configs)} configurations = {n_items} items, {size}, "
           f"tagCustom48h12[0-3] bits 2, decimate 1 and 2; medians of {args.repeats} runs")
     print(f"{'':36s}{'wall s':>9s}{'items/s':>9s}{'x direct':>10s}{'ms/item':>9s}")
     direct_item = med["direct loop"] / n_items

@@ -11,12 +11,16 @@ import click
 @click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("-o", "--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Output folder (default out/<scenario name>).")
-@click.option("--frames", type=int, default=None, help="Positive frames per layout (default: the scenario's).")
-@click.option("--negatives", type=int, default=None, help="Frames without a marker (default: the scenario's).")
-@click.option("--spp", type=int, default=None, help="Samples per pixel (default: the scenario's, else the render's).")
+@click.option("--frames", type=int, default=None,
+              help="Frames with the marker per layout, a count (default: the scenario's).")
+@click.option("--negatives", type=int, default=None,
+              help="Frames without a marker, a count; 0 for none (default: the scenario's).")
+@click.option("--spp", type=int, default=None,
+              help="Render samples per pixel, a count (default: the scenario's, else the render's).")
 @click.option("--scheduler", default=None, metavar="ADDR",
               help="Dask scheduler address (tcp://host:8786); default an in-process local cluster.")
-@click.option("--workers", type=int, default=None, help="Threads of the local cluster (default: all cores).")
+@click.option("--workers", type=int, default=None,
+              help="Worker threads of the local cluster, a count (default: one per core); ignored with --scheduler.")
 @click.option("--frames-dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Folder whose frames/ caches the rendered frames (default OUT); runs may share one.")
 @click.option("--no-progress", is_flag=True, help="No progress bars.")

@@ -25,6 +25,8 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 import pandas as pd
 
+from deckmark.frames import pose_error
+
 FLIP_ROT_DEG = 30.0  # schema: a pose more than 30 degrees off is the mirror (ambiguous) solution
 
 
@@ -181,12 +183,8 @@ def pose_errors(T_est: np.ndarray | None, T_true: np.ndarray) -> tuple[float, fl
     """
     if T_est is None:
         return math.nan, math.nan, False
-    T_est, T_true = np.asarray(T_est, float), np.asarray(T_true, float)
-    trans = float(np.linalg.norm(T_est[:3, 3] - T_true[:3, 3]))
-    R = T_est[:3, :3].T @ T_true[:3, :3]
-    cos_angle = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
-    sin_angle = np.linalg.norm([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / 2.0
-    rot_deg = math.degrees(math.atan2(sin_angle, cos_angle))
+    trans, rot_rad = pose_error(T_est, T_true)
+    rot_deg = math.degrees(rot_rad)
     return trans, rot_deg, rot_deg > FLIP_ROT_DEG
 
 
@@ -267,6 +265,7 @@ def summarize(frames: pd.DataFrame, poses: pd.DataFrame, *, edges_m: Sequence[fl
     from .schema import CONFIG
 
     bins = recall_vs_range(frames, edges_m)
+    method_poses = poses[poses["pose_method"] == pose_method]  # once, not per configuration
     rows = []
     for key, g in frames.groupby(GROUP, sort=True):
         pos = g[~g["is_negative"].astype(bool)]
@@ -284,8 +283,8 @@ def summarize(frames: pd.DataFrame, poses: pd.DataFrame, *, edges_m: Sequence[fl
         row["max_reliable_range_m"] = max_reliable_range(b, recall_threshold)
         det = pos[pos["array_detected"].astype(bool)]
         row["min_range_m"] = float(det["range_m"].min()) if not det.empty else math.nan
-        p = poses[(poses["scenario"] == key[0]) & (poses["config_id"] == key[2])
-                  & (poses["pose_method"] == pose_method) & poses["frame_id"].isin(pos["frame_id"])]
+        p = method_poses[(method_poses["scenario"] == key[0]) & (method_poses["config_id"] == key[2])
+                         & method_poses["frame_id"].isin(pos["frame_id"])]
         ok = p[p["pose_ok"].astype(bool)]
         row["pose_ok_fraction"] = float(len(ok) / len(pos)) if len(pos) else math.nan
         row["trans_err_median_m"] = _quantile(ok["trans_err_m"], 0.5)
@@ -352,14 +351,11 @@ def hamming_tradeoff(frames: pd.DataFrame, theory: Any = None) -> pd.DataFrame:
     out = pd.DataFrame(rows)
     if out.empty:
         return out
+    # each row's baseline: the row of its (scenario, layout, detector, family) with the fewest bits corrected
+    base_row = out.groupby(keys[:-1], sort=False, dropna=False)["bits_corrected"].transform("idxmin")
     for name in ("clear", "spray", "shadow"):
-        gains = []
-        for _, r in out.iterrows():
-            same = out[(out["scenario"] == r["scenario"]) & (out["layout"] == r["layout"])
-                       & (out["detector"] == r["detector"]) & (out["family"] == r["family"])]
-            base = same.loc[same["bits_corrected"].idxmin(), f"recall_{name}"]
-            gains.append(r[f"recall_{name}"] - base)
-        out[f"recall_gain_{name}"] = gains
+        recall = out[f"recall_{name}"]
+        out[f"recall_gain_{name}"] = recall.to_numpy() - recall.loc[base_row].to_numpy()
     return out
 
 

@@ -16,6 +16,7 @@ import copy
 import itertools
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -174,13 +175,14 @@ def build_plan(scenario: Scenario) -> Plan:
     scenes = []
     for f in frames:
         # a copy: the render's override step may write into section values given as mappings
-        overrides = {k: _resolve_value(scenario, k, v) for k, v in copy.deepcopy(f.overrides).items()}
+        overrides = {k: _resolve_value(scenario, v) for k, v in copy.deepcopy(f.overrides).items()}
         try:
             scenes.append(load_scene(base, overrides=overrides))
         except DeckmarkError as exc:
             where = "negatives" if f.is_negative else f"layouts[{f.layout}]"
-            raise DeckmarkError(f"frame {f.key} ({where}, scene {exc.source}): {exc.message}", source=src,
-                                field=exc.field) from None
+            if isinstance(base, Path):  # an inline scene is the scenario's own: no other file to name
+                where += f", scene {exc.source}"
+            raise DeckmarkError(f"frame {f.key} ({where}): {exc.message}", source=src, field=exc.field) from None
     configs = config_plans(scenario)
     dcs, ids = [], []
     for c in configs:
@@ -194,10 +196,13 @@ def build_plan(scenario: Scenario) -> Plan:
                                 field=f"detectors.{exc.field}" if exc.field else "detectors") from None
         dcs.append(dc)
         ids.append(layout_config_id(c.layout, dc))
-    dupes = sorted({i for i in ids if ids.count(i) > 1})
-    if dupes:
-        raise DeckmarkError("two configurations of one layout are identical (e.g. a grid over a field the "
-                            "detector ignores); remove the repetition", source=src, field="detectors.grid")
+    first_of: dict[str, ConfigPlan] = {}
+    for c, cid in zip(configs, ids):
+        if cid in first_of:
+            raise DeckmarkError(f"layout '{c.layout}' configurations {first_of[cid].index} and {c.index} are "
+                                "identical (e.g. a grid over a field the detector ignores); remove the repetition",
+                                source=src, field="detectors.grid")
+        first_of[cid] = c
     return Plan(scenario=scenario, frames=frames, scenes=scenes, configs=configs, detector_configs=dcs,
                 config_ids=ids)
 
@@ -208,7 +213,7 @@ def build_plan(scenario: Scenario) -> Plan:
 _PATH_SUFFIXES = (".json", ".yaml", ".yml")
 
 
-def _resolve_value(scenario: Scenario, key: str, value: Any) -> Any:
+def _resolve_value(scenario: Scenario, value: Any) -> Any:
     if isinstance(value, str) and value.endswith(_PATH_SUFFIXES) and not value.startswith("/"):
         candidate = scenario.resolve(value)
         if candidate.exists():

@@ -97,7 +97,7 @@ SUMMARY = {
     "scenario": ("string", "scenario name"),
     "config_id": ("string", "detector configuration"),
     "array_name": ("string", "layout"),
-    **{k: v for k, v in CONFIG.items()},
+    **CONFIG,
     "frames": ("int64", "frames scored"),
     "recall": ("float64", "fraction of positive frames where the array was detected"),
     "max_reliable_range_m": ("float64", "largest range bin with array recall >= 0.95, metres"),

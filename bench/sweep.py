@@ -189,7 +189,8 @@ def _conditions(truth: dict) -> dict[str, Any]:
             value = truth.get(name)
             row[name] = math.inf if value is None else float(value)  # schema: inf = clear
         elif name == "sea_state":
-            row[name] = int(truth.get("sea_state", -1) if truth.get("sea_state") is not None else -1)
+            value = truth.get(name)
+            row[name] = -1 if value is None else int(value)  # schema: -1 = no deck motion
         else:
             value = truth.get(name)
             row[name] = math.nan if value is None else float(value)
@@ -203,8 +204,7 @@ def _motion(truth: dict) -> dict[str, Any]:
     def num(value: Any, default: float = math.nan) -> float:
         return default if value is None else float(value)
 
-    return {"wave_kind": wave.get("kind", "none") if wave else "none",
-            "wave_amplitude_m": num(wave.get("amplitude_m"), 0.0) if wave else 0.0,
+    return {"wave_kind": wave.get("kind", "none"), "wave_amplitude_m": num(wave.get("amplitude_m"), 0.0),
             "motion_time_s": num(m.get("time_s")), "deck_roll_deg": num(m.get("roll_deg"), 0.0),
             "deck_pitch_deg": num(m.get("pitch_deg"), 0.0), "deck_heave_m": num(m.get("heave_m"), 0.0)}
 
@@ -509,7 +509,7 @@ def _theory_columns(family: str, bits_corrected: int) -> dict[str, float]:
     from deckmark.families.theory import false_positive_rate
 
     nan = {"theory_fp_per_quad": math.nan, "theory_fp_per_quad_4rot": math.nan}
-    if family.startswith("aruco:") or family.startswith("DICT_"):
+    if family.startswith(("aruco:", "DICT_")):
         return nan
     try:
         fam = load_family(family)

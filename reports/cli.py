@@ -17,12 +17,26 @@ def _length(value: str, option: str) -> float:
         raise DeckmarkError(exc.message, source="command line", field=option) from None
 
 
-def _envelope(range_min: str, range_max: str) -> tuple[float, float]:
-    lo, hi = _length(range_min, "--range-min"), _length(range_max, "--range-max")
-    if not 0 <= lo < hi:
+def _envelope(range_min: str | None, range_max: str | None) -> tuple[float | None, float | None]:
+    """The range span (m); an end given as None stays open."""
+    lo = None if range_min is None else _length(range_min, "--range-min")
+    hi = None if range_max is None else _length(range_max, "--range-max")
+    if lo is not None and hi is not None and not 0 <= lo < hi:
         raise DeckmarkError(f"range envelope {range_min} .. {range_max}; expected 0 <= min < max",
                             source="command line", field="--range-min")
     return lo, hi
+
+
+def _camera(value: str):
+    """A ``--camera`` value: a preset name or a camera file; its errors name the option."""
+    from deckmark.camera import load_camera
+
+    try:
+        return load_camera(value)
+    except DeckmarkError as exc:
+        if exc.field:  # an error inside the file names the file and its field already
+            raise
+        raise DeckmarkError(f"{value!r}: {exc.message}", source="command line", field="--camera") from None
 
 
 def _check_out(out: str) -> Path:
@@ -46,12 +60,15 @@ def _fraction(value: float, option: str) -> float:
 
 _results = click.argument("results", nargs=-1, required=True, type=click.Path(file_okay=False))
 _out = click.option("-o", "--output", "out", required=True, help="report file (.html); tables go beside it as CSV")
+_LENGTH = "a length with its unit: m, cm, mm, in or ft"
 _budget = click.option("--budget-hz", type=float, default=48.0, show_default=True,
-                       help="emulated JeVois A33 frame-rate budget (the thesis ran at 48 Hz)")
+                       help="emulated JeVois A33 frame-rate budget, Hz (the thesis ran at 48 Hz)")
 _min_recall = click.option("--min-recall", type=float, default=0.95, show_default=True,
-                           help="recall that counts as reliable (fraction)")
-_rmin = click.option("--range-min", default="1m", show_default=True, help="near end of the range envelope (with unit)")
-_rmax = click.option("--range-max", default="5m", show_default=True, help="far end of the range envelope (with unit)")
+                           help="recall that counts as reliable, a fraction in (0, 1]")
+_rmin = click.option("--range-min", default="1m", show_default=True,
+                     help=f"near end of the range envelope, camera to array centre; {_LENGTH}")
+_rmax = click.option("--range-max", default="5m", show_default=True,
+                     help=f"far end of the range envelope; {_LENGTH}")
 
 
 def _done(path: Path, report) -> None:
@@ -77,9 +94,9 @@ def layout_cmd(results, out, range_min, range_max, budget_hz, min_recall):
 
     path = _check_out(out)
     lo, hi = _envelope(range_min, range_max)
+    budget_hz, min_recall = _positive(budget_hz, "--budget-hz"), _fraction(min_recall, "--min-recall")
     data = load_results(*results)
-    report = build_layout_report(data, range_min_m=lo, range_max_m=hi, budget_hz=_positive(budget_hz, "--budget-hz"),
-                                 min_recall=_fraction(min_recall, "--min-recall"))
+    report = build_layout_report(data, range_min_m=lo, range_max_m=hi, budget_hz=budget_hz, min_recall=min_recall)
     _done(report.write(path), report)
 
 
@@ -87,18 +104,18 @@ def layout_cmd(results, out, range_min, range_max, budget_hz, min_recall):
 @_results
 @_out
 @_budget
-@click.option("--range-min", default=None, help="only frames at or beyond this range (with unit)")
-@click.option("--range-max", default=None, help="only frames up to this range (with unit)")
+@click.option("--range-min", default=None, help=f"only frames at or beyond this range (default: no limit); {_LENGTH}")
+@click.option("--range-max", default=None, help=f"only frames up to this range (default: no limit); {_LENGTH}")
 def sweep_cmd(results, out, budget_hz, range_min, range_max):
     """Recall and pose error against emulated frame rate for every detector configuration."""
     from .load import load_results
     from .sweep import build_sweep_report
 
     path = _check_out(out)
-    lo = None if range_min is None else _length(range_min, "--range-min")
-    hi = None if range_max is None else _length(range_max, "--range-max")
+    lo, hi = _envelope(range_min, range_max)
+    budget_hz = _positive(budget_hz, "--budget-hz")
     data = load_results(*results)
-    report = build_sweep_report(data, budget_hz=_positive(budget_hz, "--budget-hz"), range_min_m=lo, range_max_m=hi)
+    report = build_sweep_report(data, budget_hz=budget_hz, range_min_m=lo, range_max_m=hi)
     _done(report.write(path), report)
 
 
@@ -109,21 +126,21 @@ def sweep_cmd(results, out, budget_hz, range_min, range_max):
 @_rmax
 @_min_recall
 @click.option("--cell-size", default="2.4in", show_default=True,
-              help="cell side of the marker's largest tag (the thesis's 24-inch tagCustom48h12 array: 24 in / 10 cells)")
-@click.option("--marker-width", default="24in", show_default=True, help="total width of the marker")
+              help="cell side of the marker's largest tag (the thesis's 24-inch tagCustom48h12 array: 24 in / 10 "
+                   f"cells); {_LENGTH}")
+@click.option("--marker-width", default="24in", show_default=True, help=f"total width of the marker; {_LENGTH}")
 @click.option("--array", "array_name", default=None, help="measure the threshold on this layout only (layout or array_name)")
 @click.option("--camera", "cameras", multiple=True, help="extra candidate: a camera preset or YAML/JSON file (repeatable)")
 def lens_cmd(results, out, range_min, range_max, min_recall, cell_size, marker_width, array_name, cameras):
     """Camera and lens sizing: px/bit threshold, range against focal length, candidate cameras."""
-    from deckmark.camera import load_camera
-
     from .lens import build_lens_report
     from .load import load_results
 
     path = _check_out(out)
     lo, hi = _envelope(range_min, range_max)
     cell, width = _length(cell_size, "--cell-size"), _length(marker_width, "--marker-width")
-    extra = [load_camera(c) for c in cameras]
+    min_recall = _fraction(min_recall, "--min-recall")
+    extra = [_camera(c) for c in cameras]
     data = load_results(*results)
     names = set(data.frames["array_name"].dropna().astype(str)) - {""}
     if "layout" in data.frames.columns:
@@ -133,7 +150,7 @@ def lens_cmd(results, out, range_min, range_max, min_recall, cell_size, marker_w
                             source="command line",
                             field="--array")
     report = build_lens_report(data, cell_m=cell, marker_width_m=width, range_min_m=lo, range_max_m=hi,
-                               min_recall=_fraction(min_recall, "--min-recall"), array_name=array_name, cameras=extra)
+                               min_recall=min_recall, array_name=array_name, cameras=extra)
     _done(report.write(path), report)
 
 

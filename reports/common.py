@@ -56,7 +56,3 @@ def fill_meta(report: Report, data: BenchData) -> None:
     for text in data.missing:
         report.note_missing(text)
     report.footer = measure.__doc__.split("\n\n", 1)[1].strip()
-
-
-def pct(x: float) -> str:
-    return "—" if pd.isna(x) else f"{100.0 * x:.0f} %"

@@ -72,17 +72,12 @@ def threshold_from_bins(bins: pd.DataFrame, min_recall: float) -> float:
     if bins.empty:
         return float("nan")
     b = bins.sort_values("bin_lo_px")
-    ok = (b["rate"] >= min_recall).to_numpy()
-    if not ok[-1]:
-        return float("nan")
-    # walk down from the top bin while bins stay reliable
-    i = len(ok) - 1
-    while i > 0 and ok[i - 1]:
-        i -= 1
-    return float(b["bin_lo_px"].iloc[i])
+    return _threshold_from_counts(b["bin_lo_px"].to_numpy(float), b["tags"].to_numpy(float),
+                                  b["detected"].to_numpy(float), min_recall)
 
 
 def _threshold_from_counts(lo_edges: np.ndarray, tags: np.ndarray, detected: np.ndarray, min_recall: float) -> float:
+    """:func:`threshold_from_bins` on counts per bin (ascending edges; empty bins are skipped)."""
     present = tags > 0
     if not present.any():
         return float("nan")
@@ -90,6 +85,7 @@ def _threshold_from_counts(lo_edges: np.ndarray, tags: np.ndarray, detected: np.
     ok = rate >= min_recall
     if not ok[-1]:
         return float("nan")
+    # walk down from the top bin while bins stay reliable
     i = len(ok) - 1
     while i > 0 and ok[i - 1]:
         i -= 1

@@ -203,16 +203,19 @@ def false_positive_rates(frames: pd.DataFrame, by: list[str] = CANDIDATE) -> pd.
 
 
 def frame_rates(frames: pd.DataFrame, by: list[str] = CANDIDATE) -> pd.DataFrame:
-    """Median emulated A33 frame rate and host time per group, and how many frames were emulated."""
+    """Median emulated A33 frame rate and host time per group, how many frames were emulated, and
+    the fraction of those (not of all frames: the others carry no budget verdict) within the budget."""
     g = frames.groupby(by, observed=True, dropna=False)
     fps = pd.to_numeric(frames["emulated_fps"], errors="coerce")
-    emulated = frames.assign(_fps=fps.where(np.isfinite(fps)))
+    was_emulated = np.isfinite(fps)
+    emulated = frames.assign(_fps=fps.where(was_emulated),
+                             _fits=frames["fits_budget"].astype(float).where(was_emulated))
     ge = emulated.groupby(by, observed=True, dropna=False)
     out = pd.DataFrame({
         "emulated_frames": ge["_fps"].count(),
         "emulated_fps_median": ge["_fps"].median(),
         "host_time_median_s": g["host_time_s"].median(),
-        "fits_budget_fraction": g["fits_budget"].mean(),
+        "fits_budget_fraction": ge["_fits"].mean(),
     }).reset_index()
     return out
 
@@ -227,8 +230,8 @@ def pareto_front(table: pd.DataFrame, maximize: list[str], minimize: list[str] =
     values[:, len(maximize):] *= -1.0  # all objectives maximized
     valid = np.all(np.isfinite(values), axis=1)
     on = np.zeros(len(table), dtype=bool)
+    other = values[valid]
     for i in np.flatnonzero(valid):
-        other = values[valid]
         dominated = np.any(np.all(other >= values[i], axis=1) & np.any(other > values[i], axis=1))
         on[i] = not dominated
     return pd.Series(on, index=table.index)

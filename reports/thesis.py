@@ -20,6 +20,8 @@ import math
 import numpy as np
 import pandas as pd
 
+from deckmark.bench.metrics import base_family
+
 from . import measure, style
 from .common import fill_meta, provenance
 from .html import Report
@@ -73,11 +75,6 @@ def table_3_1() -> tuple[pd.DataFrame | None, str | None]:
     table = pd.DataFrame(rows)
     table["flag"] = table["matches_to_rounding"].eq(False)
     return table, None
-
-
-def base_family(spec: str) -> str:
-    """``tagCustom48h12`` of ``tagCustom48h12[0-3]`` (a subset of a family's codes)."""
-    return str(spec).split("[", 1)[0].strip()
 
 
 def measured_false_positives(data: BenchData) -> pd.DataFrame:

@@ -163,3 +163,11 @@ def test_an_oversized_decode_table_is_refused_before_rendering(tmp_path):
     with pytest.raises(DeckmarkError, match="decode table"):
         build_plan(load_scenario(path))
     assert not (tmp_path / "frames").exists()
+
+
+def test_identical_configurations_are_refused_naming_both():
+    # a grid that repeats a value gives two configurations with one id: their parts would collide
+    sc = load_scenario(_minimal(detectors={"grid": {"bits_corrected": [1, 0, 1]}}), source="t.yaml")
+    with pytest.raises(DeckmarkError) as err:
+        sr.build_plan(sc)
+    assert err.value.field == "detectors.grid" and "configurations 0 and 2 are identical" in err.value.message

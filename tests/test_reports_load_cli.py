@@ -77,3 +77,15 @@ def test_report_refuses_a_folder_as_output(tmp_path):
     (tmp_path / "x.html").mkdir()
     with pytest.raises(DeckmarkError):
         Report("k", "t").write(tmp_path / "x.html")
+
+
+def test_cli_refuses_reversed_sweep_span_and_names_camera_option(folder, tmp_path, capsys):
+    out = tmp_path / "sweep.html"
+    out.write_text("old report")
+    assert main(["report", "sweep", str(folder), "-o", str(out), "--range-min", "5m", "--range-max", "1m"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "--range-min" in err and "min < max" in err
+    assert main(["report", "lens", str(folder), "-o", str(out), "--camera", "no-such-camera"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "field '--camera'" in err and "no-such-camera" in err
+    assert out.read_text() == "old report"

@@ -88,3 +88,16 @@ def test_pareto_front_matches_brute_force(points):
         dominated = any(a2 >= a and b2 <= b and (a2 > a or b2 < b) for a2, b2 in points)
         assert bool(front.iloc[i]) == (not dominated)
     assert front.any()
+
+
+def test_fits_budget_fraction_counts_emulated_frames_only():
+    # 2 of 4 frames emulated, both within the budget: the fraction is 1, not 2/4 (load_results
+    # reads the other frames' missing verdict as False)
+    nan = float("nan")
+    frames = pd.DataFrame({"config_id": ["a"] * 4, "emulated_fps": [50.0, 60.0, nan, nan],
+                           "fits_budget": [True, True, False, False], "host_time_s": [0.01, 0.02, 0.03, 0.04]})
+    rates = measure.frame_rates(frames).set_index("config_id").loc["a"]
+    assert rates["emulated_frames"] == 2 and rates["emulated_fps_median"] == 55.0
+    assert rates["fits_budget_fraction"] == 1.0 and rates["host_time_median_s"] == pytest.approx(0.025)
+    frames["fits_budget"] = pd.array([True, False, None, None], dtype="boolean")  # as the bench writes it
+    assert measure.frame_rates(frames)["fits_budget_fraction"].iloc[0] == 0.5
