@@ -33,11 +33,12 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--reps", type=int, default=5)
-    ap.add_argument("--variant", default=None)
-    ap.add_argument("--width", type=int, default=640)
-    ap.add_argument("--height", type=int, default=480)
+    ap = argparse.ArgumentParser(description="Render speed of deckmark against a bare mi.render (medians).")
+    ap.add_argument("--reps", type=int, default=5,
+                    help="timed runs per measurement (the stage table uses 4x as many); default 5")
+    ap.add_argument("--variant", default=None, help="Mitsuba variant (default: the best available here)")
+    ap.add_argument("--width", type=int, default=640, help="image width in pixels (default 640)")
+    ap.add_argument("--height", type=int, default=480, help="image height in pixels (default 480)")
     ap.add_argument("--stages-only", action="store_true", help="only the table of our own work by stage")
     args = ap.parse_args()
 
@@ -99,7 +100,6 @@ def main() -> None:
         print(f"{'  within render_frame':<28}{spp:>5}{mits:>18.3f}{'':>12}{'':>8}{own / mits * 100:>9.1f}%"
               f"   (our own {own * 1000:.0f} ms per frame)")
 
-    geo = scene_geometry(base)
     drops_target = 3000
     spray_probe = load_scene(hover, overrides={**size, "camera.distortion": False, "spray.density_m3": 1.0})
     volume = scene_geometry(spray_probe).drops.volume_m3

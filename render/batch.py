@@ -13,13 +13,17 @@ from typing import Iterable
 import numpy as np
 
 from deckmark.errors import DeckmarkError
+from deckmark.store import read_mapping
 
-from .frame import FrameRecord, render_frame
+from .frame import FRAMES_DIR, FrameRecord, render_frame
 from .scene import SceneSpec, load_scene
 
 
 def scene_grid(base: SceneSpec | str | Path | dict, grid: dict[str, Iterable]) -> list[SceneSpec]:
     """Every combination of dotted-field values over a base scene.
+
+    Every scene is validated; an error names the base's file (if it came from one) and the field.
+    An empty grid gives the base scene alone.
 
     >>> scene_grid("scenarios/render/thesis-hover.yaml", {"pose.range_m": [2, 3], "sun.elevation_deg": [30, 60]})  # doctest: +SKIP
     """
@@ -28,24 +32,23 @@ def scene_grid(base: SceneSpec | str | Path | dict, grid: dict[str, Iterable]) -
     elif isinstance(base, dict):
         data, source = base, None
     else:
-        import yaml
-
         source = str(base)
-        data = yaml.safe_load(Path(base).read_text()) or {}
+        data = read_mapping(base, what="scene", allow_empty=True)
         data.setdefault("name", Path(base).stem)
     keys = list(grid)
-    scenes = []
-    for values in itertools.product(*(list(grid[k]) for k in keys)):
-        overrides = dict(zip(keys, values))
-        spec = load_scene(data, overrides=overrides)
-        scenes.append(spec.model_copy(update={"source": source}) if source else spec)
-    return scenes
+    return [load_scene(data, overrides=dict(zip(keys, values)), source=source)
+            for values in itertools.product(*(list(grid[k]) for k in keys))]
 
 
 def render_batch(scenes: Iterable[SceneSpec | str | Path | dict], out_dir: str | Path, *, spp: int | None = None,
                  progress: bool = True, variant: str | None = None) -> list[FrameRecord]:
     """Render every scene (validating all of them first), skipping frames already on disk."""
     specs = [s if isinstance(s, SceneSpec) else load_scene(s) for s in scenes]
+    try:   # an unwritable output folder is found before the first frame renders, not after
+        (Path(out_dir) / FRAMES_DIR).mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise DeckmarkError(f"cannot create the frames folder here ({exc.strerror}); expected a writable folder",
+                            source=str(out_dir), field="out_dir") from None
     from tqdm import tqdm
 
     records = []

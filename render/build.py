@@ -12,25 +12,18 @@ from .geometry import Geometry, Rect
 from .scene import SceneSpec
 
 
-def marker_texture(spec: SceneSpec, array) -> tuple[np.ndarray, np.ndarray]:
-    """The array as a float reflectance map and its 3x3 pixel -> array-metres matrix.
-
-    One texel per cell of the finest tag: with nearest-texel lookup that is exact to every cell
-    edge at any viewing distance, and small (1,250 texels across for the thesis's four-level
-    array). Boards whose cells are not uniform (ChArUco squares that are not a whole number of
-    marker cells) are sampled at ``marker.texture_max_px`` across instead. The map is cached
-    (shared between calls): do not write to it.
-    """
-    m = spec.marker
-    refl, A, _ = _reflectance_cached(array, m.texture_max_px, m.black_reflectance, m.white_reflectance)
-    return refl, A
-
-
 _TEXTURES: dict = {}
 _REFLECTANCES: dict = {}
 
 
 def _texture_cached(array, max_px: int) -> tuple[np.ndarray, np.ndarray]:
+    """The array's print (0 black .. 1 white) and its 3x3 pixel -> array-metres matrix, cached.
+
+    One texel per cell of the finest tag: with nearest-texel lookup that is exact to every cell
+    edge at any viewing distance, and small (1,250 texels across for the thesis's four-level
+    array). Boards whose cells are not uniform (ChArUco squares that are not a whole number of
+    marker cells) are sampled at ``marker.texture_max_px`` across instead.
+    """
     from deckmark.errors import DeckmarkError
     from deckmark.markers.texture import array_texture, array_texture_at
 

@@ -63,6 +63,19 @@ class RayModel:
         R0, p0 = self.T_world_cam[:3, :3], self.T_world_cam[:3, 3]
         return make_T(R0 @ rodrigues(self.angular_velocity_cam_rps * t_s), p0 + R0 @ (self.velocity_cam_mps * t_s))
 
+    def points_in_camera(self, points_world: np.ndarray, t_s: np.ndarray) -> np.ndarray:
+        """Points (N, 3) in the camera frame of ``pose_at(t_s[i])``, one time per point, vectorized."""
+        R0, p0 = self.T_world_cam[:3, :3], self.T_world_cam[:3, 3]
+        t = np.asarray(t_s, float)[:, None]
+        # R(t)^T (x - p(t)) with R(t) = R0 rodrigues(w t), p(t) = p0 + R0 v t
+        q = (np.asarray(points_world, float) - p0) @ R0 - t * self.velocity_cam_mps
+        w_norm = float(np.linalg.norm(self.angular_velocity_cam_rps))
+        if w_norm == 0.0:
+            return q
+        k = self.angular_velocity_cam_rps / w_norm
+        c, s = np.cos(-w_norm * t), np.sin(-w_norm * t)     # rodrigues(w t)^T = rodrigues(-w t)
+        return q * c + np.cross(k, q) * s + k * (q @ k)[:, None] * (1.0 - c)
+
     def row_time_s(self, row: float) -> float:
         """Mid-exposure time of an image row relative to the reference instant."""
         return (row - (self.camera.height_px - 1) / 2.0) * self.line_time_s
@@ -78,17 +91,9 @@ def rodrigues(rotvec: np.ndarray) -> np.ndarray:
     return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K)
 
 
-def fold_radius(camera: CameraModel) -> float:
-    """``camera.fold_radius`` (kept so that older imports of this name keep working).
-
-    Past the fold the radial polynomial turns back, so distorted positions no longer have a
-    unique ray; rays are generated only inside it and ground-truth corners beyond it are
-    flagged as not in the image.
-    """
-    return camera.fold_radius
-
-
 def _fold_r2(camera: CameraModel) -> float:
+    # Past the fold (``CameraModel.fold_radius``) the radial polynomial turns back, so distorted
+    # positions no longer have a unique ray: rays are generated only inside it.
     fold = camera.fold_radius
     return float(fold * fold) if math.isfinite(fold) else 1e6
 

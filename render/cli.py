@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import click
 import yaml
@@ -13,58 +12,69 @@ from deckmark.errors import DeckmarkError
 from .variant import KNOWN_VARIANTS
 
 
-def _overrides(sets: tuple[str, ...], width: int | None, height: int | None) -> dict:
-    out: dict = {}
+def _split(item: str, option: str, form: str) -> tuple[str, str]:
+    key, sep, value = item.partition("=")
+    if not sep or not key.strip():
+        raise DeckmarkError(f"expected {form}, got {item!r}", source=option)
+    return key.strip(), value
+
+
+def _value(text: str, option: str, field: str):
+    """A command-line value read as YAML (``3``, ``24in``, ``[1.0, 2.0]``, ``null``)."""
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError:
+        raise DeckmarkError(f"expected a YAML value (a number, a string such as 24in, or a list [a, b]), "
+                            f"got {text!r}", source=option, field=field) from None
+
+
+def _grid(sets: tuple[str, ...], sweeps: tuple[str, ...], width: int | None, height: int | None) -> dict[str, list]:
+    """--set, --width and --height as one-value axes, then the --sweep axes (which win on the same field)."""
+    grid: dict[str, list] = {}
     for item in sets:
-        if "=" not in item:
-            raise DeckmarkError(f"expected FIELD=VALUE (e.g. pose.range_m=3), got {item!r}", source="--set")
-        key, value = item.split("=", 1)
-        out[key.strip()] = yaml.safe_load(value)
+        key, value = _split(item, "--set", "FIELD=VALUE (e.g. pose.range_m=3m)")
+        grid[key] = [_value(value, "--set", key)]
     if width is not None:
-        out["camera.width_px"] = width
+        grid["camera.width_px"] = [width]
     if height is not None:
-        out["camera.height_px"] = height
-    return out
+        grid["camera.height_px"] = [height]
+    for item in sweeps:
+        key, values = _split(item, "--sweep", "FIELD=V1,V2,... (e.g. pose.range_m=2m,3m)")
+        grid[key] = [_value(v, "--sweep", key) for v in values.split(",")]
+    return grid
 
 
 @click.command(name="render")
 @click.argument("scenes", nargs=-1, required=True, type=click.Path(dir_okay=False))
-@click.option("-o", "--out", "out_dir", required=True, type=click.Path(file_okay=False), help="Output folder (frames/ inside).")
-@click.option("--spp", type=click.IntRange(1, 4096), default=None, help="Samples per pixel (default: the scene's).")
-@click.option("--variant", type=click.Choice(KNOWN_VARIANTS), default=None, help="Mitsuba variant (default: best available).")
-@click.option("--width", type=click.IntRange(1, 16384), default=None, help="Image width in pixels (rescales the camera).")
-@click.option("--height", type=click.IntRange(1, 16384), default=None, help="Image height in pixels.")
-@click.option("--set", "sets", multiple=True, metavar="FIELD=VALUE", help="Override a scene field, e.g. --set pose.range_m=3.")
+@click.option("-o", "--out", "out_dir", required=True, type=click.Path(file_okay=False),
+              help="Output folder; frames go to OUT/frames/<id>.{exr,png,json}.")
+@click.option("--spp", type=click.IntRange(1, 4096), default=None,
+              help="Samples per pixel (default: the scene's render.spp).")
+@click.option("--variant", type=click.Choice(KNOWN_VARIANTS), default=None,
+              help="Mitsuba variant (default: $DECKMARK_RENDER_VARIANT, else CUDA with a GPU, else LLVM, else scalar).")
+@click.option("--width", type=click.IntRange(1, 16384), default=None,
+              help="Image width in pixels; the camera's intrinsics are rescaled (keep the camera's aspect "
+                   "ratio: give --height too unless it stays the same).")
+@click.option("--height", type=click.IntRange(1, 16384), default=None, help="Image height in pixels (see --width).")
+@click.option("--set", "sets", multiple=True, metavar="FIELD=VALUE",
+              help="Override a dotted scene field, e.g. --set pose.range_m=3m (repeatable). Lengths (*_m) take "
+                   "a unit (m, cm, mm, in, ft; a bare number is metres); angles (*_deg) are degrees.")
 @click.option("--sweep", "sweeps", multiple=True, metavar="FIELD=V1,V2,...",
-              help="Render a grid over a field's values (repeatable: the grid is the product).")
+              help="Render every value of a field, same units as --set (repeatable: the grid is the product).")
 @click.option("--preview", "preview", type=click.Path(dir_okay=False), default=None,
-              help="Also write a contact sheet PNG of every frame here.")
+              help="Also write a contact sheet PNG of every frame to this file.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def cli(scenes, out_dir, spp, variant, width, height, sets, sweeps, preview, quiet):
     """Render SCENE.yaml files (see scenarios/render/) into OUT/frames/<id>.{exr,png,json}.
 
-    Frames already rendered are not rendered again; an interrupted run resumes.
+    Every scene is validated before anything renders. Frames already rendered are not rendered
+    again; an interrupted run resumes. Prints one JSON line per frame (frame_id, scene, png,
+    rendered, range_m, tags_in_image).
     """
     from .batch import contact_sheet, render_batch, scene_grid
-    from .scene import apply_overrides, load_scene
 
-    overrides = _overrides(sets, width, height)
-    grid = {}
-    for item in sweeps:
-        if "=" not in item:
-            raise DeckmarkError(f"expected FIELD=V1,V2,..., got {item!r}", source="--sweep")
-        key, values = item.split("=", 1)
-        grid[key.strip()] = [yaml.safe_load(v) for v in values.split(",")]
-    specs = []
-    for path in scenes:
-        if not grid:
-            specs.append(load_scene(path, overrides=overrides))
-            continue
-        if not Path(path).is_file():
-            load_scene(path)  # raises the missing-file error
-        data = yaml.safe_load(Path(path).read_text()) or {}
-        data.setdefault("name", Path(path).stem)
-        specs += scene_grid(apply_overrides(data, overrides, source=path), grid)
+    grid = _grid(sets, sweeps, width, height)
+    specs = [spec for path in scenes for spec in scene_grid(path, grid)]
     records = render_batch(specs, out_dir, spp=spp, progress=not quiet, variant=variant)
     for rec in records:
         tags = rec.truth.get("tags", [])

@@ -24,8 +24,14 @@ import math
 import numpy as np
 
 WATER_BSDF = {"type": "dielectric", "int_ior": 1.33, "ext_ior": 1.000277}
-KOSCHMIEDER = -math.log(0.02)
-SUN_SAMPLING_WEIGHT = 1e4   # 3.912: visibility is where contrast falls to 2 %
+KOSCHMIEDER = -math.log(0.02)   # 3.912: visibility is where contrast falls to 2 %
+SUN_SAMPLING_WEIGHT = 1e4       # the sun's share of emitter samples against the sky's 1 (see ``emitters``)
+
+
+def sun_direction_L(spec) -> np.ndarray:
+    """Unit vector toward the sun in the level frame (x bow, y starboard, z down)."""
+    e, a = math.radians(spec.sun.elevation_deg), math.radians(spec.sun.azimuth_deg)
+    return np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), -math.sin(e)])
 
 
 def sigma_t_per_m(visibility_m: float) -> float:
@@ -127,7 +133,7 @@ def haze_medium(haze) -> dict:
     sigma_t = sigma_t_per_m(haze.visibility_m)
     return {"type": "homogeneous", "sigma_t": {"type": "uniform", "value": sigma_t},
             "albedo": {"type": "uniform", "value": haze.albedo}, "scale": 1.0,
-            "phase": {"type": "hg", "g": 0.7}}
+            "phase": {"type": "hg", "g": haze.phase_g}}
 
 
 def henyey_greenstein(cos_theta: np.ndarray, g: float) -> np.ndarray:

@@ -17,6 +17,7 @@ from deckmark.errors import DeckmarkError
 from deckmark.frames import euler321_to_matrix, invert_T, make_T, rot_z, transform_points
 
 from . import seastate
+from .environment import sun_direction_L
 from .camera_sensor import RayModel, rodrigues
 from .scene import SceneSpec, load_marker
 
@@ -97,7 +98,7 @@ def camera_rotation(heading_rad: float, pitch_rad: float, roll_rad: float) -> np
     r = np.array([-math.sin(heading_rad), math.cos(heading_rad), 0.0])
     d = np.cross(f, r)
     R = np.stack([r, d, f], axis=1)
-    return R @ rodrigues(np.array([0.0, 0.0, roll_rad]))
+    return R @ rot_z(roll_rad)
 
 
 def _deck_state(spec: SceneSpec, t: float) -> tuple[float, float, float, dict]:
@@ -281,8 +282,7 @@ def scene_geometry(spec: SceneSpec, array=None) -> Geometry:
                    line_time_s=s.line_time_s if s.shutter == "rolling" else 0.0,
                    velocity_cam_mps=v_cam, angular_velocity_cam_rps=w_cam)
 
-    e, a = math.radians(spec.sun.elevation_deg), math.radians(spec.sun.azimuth_deg)
-    sun_L = np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), -math.sin(e)])
+    sun_L = sun_direction_L(spec)
     geo = Geometry(camera=camera, T_L_deck=T_L_deck, T_deck_array=T_deck_array, T_L_cam=T_L_cam, ray_model=ray,
                    sun_dir_L=sun_L, array=array, exposure_s=exposure,
                    deck_motion={**motion_info, "time_s": t0, "roll_deg": math.degrees(roll),

@@ -30,16 +30,11 @@ def project_L(geo: Geometry, points_L: np.ndarray) -> tuple[np.ndarray, np.ndarr
     t = np.zeros(len(pts))
     fold = cam.fold_radius
     for _ in range(6 if timed else 1):
-        uv = np.empty((len(pts), 2))
-        pc = np.empty((len(pts), 3))
-        for i, ti in enumerate(t if timed else [0.0]):
-            T_cam_L = invert_T(ray.pose_at(float(ti)))
-            sel = slice(i, i + 1) if timed else slice(None)
-            pc[sel] = transform_points(T_cam_L, pts[sel])
+        pc = ray.points_in_camera(pts, t)
         uv = cam.project(pc)
         if timed:
             rows = np.clip(np.nan_to_num(uv[:, 1], nan=(cam.height_px - 1) / 2), -0.5, cam.height_px - 0.5)
-            t = np.array([ray.row_time_s(np.floor(r + 0.5)) for r in rows])
+            t = ray.row_time_s(np.floor(rows + 0.5))
     with np.errstate(invalid="ignore", divide="ignore"):
         r = np.hypot(pc[:, 0] / pc[:, 2], pc[:, 1] / pc[:, 2])
         ok = (pc[:, 2] > 0) & (r < fold) & cam.in_image(uv)

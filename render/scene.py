@@ -6,9 +6,10 @@ is checked here; a bad one raises :class:`deckmark.errors.DeckmarkError` naming 
 the dotted field (``pose.range_m``) and saying what was expected.
 
 Units: a field named ``*_m`` is a length in metres; it takes a number (metres) or a string
-with a unit (``"24in"``, ``"3 m"``). A field named ``*_deg`` is an angle; a number is degrees,
-a string may say ``deg`` or ``rad``. A length given to an angle field, or an angle to a length
-field, is refused.
+with a unit (``"24in"``, ``"3 m"``); sizes, distances and heights must be positive, offsets and
+heave may be negative (``"-5cm"``). NaN and infinities are refused everywhere. A field named
+``*_deg`` is an angle; a number is degrees, a string may say ``deg`` or ``rad``. A length given
+to an angle field, or an angle to a length field, is refused.
 
 Frames (ARCHITECTURE.md): the level frame L is the deck's mean frame (x bow, y starboard,
 z down, origin at the landing-area centre, sea level ``freeboard_m`` below it). The deck
@@ -30,6 +31,8 @@ from deckmark.errors import DeckmarkError
 from deckmark.store import read_mapping
 from deckmark.units import parse_length
 
+from .seastate import thesis_condition
+
 _REPO_ROOT = Path(__file__).resolve().parents[1]
 MARKER_DIRS = (_REPO_ROOT / "scenarios" / "markers",)
 
@@ -44,8 +47,12 @@ def _length(value: Any) -> float:
     if isinstance(value, str):
         if _ANGLE.match(value) and re.search(r"(deg|rad|°)", value):
             raise ValueError(f"{value!r} is an angle; expected a length such as '3m' or '24in'")
+        # parse_length takes sizes (never negative); offsets and heave may be: the sign is ours,
+        # and the fields that must be positive say so themselves (PositiveLength)
+        text = value.strip()
+        sign = -1.0 if text.startswith("-") else 1.0
         try:
-            return parse_length(value, allow_zero=True)
+            return sign * parse_length(text[1:] if sign < 0 else text, allow_zero=True)
         except DeckmarkError as exc:
             raise ValueError(exc.message) from None
     raise ValueError(f"expected a length (metres, or a string with a unit), got {value!r}")
@@ -67,12 +74,15 @@ def _angle(value: Any) -> float:
 
 
 Length = Annotated[float, BeforeValidator(_length)]
+PositiveLength = Annotated[float, BeforeValidator(_length), Field(gt=0)]
+NonNegativeLength = Annotated[float, BeforeValidator(_length), Field(ge=0)]
 Angle = Annotated[float, BeforeValidator(_angle)]
 Fraction = Annotated[float, Field(ge=0.0, le=1.0)]
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # NaN or an infinity in any field is refused: it would only surface later as a NaN pose
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class CameraSpec(_Model):
@@ -109,7 +119,7 @@ class SensorSpec(_Model):
     read_noise_e: float = Field(6.0, ge=0)
     black_level_dn: float = Field(0.0, ge=0, le=64)
     noise: bool = True
-    pixel_pitch_m: Length = 3.75e-6
+    pixel_pitch_m: PositiveLength = 3.75e-6
     f_number: float = Field(2.0, gt=0)
     quantum_efficiency: Fraction = 0.6
     shutter: Literal["global", "rolling"] = "global"
@@ -131,9 +141,9 @@ class WetSpec(_Model):
 
 
 class DeckSpec(_Model):
-    size_m: tuple[Length, Length] = (3.0, 1.5)   # thesis 5.3.2.1: flat deck about 3 m long, 1.5 m wide
+    size_m: tuple[PositiveLength, PositiveLength] = (3.0, 1.5)   # thesis 5.3.2.1: flat deck about 3 m long, 1.5 m wide
     reflectance: Fraction = 0.25                  # grey non-skid paint
-    freeboard_m: Length = 0.5                     # deck above sea level
+    freeboard_m: PositiveLength = 0.5             # deck above sea level
     sea_reflectance: Fraction = 0.03
     wet: WetSpec | None = None
     clutter: int = Field(0, ge=0, le=200)         # random painted patches and boxes on the deck
@@ -147,7 +157,7 @@ class MarkerSpec(_Model):
     gloss_roughness: float = Field(0.08, gt=0, le=1)
     yaw_deg: Angle = 0.0                           # array x from the deck's x (bow) toward y
     offset_m: tuple[Length, Length] = (0.0, 0.0)   # array centre in the deck frame
-    thickness_m: Length = 0.003175                 # thesis 5.3.2.1: laminated to 1/8 inch plywood
+    thickness_m: PositiveLength = 0.003175         # thesis 5.3.2.1: laminated to 1/8 inch plywood
     texture_max_px: int = Field(4096, ge=256, le=8192)
 
 
@@ -175,10 +185,12 @@ class PoseSpec(_Model):
 
 class WaveSpec(_Model):
     kind: Literal["regular", "irregular"] = "regular"
-    amplitude_m: Length = 0.15
+    amplitude_m: NonNegativeLength = 0.15
     frequency_hz: float = Field(0.5, gt=0)
     roll_amplitude_deg: Angle = 0.0
     pitch_amplitude_deg: Angle = 0.0
+    # Recorded with the frame only: the roll and pitch amplitudes already say how the deck
+    # answers a wave from this direction, so the motion model does not use it.
     direction_deg: Angle = 0.0
     components: int = Field(12, ge=1, le=200)
 
@@ -196,6 +208,11 @@ class MotionSpec(_Model):
     def _check(self):
         if self.sea_state is not None and self.wave is not None:
             raise ValueError("give sea_state or wave, not both")
+        if self.sea_state is not None:
+            try:
+                thesis_condition(self.sea_state)   # a code the thesis tested no wave in
+            except DeckmarkError as exc:
+                raise ValueError(f"sea_state: {exc.message}") from None
         return self
 
 
@@ -215,8 +232,8 @@ class SunSpec(_Model):
 class ShadowSpec(_Model):
     """An occluder (e.g. the vehicle) between the sun and the deck, placed to shade part of the array."""
 
-    size_m: tuple[Length, Length] = (1.0, 1.0)
-    height_m: Length = 1.0                 # above the deck
+    size_m: tuple[PositiveLength, PositiveLength] = (1.0, 1.0)
+    height_m: PositiveLength = 1.0         # above the deck
     cover_fraction: Fraction = 0.5         # of the array's width, along from_azimuth_deg
     from_azimuth_deg: Angle = 0.0          # the side of the array the shadow comes in from (deck frame)
     reflectance: Fraction = 0.05
@@ -224,10 +241,10 @@ class ShadowSpec(_Model):
 
 class SprayGeometry(_Model):
     density_m3: float = Field(0.0, ge=0)
-    diameter_median_m: Length = 0.0015
+    diameter_median_m: PositiveLength = 0.0015
     diameter_gsd: float = Field(1.6, ge=1.0)    # geometric standard deviation of a log-normal
-    near_m: Length = 0.3                        # from the camera, along its axis
-    far_m: Length | None = None                 # default: 0.2 m short of the array
+    near_m: NonNegativeLength = 0.3             # from the camera, along its axis
+    far_m: PositiveLength | None = None         # default: 0.2 m short of the array
     dome_drops: int = Field(0, ge=0, le=200)    # water drops on the camera's dome (defocused blobs)
     dome_drop_radius_px: float = Field(12.0, gt=0)
     max_drops: int = Field(20000, ge=0)
@@ -242,9 +259,9 @@ class HazeSpec(_Model):
     rendered distance channel, with single-scattered sun and sky as the airlight (noise-free).
     """
 
-    visibility_m: Length                         # meteorological visibility (2 % contrast)
+    visibility_m: PositiveLength                 # meteorological visibility (2 % contrast)
     albedo: Fraction = 0.8
-    layer_height_m: Length = 10.0                # haze from the sea up to this height
+    layer_height_m: PositiveLength = 10.0        # haze from the sea up to this height above the deck
     model: Literal["volume", "koschmieder"] = "volume"
     phase_g: float = Field(0.7, gt=-1.0, lt=1.0)  # Henyey-Greenstein asymmetry
 
@@ -394,7 +411,8 @@ def _error_from_validation(exc: ValidationError, source: str) -> DeckmarkError:
     return DeckmarkError(msg, source=source, field=fieldname)
 
 
-def load_scene(path_or_dict: str | Path | dict, *, overrides: dict | None = None) -> SceneSpec:
+def load_scene(path_or_dict: str | Path | dict, *, overrides: dict | None = None,
+               source: str | None = None) -> SceneSpec:
     """Read and validate a scene spec.
 
     Parameters
@@ -404,6 +422,9 @@ def load_scene(path_or_dict: str | Path | dict, *, overrides: dict | None = None
     overrides : dict, optional
         Dotted field names to values (``{"pose.range_m": 3.0, "spray.density_m3": 200}``),
         applied before validation.
+    source : str, optional
+        For a mapping: the file it was read from, named in error messages and used to find a
+        ``marker.array`` path relative to it (default ``"scene"``, relative to the working folder).
 
     Returns
     -------
@@ -416,7 +437,7 @@ def load_scene(path_or_dict: str | Path | dict, *, overrides: dict | None = None
         position relative to the deck are checked too, before any rendering.
     """
     if isinstance(path_or_dict, dict):
-        data, source = path_or_dict, "scene"
+        data, source = path_or_dict, source or "scene"
     else:
         source = str(path_or_dict)
         data = read_mapping(path_or_dict, what="scene", allow_empty=True)

@@ -37,10 +37,10 @@ def responsivity_e_per_radiance_s(spec: SceneSpec) -> float:
 
 def deck_irradiance_w_m2(spec: SceneSpec, T_L_deck: np.ndarray | None = None) -> float:
     """Sun plus sky irradiance on the (possibly tilted) deck, unshadowed (W/m^2)."""
-    e, a = math.radians(spec.sun.elevation_deg), math.radians(spec.sun.azimuth_deg)
-    sun = np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), -math.sin(e)])
+    from .environment import sun_beam_transmittance, sun_direction_L
+
+    sun = sun_direction_L(spec)
     up = np.array([0.0, 0.0, -1.0]) if T_L_deck is None else -T_L_deck[:3, 2]
-    from .environment import sun_beam_transmittance
 
     # the direct beam crosses any haze layer above the deck
     beam = spec.sun.irradiance_w_m2 * sun_beam_transmittance(spec)
@@ -87,8 +87,8 @@ def sensor_image(radiance: np.ndarray, spec: SceneSpec, exposure_s: float, *,
     """
     s = spec.sensor
     # One float32 buffer worked in place, the same numbers as with temporaries. Most of the
-    # time is the normal draws: 3 of 4.7 ms at 640x480 (numpy's ziggurat; the other bit
-    # generators measured no faster).
+    # time is the normal draws (numpy's ziggurat; the other bit generators measured no faster):
+    # 2.9-3.0 of 3.7-4.4 ms per 640x480 frame, medians of 41 calls on 2 shared cores.
     e = np.maximum(np.asarray(radiance, dtype=np.float32), np.float32(0.0))
     e *= np.float32(responsivity_e_per_radiance_s(spec) * exposure_s)
     if s.noise:

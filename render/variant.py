@@ -160,6 +160,3 @@ def ensure_variant(variant: str | None = None) -> str:
     camera_sensor.register()
     return wanted
 
-
-def is_mono(variant: str) -> bool:
-    return variant.endswith("_mono")

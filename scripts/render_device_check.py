@@ -22,7 +22,7 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--variant", default=None, help="default: cuda_ad_mono when a GPU is present, else the best here")
     args = ap.parse_args()
-    import deckmark.render  # noqa: F401  (points Dr.Jit at LLVM >= 18 before it loads)
+    # importing deckmark.render (here via .variant) points Dr.Jit at LLVM >= 18 before it loads
     from deckmark.render.variant import choose_variant, ensure_variant
 
     want = args.variant or ("cuda_ad_mono" if choose_variant().startswith("cuda") else None)

@@ -41,3 +41,17 @@ def test_render_cli_bad_input_is_one_line_and_writes_nothing(tmp_path):
     assert not (tmp_path / "out").exists()
     res = _run(str(ROOT / "scenarios/render/thesis-hover.yaml"), "-o", str(tmp_path / "out"), "--set", "marker.array=nope")
     assert res.returncode == 2 and "field 'marker.array'" in res.stderr
+    listed = tmp_path / "list.yaml"
+    listed.write_text("- 1\n")
+    hover = str(ROOT / "scenarios/render/thesis-hover.yaml")
+    for args, words in (([str(listed), "--sweep", "pose.range_m=1,2"], f"{listed}: expected a mapping"),
+                        ([hover, "--set", "pose.range_m=[1"], "--set, field 'pose.range_m': expected a YAML value"),
+                        ([hover, "--sweep", "=1,2"], "--sweep: expected FIELD=V1,V2"),
+                        ([hover, "--sweep", "pose.range_m=2m,-1m"], f"{hover}, field 'pose.range_m'")):
+        res = _run(*args, "-o", str(tmp_path / "out"))
+        assert res.returncode == 2 and res.stderr.strip().count("\n") == 0, res.stderr
+        assert words in res.stderr and "Traceback" not in res.stderr
+    assert not (tmp_path / "out").exists()
+    (tmp_path / "file").write_text("")
+    res = _run(hover, "-o", str(tmp_path / "file" / "out"), "--spp", "1")   # found before rendering
+    assert res.returncode == 2 and "field 'out_dir': cannot create the frames folder" in res.stderr, res.stderr

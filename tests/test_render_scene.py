@@ -31,11 +31,22 @@ BASE = {"marker": {"array": "thesis_48h12_24in"}}
     ({"sun": {"elevation_deg": -5}}, "sun.elevation_deg", "above the horizon"),
     ({"deck": {"size_m": [0.3, 0.3]}}, "marker.offset_m", "does not fit"),
     ({"camera": {"preset": "hasselblad"}}, "camera.preset", "unknown camera preset"),
+    # lengths that must be positive, and no NaN or infinity anywhere
+    ({"haze": {"visibility_m": 0}}, "haze.visibility_m", "greater than 0"),
+    ({"shadow": {"height_m": "-1m"}}, "shadow.height_m", "greater than 0"),
+    ({"deck": {"size_m": [3.0, 0]}}, "deck.size_m.1", "greater than 0"),
+    ({"deck": {"freeboard_m": -0.5}}, "deck.freeboard_m", "greater than 0"),
+    ({"spray": {"diameter_median_m": 0}}, "spray.diameter_median_m", "greater than 0"),
+    ({"sensor": {"pixel_pitch_m": 0}}, "sensor.pixel_pitch_m", "greater than 0"),
+    ({"motion": {"wave": {"amplitude_m": -0.1}}}, "motion.wave.amplitude_m", "greater than or equal to 0"),
+    ({"pose": {"range_m": float("nan")}}, "pose.range_m", "finite"),
+    ({"sun": {"irradiance_w_m2": float("inf")}}, "sun.irradiance_w_m2", "finite"),
+    ({"motion": {"sea_state": 9}}, "motion.sea_state", "no wave condition in sea state 9"),
 ])
 def test_bad_input_names_the_field(bad, field, words):
     with pytest.raises(DeckmarkError) as exc:
         load_scene({**BASE, **bad})
-    assert exc.value.field == field
+    assert exc.value.field == field and exc.value.source == "scene"
     assert words in exc.value.message
 
 
@@ -49,10 +60,33 @@ def test_bad_file_names_the_file(tmp_path):
         load_scene(tmp_path / "missing.yaml")
 
 
+def test_haze_medium_uses_the_spec_phase_function():
+    from deckmark.render.environment import haze_medium
+
+    s = load_scene({**BASE, "haze": {"visibility_m": 20, "phase_g": 0.3}})
+    assert haze_medium(s.haze)["phase"] == {"type": "hg", "g": 0.3}
+
+
+def test_scene_grid_of_a_file_finds_its_marker_beside_it(tmp_path, monkeypatch):
+    from deckmark.render.batch import scene_grid
+
+    (tmp_path / "mine.array.json").write_text((ROOT / "scenarios/markers/tag36h11_24in.array.json").read_text())
+    (tmp_path / "s.yaml").write_text("marker: {array: mine.array.json}\n")
+    monkeypatch.chdir(ROOT)     # not the scene's folder
+    specs = scene_grid(tmp_path / "s.yaml", {"pose.range_m": [2, 3]})
+    assert [s.pose.range_m for s in specs] == [2.0, 3.0]
+    assert all(s.source == str(tmp_path / "s.yaml") and s.name == "s" for s in specs)
+    with pytest.raises(DeckmarkError) as exc:
+        scene_grid(tmp_path / "s.yaml", {"pose.range_m": [2, -1]})
+    assert exc.value.source == str(tmp_path / "s.yaml") and exc.value.field == "pose.range_m"
+
+
 def test_overrides_units_and_negative_frames():
     s = load_scene(ROOT / "scenarios/render/thesis-hover.yaml",
                    overrides={"pose.range_m": "10ft", "spray.density_m3": 50, "camera.width_px": 160, "camera.height_px": 120})
     assert s.pose.range_m == pytest.approx(3.048)
+    signed = load_scene({**BASE, "pose": {"deck_heave_m": "-5cm"}, "marker": {**BASE["marker"], "offset_m": ["-10cm", "2in"]}})
+    assert signed.pose.deck_heave_m == pytest.approx(-0.05) and signed.marker.offset_m == pytest.approx((-0.1, 0.0508))
     assert s.spray.density_m3 == 50 and s.spray.diameter_median_m == pytest.approx(0.0015)
     assert s.camera_model().width_px == 160 and s.camera_model().fx == pytest.approx(393.9 / 4)
     neg = load_scene({"marker": None, "deck": {"clutter": 5}})
@@ -101,12 +135,11 @@ def test_ground_truth_corners_match_opencv_projectpoints():
 
 
 def test_corners_beyond_the_lens_fold_are_not_in_the_image():
-    from deckmark.render.camera_sensor import fold_radius
     from deckmark.render.groundtruth import project_L
 
     s = load_scene(ROOT / "scenarios/render/thesis-faceon.yaml")
     geo = scene_geometry(s)
-    fold = fold_radius(geo.camera)
+    fold = geo.camera.fold_radius
     assert 1.2 < fold < 1.4    # thesis Table 3.2's k1..k3 turn back near r = 1.3 (about 52 deg off axis)
     # A point 56 deg off axis (r = 1.5) "projects" inside the image through the polynomial, yet
     # no ray reaches it: the renderer only traces r < fold.
@@ -150,3 +183,19 @@ def test_spray_occlusion_matches_brute_force():
     closest = o + u[:, None, :] * s_[:, :, None]
     brute = np.any(((closest - c[None]) ** 2).sum(axis=2) < r[None] ** 2, axis=1)
     assert brute.sum() > 0 and np.array_equal(fast, brute)
+
+
+def test_points_in_camera_is_the_inverse_of_pose_at_for_each_time():
+    # project_L's vectorized motion model against the per-time 4x4 pose (the plugin's model)
+    from deckmark.frames import invert_T
+    from deckmark.render.camera_sensor import RayModel
+
+    geo = scene_geometry(load_scene(ROOT / "scenarios/render/thesis-hover.yaml"))
+    rng = np.random.default_rng(4)
+    pts, t = rng.uniform(-2, 2, (50, 3)), rng.uniform(-0.01, 0.01, 50)
+    for v, w in (((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)), ((2.0, -1.0, 0.5), (0.0, 0.0, 0.0)), ((2.0, -1.0, 0.5), (0.5, -0.3, 0.8))):
+        ray = RayModel(geo.camera, geo.T_L_cam, velocity_cam_mps=np.array(v), angular_velocity_cam_rps=np.array(w))
+        want = np.array([transform_points(invert_T(ray.pose_at(ti)), p[None])[0] for p, ti in zip(pts, t)])
+        got = ray.points_in_camera(pts, t)
+        assert np.allclose(got, want, atol=1e-12)
+        assert np.max(np.abs(got - transform_points(invert_T(geo.T_L_cam), pts))) > (1e-3 if any(v) else -1)
