@@ -39,18 +39,16 @@ import numpy as np
 from deckmark.errors import DeckmarkError, MissingToolError
 from deckmark.families.family import Family, load_family
 from deckmark.families.libapriltag import CFamily, apriltag_family_t, load_library
-from deckmark.families.theory import decode_table_bytes
+from deckmark.families.theory import ENTRY_BYTES as DECODE_ENTRY_BYTES
+from deckmark.families.theory import MAX_BITS_CORRECTED, decode_table_bytes
 
 from .detect import (CONFIG_SOURCE, Detection, DetectorConfig, FrameDetections, as_image_u8, homography_from_corners,
                      refine_detection)
 
-# apriltag.c quick_decode_init: "maxhamming beyond 3 not supported"; in 3.4.5 it then returns
-# without building the table, leaving family->impl NULL, and the detector silently decodes
-# nothing for that family (checked in tests/test_detect_apriltag.py).
-MAX_BITS_CORRECTED = 3
-# struct quick_decode_entry {uint64_t rcode; uint16_t id; uint8_t hamming; uint8_t rotation;}
-# padded to 16 bytes; the table holds 3 entries per slot of capacity (apriltag.c).
-DECODE_ENTRY_BYTES = 16
+# MAX_BITS_CORRECTED (3): apriltag.c quick_decode_init: "maxhamming beyond 3 not supported";
+# in 3.4.5 it then returns without building the table, leaving family->impl NULL, and the
+# detector silently decodes nothing for that family (checked in tests/test_detect_apriltag.py).
+# DECODE_ENTRY_BYTES (16): sizeof(struct quick_decode_entry); both from families.theory.
 # The decode-table limit (MiB): fixed, not a share of the memory free at the moment, so a
 # configuration runs or is refused the same way on every machine; overridable per config
 # (DetectorConfig.max_decode_table_mb) or per process (this environment variable).

@@ -60,7 +60,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from deckmark.errors import DeckmarkError, MissingToolError
-from deckmark.families.theory import decode_table_bytes
+from deckmark.families.theory import MAX_BITS_CORRECTED, decode_table_bytes
 from deckmark.store import content_hash, write_json
 
 from .detect import THESIS_BITS_CORRECTED, THESIS_FAMILY, DetectorConfig
@@ -85,7 +85,7 @@ A33_CLOCK_HZ = 1.35e9          # Allwinner A33 as clocked in the JeVois-A33 (iss
 A33_CORES = 4                  # quad-core Cortex-A7
 #: Instructions per cycle of the Cortex-A7. A nominal 1.0: the core is in-order and can
 #: dual-issue only some instruction pairs (ARM Cortex-A7 MPCore Technical Reference Manual),
-#: so sustained IPC lies between about 0.5 and 2; no measured A33 value is built in.
+#: so its IPC is below 2; no measured A33 value is built in.
 #: Replace it with ``calibrate_ipc`` (``deckmark armcost calibrate``) from a camera measurement.
 DEFAULT_IPC = 1.0
 
@@ -149,9 +149,9 @@ class Budget:
     def __post_init__(self) -> None:
         for name in ("rate_hz", "memory_mb", "clock_hz", "ipc"):
             value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
                 raise DeckmarkError(f"{value!r}; expected a positive number", source="budget", field=name)
-        if not isinstance(self.cores, int) or self.cores < 1:
+        if isinstance(self.cores, bool) or not isinstance(self.cores, int) or self.cores < 1:
             raise DeckmarkError(f"{self.cores!r}; expected a whole number >= 1", source="budget", field="cores")
 
 
@@ -217,8 +217,8 @@ DRIVER_FIELDS: tuple[str, ...] = tuple(name for name, _ in _DRIVER_OPTIONS)
 #: (on the ARM target the budget's memory is the limit, the driver's heap cap).
 HOST_ONLY_FIELDS: tuple[str, ...] = ("detector", "family", "corner_refinement", "aruco_params",
                                      "max_decode_table_mb")
-#: libapriltag 3.4.5 accepts more, but builds no decode table above 3 bits (never decodes).
-MAX_BITS_CORRECTED = 3
+# MAX_BITS_CORRECTED (families.theory, 3): libapriltag 3.4.5 accepts more, but builds no
+# decode table above 3 bits (never decodes).
 #: The plugin counts this many guest threads apart (armcost_plugin.c: MAX_VCPUS).
 _MAX_VCPUS = 256
 CONFIG_SOURCE = "detector configuration"
@@ -618,6 +618,20 @@ def write_family_text(family, path: Path) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
+def _write_inputs(tmpdir: Path, loaded: Sequence[tuple[np.ndarray, str]], family) -> tuple[list[str], list[str]]:
+    """The images as PGM files and the driver's family option (a built-in by name, else a text file)."""
+    from deckmark.families import libapriltag
+    paths = []
+    for k, (image, _) in enumerate(loaded):
+        p = tmpdir / f"frame{k:05d}.pgm"
+        write_pgm(p, image)
+        paths.append(str(p))
+    if family.name in libapriltag.BUILTIN_NAMES:
+        return paths, ["-f", family.name]
+    write_family_text(family, tmpdir / "family.txt")
+    return paths, ["-F", str(tmpdir / "family.txt")]
+
+
 def _family_key(family) -> str:
     layout = family.layout
     return content_hash(family.name, layout.string, layout.width_at_border, layout.total_width,
@@ -740,11 +754,12 @@ def run_driver(images: Sequence[Any], config: DetectorConfig | dict, *, family: 
         Its detections carry libapriltag's own pixel coordinates (pixel centres at
         ``i + 0.5``); the host's ``Detection`` records are 0.5 px lower (OpenCV's convention).
     """
-    from .apriltag_detector import MIN_DECIMATED_SIDE_PX
+    from .apriltag_detector import MAX_CODES, MIN_DECIMATED_SIDE_PX
     config = as_config(config)
     fam = _resolve_family(config, family, CONFIG_SOURCE)
-    if fam.ncodes >= 65536:
-        raise DeckmarkError(f"{fam.ncodes} codes; libapriltag decodes at most 65535", source=fam.name, field="codes")
+    if fam.ncodes > MAX_CODES:
+        raise DeckmarkError(f"{fam.ncodes} codes; libapriltag decodes at most {MAX_CODES}", source=fam.name,
+                            field="codes")
     if threads == "real" and config.nthreads >= _MAX_VCPUS:
         raise DeckmarkError(f"{config.nthreads}; the real-threads run counts at most {_MAX_VCPUS - 1} workers",
                             source=CONFIG_SOURCE, field="nthreads")
@@ -764,17 +779,7 @@ def run_driver(images: Sequence[Any], config: DetectorConfig | dict, *, family: 
     timeout = timeout_s if timeout_s is not None else 120.0 + 30.0 * len(loaded)
     with tempfile.TemporaryDirectory(prefix="armcost-") as tmp:
         tmpdir = Path(tmp)
-        paths = []
-        for k, (image, _) in enumerate(loaded):
-            p = tmpdir / f"frame{k:05d}.pgm"
-            write_pgm(p, image)
-            paths.append(str(p))
-        from deckmark.families import libapriltag
-        if fam.name in libapriltag.BUILTIN_NAMES:
-            fam_args = ["-f", fam.name]
-        else:
-            write_family_text(fam, tmpdir / "family.txt")
-            fam_args = ["-F", str(tmpdir / "family.txt")]
+        paths, fam_args = _write_inputs(tmpdir, loaded, fam)
         cmd = [b.qemu_arm]
         counts_path = tmpdir / "counts.txt"
         if count:
@@ -944,7 +949,7 @@ def frame_costs(images: Sequence[Any], config: DetectorConfig | dict, budget: Bu
         rec: dict[str, Any] = {
             "frame": k, "image": where, "width_px": int(image.shape[1]), "height_px": int(image.shape[0]),
             **settings, "config_id": config.config_id, "family": fam.name, "ncodes": fam.ncodes,
-            "arm_flags": " ".join(CORTEX_A7_FLAGS), "apriltag_version": APRILTAG_VERSION,
+            "arm_flags": " ".join(b.flags), "apriltag_version": APRILTAG_VERSION,
             "setup_instructions": run["setup"], "ipc": budget.ipc, "clock_hz": budget.clock_hz,
             "cores": budget.cores, "decode_table_mb": table / MIB,
             "budget_hz": budget.rate_hz, "budget_mb": budget.memory_mb, "not_counted": note,
@@ -1113,17 +1118,7 @@ def callgrind_instructions(images: Sequence[Any], config: DetectorConfig | dict,
     loaded = [_read_image(im, i) for i, im in enumerate(images)]
     with tempfile.TemporaryDirectory(prefix="armcost-cg-") as tmp:
         tmpdir = Path(tmp)
-        paths = []
-        for k, (image, _) in enumerate(loaded):
-            p = tmpdir / f"frame{k:05d}.pgm"
-            write_pgm(p, image)
-            paths.append(str(p))
-        from deckmark.families import libapriltag
-        if fam.name in libapriltag.BUILTIN_NAMES:
-            fam_args = ["-f", fam.name]
-        else:
-            write_family_text(fam, tmpdir / "family.txt")
-            fam_args = ["-F", str(tmpdir / "family.txt")]
+        paths, fam_args = _write_inputs(tmpdir, loaded, fam)
         out = tmpdir / "callgrind.out"
         cmd = [valgrind, "--tool=callgrind", "--toggle-collect=apriltag_detector_detect",
                f"--callgrind-out-file={out}", str(b.host_driver), *driver_args(config), *fam_args, *paths]
@@ -1146,9 +1141,10 @@ def summarize(records: Sequence[dict]) -> list[dict]:
     """One record per (family, detector configuration) over its frames: does the image set fit?
 
     Frames are grouped by ``family`` and ``config_id``; the configuration's fields are
-    copied from the group's first record. ``fits_budget`` only if every frame fits; ``emulated_fps_min`` is the slowest frame and
-    ``margin_hz`` its margin (the budget must hold for every frame, not on average);
-    ``peak_rss_mb_max`` and ``margin_mb`` likewise; ``reason`` is the first frame's reason.
+    copied from the group's first record. ``fits_budget`` only if every frame fits;
+    ``emulated_fps_min`` is the slowest frame and ``margin_hz`` its margin (the budget must
+    hold for every frame, not on average); ``peak_rss_mb_max`` and ``margin_mb`` likewise;
+    ``reason`` is the first non-empty frame reason.
     """
     groups: dict[tuple, list[dict]] = {}
     for r in records:

@@ -13,6 +13,7 @@ a ``deckmark detect --json`` file); options given on the command line replace it
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -21,7 +22,7 @@ import click
 from deckmark.errors import DeckmarkError
 
 from . import armcost
-from .detect import CORNER_REFINEMENTS, DetectorConfig
+from .detect import CORNER_REFINEMENTS, PARAMETER_HELP, DetectorConfig
 
 
 class _DefaultRun(click.Group):
@@ -40,10 +41,12 @@ def _budget(budget: str | None, clock: str | None, cores: int | None, ipc: float
             raise DeckmarkError(f"{clock!r}; expected a clock like 1.35ghz or 1350mhz", source="--clock",
                                 field="clock")
         b = armcost.parse_budget(clock, base=b, source="--clock")
-    if cores is not None:
-        b = armcost.parse_budget(f"{cores}cores", base=b, source="--cores")
-    if ipc is not None:
-        b = armcost.parse_budget(f"{ipc}ipc", base=b, source="--ipc")
+    for option, name, value in (("--cores", "cores", cores), ("--ipc", "ipc", ipc)):
+        if value is not None:
+            try:
+                b = dataclasses.replace(b, **{name: value})
+            except DeckmarkError as exc:
+                raise DeckmarkError(exc.message, source=option, field=name) from None
     return b
 
 
@@ -88,6 +91,9 @@ def _configs(config_path: str | None, family: str | None, decimate: tuple, threa
 
 def _settings(sigma, refine_edges, sharpening, bits, min_cluster_pixels, max_nmaxima, critical_angle_deg,
               max_line_fit_mse, min_white_black_diff, deglitch, corner_refinement) -> dict:
+    if critical_angle_deg is not None and not 0.0 <= critical_angle_deg <= 90.0:
+        raise DeckmarkError(f"expected an angle from 0 to 90 degrees, got {critical_angle_deg:g}",
+                            source="command line", field="--critical-angle-deg")
     return {"quad_sigma": sigma, "refine_edges": refine_edges, "decode_sharpening": sharpening,
             "bits_corrected": bits, "min_cluster_pixels": min_cluster_pixels, "max_nmaxima": max_nmaxima,
             "critical_angle_rad": None if critical_angle_deg is None else math.radians(critical_angle_deg),
@@ -99,6 +105,14 @@ def _fmt(v, spec: str) -> str:
     if v is None or (isinstance(v, float) and math.isnan(v)):
         return "-"
     return format(v, spec)
+
+
+def _echo_table(head: list[str], rows: list[list[str]]) -> None:
+    """Left-aligned columns as wide as their widest cell."""
+    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
+    click.echo("  ".join(h.ljust(w) for h, w in zip(head, widths)))
+    for r in rows:
+        click.echo("  ".join(v.ljust(w) for v, w in zip(r, widths)))
 
 
 def _print_records(records: list[dict], extra: list[tuple[str, str, str]] = ()) -> None:
@@ -128,10 +142,7 @@ def _print_records(records: list[dict], extra: list[tuple[str, str, str]] = ()) 
             else:
                 row.append(_fmt(r.get(key), spec))
         rows.append(row)
-    widths = [max(len(h), *(len(row[i]) for row in rows)) for i, (h, _, _) in enumerate(cols)]
-    click.echo("  ".join(h.ljust(w) for (h, _, _), w in zip(cols, widths)))
-    for row in rows:
-        click.echo("  ".join(v.ljust(w) for v, w in zip(row, widths)))
+    _echo_table([h for h, _, _ in cols], rows)
     for r in records:
         if r["reason"]:
             click.echo(f"  {r['family']} config {r['config_id'][:8]} decimate {r['quad_decimate']:g} threads "
@@ -146,10 +157,7 @@ def _print_summary(summary: list[dict]) -> None:
              _fmt(s["emulated_fps_median"], ".1f"), _fmt(s["emulated_fps_min"], ".1f"), _fmt(s["margin_hz"], "+.1f"),
              _fmt(s["peak_rss_mb_max"], ".1f"), _fmt(s["margin_mb"], "+.1f"), "yes" if s["fits_budget"] else "no"]
             for s in summary]
-    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
-    click.echo("  ".join(h.ljust(w) for h, w in zip(head, widths)))
-    for r in rows:
-        click.echo("  ".join(v.ljust(w) for v, w in zip(r, widths)))
+    _echo_table(head, rows)
 
 
 def _model_line(budget: armcost.Budget) -> str:
@@ -158,28 +166,52 @@ def _model_line(budget: armcost.Budget) -> str:
             f"{budget.cores} cores; budget {budget.rate_hz:g} Hz, {budget.memory_mb:g} MB")
 
 
+_H = PARAMETER_HELP
+
+
+def _default(name: str, shown=None) -> str:
+    return f" (default {getattr(DetectorConfig, name) if shown is None else shown})"
+
+
+_BUDGET_HELP = ("Frame budget, comma-separated items with units: rate in hz, memory in mb (MiB; also kb, gb), "
+                "and optionally clock (mhz, ghz), cores, ipc (default: the thesis camera, 48hz,256mb).")
+_CLOCK_HELP = f"Core clock with its unit, e.g. 1.35ghz or 1350mhz (default: the A33's {armcost.A33_CLOCK_HZ / 1e9:g} GHz)."
+_CORES_HELP = f"Cores the detector threads may run on at once (default: the A33's {armcost.A33_CORES})."
+_IPC_HELP = (f"Instructions per cycle of one core (default {armcost.DEFAULT_IPC:g}, nominal; measure it with "
+             f"'deckmark armcost calibrate').")
+
 _common = [
     click.option("--config", "config_path", default=None,
-                 help="YAML/JSON mapping of DetectorConfig fields (or a `deckmark detect --json` file)"),
-    click.option("--family", "-f", default=None, help="family name, NAME[ids] subset, or family JSON path"),
-    click.option("--decimate", type=float, multiple=True, help="quad_decimate (repeat for several; default 2)"),
-    click.option("--threads", type=int, multiple=True, help="detector threads (repeat for several; default 1)"),
-    click.option("--sigma", type=float, default=None, help="quad_sigma, pixels (default 0)"),
-    click.option("--refine-edges/--no-refine-edges", default=None, help="refine_edges (default on)"),
-    click.option("--sharpening", type=float, default=None, help="decode_sharpening (default 0.25)"),
-    click.option("--bits-corrected", "bits", type=int, default=None, help="max Hamming distance (default 2)"),
-    click.option("--min-cluster-pixels", type=int, default=None, help="quad threshold parameter (default 5)"),
-    click.option("--max-nmaxima", type=int, default=None, help="quad threshold parameter (default 10)"),
-    click.option("--critical-angle-deg", type=float, default=None, help="quad threshold parameter, degrees (default 10)"),
-    click.option("--max-line-fit-mse", type=float, default=None, help="quad threshold parameter (default 10)"),
-    click.option("--min-white-black-diff", type=int, default=None, help="quad threshold parameter (default 5)"),
-    click.option("--deglitch/--no-deglitch", default=None, help="quad threshold parameter (default off)"),
+                 help="YAML/JSON mapping of DetectorConfig fields (or a `deckmark detect --json` file); the options "
+                      "below replace its fields."),
+    click.option("--family", "-f", default=None, help=_H["family"].split("; for aruco")[0] + "."),
+    click.option("--decimate", type=float, multiple=True,
+                 help=_H["quad_decimate"] + " Repeat for several." + _default("quad_decimate", "2")),
+    click.option("--threads", type=int, multiple=True,
+                 help=_H["nthreads"] + " Repeat for several." + _default("nthreads")),
+    click.option("--sigma", type=float, default=None, help=_H["quad_sigma"] + _default("quad_sigma", "0")),
+    click.option("--refine-edges/--no-refine-edges", default=None, help=_H["refine_edges"] + " (default on)"),
+    click.option("--sharpening", type=float, default=None,
+                 help=_H["decode_sharpening"] + _default("decode_sharpening")),
+    click.option("--bits-corrected", "bits", type=int, default=None,
+                 help=_H["bits_corrected"] + _default("bits_corrected")),
+    click.option("--min-cluster-pixels", type=int, default=None,
+                 help=_H["min_cluster_pixels"] + _default("min_cluster_pixels")),
+    click.option("--max-nmaxima", type=int, default=None, help=_H["max_nmaxima"] + _default("max_nmaxima")),
+    click.option("--critical-angle-deg", type=float, default=None,
+                 help=_H["critical_angle_deg"] + _default("critical_angle_rad",
+                                                          f"{math.degrees(DetectorConfig.critical_angle_rad):g}")),
+    click.option("--max-line-fit-mse", type=float, default=None,
+                 help=_H["max_line_fit_mse"] + _default("max_line_fit_mse", f"{DetectorConfig.max_line_fit_mse:g}")),
+    click.option("--min-white-black-diff", type=int, default=None,
+                 help=_H["min_white_black_diff"] + _default("min_white_black_diff")),
+    click.option("--deglitch/--no-deglitch", default=None, help=_H["deglitch"] + " (default off)"),
     click.option("--corner-refinement", type=click.Choice(CORNER_REFINEMENTS), default=None,
-                 help="'edges' is host post-processing: costed without it, and flagged"),
-    click.option("--budget", default=None, help="e.g. 48hz,256mb (default: the thesis camera, 48hz,256mb)"),
-    click.option("--clock", default=None, help="core clock, e.g. 1.35ghz (default A33)"),
-    click.option("--cores", type=int, default=None, help="cores (default 4)"),
-    click.option("--ipc", type=float, default=None, help=f"instructions per cycle (default {armcost.DEFAULT_IPC})"),
+                 help=_H["corner_refinement"] + " Not in the ARM build: costed without it, and flagged."),
+    click.option("--budget", default=None, help=_BUDGET_HELP),
+    click.option("--clock", default=None, help=_CLOCK_HELP),
+    click.option("--cores", type=int, default=None, help=_CORES_HELP),
+    click.option("--ipc", type=float, default=None, help=_IPC_HELP),
 ]
 
 
@@ -197,9 +229,13 @@ def cli() -> None:
 @cli.command("run")
 @click.argument("images", nargs=-1, required=True)
 @_with_common
-@click.option("--csv", "csv_path", default=None, help="also write the per-frame records to this CSV")
+@click.option("--csv", "csv_path", default=None,
+              help="Also write the per-frame records (units in the column names) to this CSV file.")
 def run_cmd(images, config_path, family, decimate, threads, budget, clock, cores, ipc, csv_path, **settings) -> None:
     """Fits / does not fit, emulated frame rate and margin, per configuration and frame."""
+    if csv_path:
+        from .detect_cli import check_output_file
+        check_output_file(csv_path, "--csv")
     b = _budget(budget, clock, cores, ipc)
     records = []
     for config in _configs(config_path, family, decimate, threads, _settings(**settings)):
@@ -219,11 +255,11 @@ def run_cmd(images, config_path, family, decimate, threads, budget, clock, cores
 
 @cli.command("thesis")
 @click.option("--config", "config_path", default=None,
-              help="YAML/JSON mapping of DetectorConfig fields replacing the thesis's (family: the 4-code subset)")
-@click.option("--budget", default=None, help="e.g. 48hz,256mb")
-@click.option("--clock", default=None, help="Core clock, e.g. 1.35ghz (default: the A33's 1.35 GHz).")
-@click.option("--cores", type=int, default=None, help="Cores (default: the A33's 4).")
-@click.option("--ipc", type=float, default=None, help=f"Instructions per cycle (default {armcost.DEFAULT_IPC}, nominal).")
+              help="YAML/JSON mapping of DetectorConfig fields replacing the thesis's (family: the 4-code subset).")
+@click.option("--budget", default=None, help=_BUDGET_HELP)
+@click.option("--clock", default=None, help=_CLOCK_HELP)
+@click.option("--cores", type=int, default=None, help=_CORES_HELP)
+@click.option("--ipc", type=float, default=None, help=_IPC_HELP)
 def thesis_cmd(config_path, budget, clock, cores, ipc) -> None:
     """The thesis configuration (4-code tagCustom48h12 array, 640x480, 2 bits) next to its 48 Hz."""
     b = _budget(budget, clock, cores, ipc)
@@ -239,10 +275,14 @@ def thesis_cmd(config_path, budget, clock, cores, ipc) -> None:
 @cli.command("calibrate")
 @click.argument("images", nargs=-1, required=True)
 @_with_common
-@click.option("--measured-hz", type=float, required=True, help="frame rate measured on the real camera, Hz")
+@click.option("--measured-hz", type=float, required=True,
+              help="Frame rate measured on the real camera for these images, Hz.")
 def calibrate_cmd(images, config_path, family, decimate, threads, budget, clock, cores, ipc, measured_hz,
                   **settings) -> None:
     """The IPC that makes the model reproduce a frame rate measured on a real camera for these images."""
+    if not (math.isfinite(measured_hz) and measured_hz > 0):
+        raise DeckmarkError(f"expected a positive frame rate in Hz, got {measured_hz:g}", source="command line",
+                            field="--measured-hz")
     b = _budget(budget, clock, cores, ipc)
     configs = _configs(config_path, family, decimate, threads, _settings(**settings))
     if len(configs) != 1:

@@ -3,12 +3,14 @@
     .venv/bin/python bench/armcost_speed.py [--frames 10] [--repeats 5]
 
 One 640x480 frame (the thesis's recursive tagCustom48h12 array, 4-code subset, bits
-corrected 2, decimate 2, one thread) is detected by the same driver source built three
-ways: native x86-64, ARM under plain qemu-arm, and ARM under qemu-arm with the counting
-plugin (in its default inline mode, and in the per-thread callback mode). Per-frame time is (time for 1 + N copies - time for 1 copy) / N, so start-up and
-the decode table are not in it; medians over the repeats of wall time and of CPU time
-(user + system of the child, the figure least disturbed by other work on the machine). The counted build uses the
-plugin's inline counter; the per-thread callback mode serves only the real-threads check.
+corrected 2, decimate 2, one thread) is detected by the same driver source run three ways:
+native x86-64, ARM under plain qemu-arm, and ARM under qemu-arm with the counting plugin,
+in its default inline mode (what the counted build uses) and in the per-thread callback
+mode (which serves only the real-threads check). Per-frame time is (time for 1 + N copies -
+time for 1 copy) / N, so start-up and the decode table are not in it; medians over the
+repeats of wall time and of CPU time (user + system of the child, the figure least disturbed
+by other work on the machine). Last, the frame's instruction count under the model's flags
+and under Debian's generic armhf flags.
 """
 
 from __future__ import annotations
@@ -38,8 +40,9 @@ def _times(cmd: list[str]) -> tuple[float, float]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--frames", type=int, default=10)
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--frames", type=int, default=10,
+                    help="N: copies of the frame in the long run, per-frame time = difference / N (default 10)")
+    ap.add_argument("--repeats", type=int, default=5, help="runs of each variant; medians over them (default 5)")
     args = ap.parse_args(argv)
     b = armcost.build(quiet=False)
     config = armcost.THESIS_CONFIG      # the bench's DetectorConfig: decimate 2, 1 thread, 2 bits

@@ -133,28 +133,25 @@ class _Dictionary:
     def __init__(self, name: str):
         self.name = name
         bare = name[len(ARUCO_PREFIX):] if name.startswith(ARUCO_PREFIX) else name
-        self.family_obj = None
         if bare.startswith("DICT_"):
             if not hasattr(cv2.aruco, bare):
-                known = ", ".join(sorted(n for n in dir(cv2.aruco) if n.startswith("DICT_")))
-                raise DeckmarkError(f"unknown OpenCV dictionary {bare!r}; expected one of {known}, or a deckmark "
-                                    f"family with a classic layout", source=CONFIG_SOURCE, field="family")
+                raise DeckmarkError(f"unknown OpenCV dictionary {bare!r}; expected one of "
+                                    f"{', '.join(predefined_dictionaries())}, or a deckmark family with a classic "
+                                    f"layout", source=CONFIG_SOURCE, field="family")
             self.dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, bare))
+            self.ids = None
+            # a predefined dictionary's marker: its data grid inside one black ring
+            self.width_at_border = int(self.dictionary.markerSize) + 2
             if bare in APRILTAG_DICTIONARIES:
                 self.family = APRILTAG_DICTIONARIES[bare]
                 self.order = _OPENCV_APRILTAG_TO_LIBAPRILTAG
-                self.ids = None
-                self.width_at_border = int(self.dictionary.markerSize) + 2
             else:
                 self.family = ARUCO_PREFIX + bare
                 self.order = None
-                self.ids = None
-                self.width_at_border = int(self.dictionary.markerSize) + 2
         else:
             from deckmark.families.family import load_family
 
             fam = load_family(bare)
-            self.family_obj = fam
             self.dictionary = dictionary_from_family(fam)
             self.family = fam.base_name
             self.order = _EXPORTED_TO_LIBAPRILTAG

@@ -33,9 +33,31 @@ CONFIG_SOURCE = "detector config"
 # printed on the 24-inch recursive array were loaded ("the other 42,207 markers were
 # commented out ... only four code words were loaded in memory", 432 Kb), at a maximum
 # Hamming distance of two ("set to two to improve occlusion resistance"). The full family at
-# 2 bits would need a 4.67e9-byte decode table (apriltag_detector.decode_table_bytes).
+# 2 bits would need a 4.67e9-byte decode table (families.theory.decode_table_bytes).
 THESIS_FAMILY = "tagCustom48h12[0-3]"
 THESIS_BITS_CORRECTED = 2
+# One line per detector setting, with its unit: the help of every command line that sets them
+# (deckmark detect, deckmark armcost), so the two say the same.
+PARAMETER_HELP = {
+    "family": "Family name, family JSON path or subset NAME[ids] (e.g. tagCustom48h12[0-3]); for aruco/charuco "
+              "an OpenCV dictionary (DICT_4X4_50).",
+    "bits_corrected": "Most bit errors corrected per tag (AprilTag, 0-3); the decode table grows steeply with it.",
+    "quad_decimate": "Quads are searched on the image shrunk by this factor (>= 1; 1 = full resolution); bits "
+                     "are decoded at full resolution.",
+    "quad_sigma": "Gaussian blur before the quad search, standard deviation in pixels (0 = none; negative "
+                  "sharpens instead).",
+    "refine_edges": "Snap each quad side to the strongest gradient of the full-resolution image.",
+    "decode_sharpening": "Sharpening of the sampled bit values before decoding (dimensionless gain; 0 = none).",
+    "nthreads": "Detector worker threads (1-256).",
+    "min_cluster_pixels": "Smallest edge cluster kept as a quad candidate, pixels of the decimated image.",
+    "max_nmaxima": "Corner candidates tried per cluster when fitting its quad (a count, >= 1).",
+    "critical_angle_deg": "Quads with a corner angle within this of 0 or 180 degrees are rejected, degrees (0-90).",
+    "max_line_fit_mse": "Largest mean squared error of a quad side's line fit, pixels^2.",
+    "min_white_black_diff": "Least difference between a quad's white and black sides, 8-bit grey levels (0-255).",
+    "deglitch": "Deglitch the thresholded image (a dilate/erode pass) before the quad search; for very noisy images.",
+    "corner_refinement": "edges: re-estimate each corner from sub-pixel border edges (host Python, after the "
+                         "detector); none: the detector's own corners.",
+}
 
 
 def _fail(message: str, name: str) -> None:

@@ -7,7 +7,8 @@ Examples::
     deckmark detect a.png b.png --detector aruco --family DICT_4X4_50 --aruco-param cornerRefinementMethod=CORNER_REFINE_SUBPIX --json out.json
 
 Every input is checked before anything runs (images readable and 8-bit, family, array spec,
-camera, settings); the JSON file is written atomically at the end.
+camera, settings, that the JSON path can be a file); the JSON file is written atomically at
+the end.
 """
 
 from __future__ import annotations
@@ -21,10 +22,9 @@ import numpy as np
 from deckmark.errors import DeckmarkError
 from deckmark.frames import matrix_to_euler321
 
-from .detect import CORNER_REFINEMENTS, DETECTORS, DetectorConfig, FrameDetections, as_image_u8, make_detector
+from .detect import (CONFIG_SOURCE, CORNER_REFINEMENTS, DETECTORS, PARAMETER_HELP, DetectorConfig, FrameDetections,
+                     as_image_u8, make_detector)
 from .pose import ARRAY_METHODS, TAG_METHODS, deck_pose_in_vehicle, estimate_array_pose
-
-_ARUCO_HELP = "cv2.aruco.DetectorParameters field, NAME=VALUE (repeatable); constants by name"
 
 
 def read_image(path: str) -> np.ndarray:
@@ -33,13 +33,27 @@ def read_image(path: str) -> np.ndarray:
 
     p = Path(path)
     if not p.is_file():
-        raise DeckmarkError("no such image file", source=path)
+        raise DeckmarkError("no such image file; expected an 8-bit image (PNG, JPEG, PGM, TIFF ...)", source=path,
+                            field="image")
     img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
     if img is None:
-        raise DeckmarkError("cannot read the image (expected PNG, JPEG, PGM, TIFF ...)", source=path)
+        raise DeckmarkError("cannot read the image (expected PNG, JPEG, PGM, TIFF ...)", source=path, field="image")
     if img.ndim == 3 and img.shape[2] in (3, 4) and img.dtype == np.uint8:
         img = cv2.cvtColor(img, cv2.COLOR_BGRA2GRAY if img.shape[2] == 4 else cv2.COLOR_BGR2GRAY)
     return as_image_u8(img, source=path)
+
+
+def check_output_file(path: str, option: str) -> None:
+    """Refuse, before any work, an output path that cannot become a file (a folder, a file as folder)."""
+    p = Path(path)
+    if p.is_dir():
+        raise DeckmarkError("is a folder; expected a file name to write", source=path, field=option)
+    for parent in p.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise DeckmarkError(f"{parent} is a file, not a folder; expected a writable path", source=path,
+                                    field=option)
+            break
 
 
 def _parse_value(text: str):
@@ -92,68 +106,106 @@ def _table(rows: list[dict], columns: list[tuple[str, str, str]]) -> str:
     return "\n".join("  ".join(c[i].rjust(widths[i]) for i in range(len(columns))) for c in cells)
 
 
+# DetectorConfig fields and the options that set them (errors name the option)
+_OPTION_OF = {"detector": "--detector", "family": "--family", "bits_corrected": "--bits-corrected",
+              "quad_decimate": "--decimate", "quad_sigma": "--sigma", "refine_edges": "--refine-edges",
+              "decode_sharpening": "--sharpening", "nthreads": "--threads",
+              "min_cluster_pixels": "--min-cluster-pixels",
+              "max_nmaxima": "--max-nmaxima", "max_line_fit_mse": "--max-line-fit-mse",
+              "critical_angle_rad": "--critical-angle-deg", "min_white_black_diff": "--min-white-black-diff",
+              "deglitch": "--deglitch", "corner_refinement": "--corner-refinement"}
+_D = DetectorConfig()          # the defaults: the thesis's detector (bench.detect)
+_H = PARAMETER_HELP
+
+
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
 @click.argument("images", nargs=-1, required=True)
-@click.option("--detector", type=click.Choice(DETECTORS), default="apriltag", show_default=True,
-              help="libapriltag 3.4.5 (apriltag) or OpenCV (aruco, charuco).")
-@click.option("--family", default="tagCustom48h12[0-3]", show_default=True,
-              help="Family, family JSON, subset (NAME[0-3]) or OpenCV dictionary (DICT_4X4_50).")
-@click.option("--bits-corrected", type=int, default=2, show_default=True,
-              help="Most bit errors corrected (AprilTag; the library accepts 0-3; the decode table grows with it).")
-@click.option("--decimate", "quad_decimate", type=float, default=2.0, show_default=True,
-              help="quad_decimate: quads are found on an image this many times smaller (>= 1).")
-@click.option("--sigma", "quad_sigma", type=float, default=0.0, show_default=True, help="quad_sigma, pixels.")
-@click.option("--refine-edges/--no-refine-edges", default=True, show_default=True,
-              help="Snap quad edges to the strongest gradient of the full-resolution image.")
-@click.option("--sharpening", "decode_sharpening", type=float, default=0.25, show_default=True,
-              help="decode_sharpening: sharpening of the sampled bits (dimensionless, 0 = none).")
-@click.option("--threads", "nthreads", type=int, default=1, show_default=True, help="Detector threads.")
-@click.option("--min-cluster-pixels", type=int, default=5, show_default=True,
-              help="Smallest edge cluster kept as a quad candidate, pixels.")
-@click.option("--max-line-fit-mse", type=float, default=10.0, show_default=True,
-              help="Largest mean squared error of a quad side's line fit, pixels^2.")
-@click.option("--critical-angle-deg", type=float, default=10.0, show_default=True,
-              help="Quads with a corner angle within this of 0 or 180 degrees are rejected, degrees.")
-@click.option("--min-white-black-diff", type=int, default=5, show_default=True,
-              help="Least difference between white and black sides of an edge, 8-bit levels.")
-@click.option("--corner-refinement", type=click.Choice(CORNER_REFINEMENTS), default="none", show_default=True,
-              help="edges: re-estimate each corner from sub-pixel border edges (host-side, after the detector).")
-@click.option("--aruco-param", "aruco_param", multiple=True, help=_ARUCO_HELP)
-@click.option("--array", "array_spec", default=None, help="Array spec (*.array.json) for the array pose.")
+@click.option("--detector", type=click.Choice(DETECTORS), default=_D.detector, show_default=True,
+              help="libapriltag 3.4.5 (apriltag) or OpenCV (aruco, charuco: needs --array of a ChArUco board).")
+@click.option("--family", default=_D.family, show_default=True, help=_H["family"])
+@click.option("--bits-corrected", type=int, default=_D.bits_corrected, show_default=True, help=_H["bits_corrected"])
+@click.option("--decimate", "quad_decimate", type=float, default=_D.quad_decimate, show_default=True,
+              help=_H["quad_decimate"])
+@click.option("--sigma", "quad_sigma", type=float, default=_D.quad_sigma, show_default=True, help=_H["quad_sigma"])
+@click.option("--refine-edges/--no-refine-edges", default=_D.refine_edges, show_default=True,
+              help=_H["refine_edges"])
+@click.option("--sharpening", "decode_sharpening", type=float, default=_D.decode_sharpening, show_default=True,
+              help=_H["decode_sharpening"])
+@click.option("--threads", "nthreads", type=int, default=_D.nthreads, show_default=True, help=_H["nthreads"])
+@click.option("--min-cluster-pixels", type=int, default=_D.min_cluster_pixels, show_default=True,
+              help=_H["min_cluster_pixels"])
+@click.option("--max-nmaxima", type=int, default=_D.max_nmaxima, show_default=True, help=_H["max_nmaxima"])
+@click.option("--max-line-fit-mse", type=float, default=_D.max_line_fit_mse, show_default=True,
+              help=_H["max_line_fit_mse"])
+@click.option("--critical-angle-deg", type=float, default=round(math.degrees(_D.critical_angle_rad), 9),
+              show_default=True,
+              help=_H["critical_angle_deg"])
+@click.option("--min-white-black-diff", type=int, default=_D.min_white_black_diff, show_default=True,
+              help=_H["min_white_black_diff"])
+@click.option("--deglitch/--no-deglitch", default=_D.deglitch, show_default=True, help=_H["deglitch"])
+@click.option("--corner-refinement", type=click.Choice(CORNER_REFINEMENTS), default=_D.corner_refinement,
+              show_default=True, help=_H["corner_refinement"])
+@click.option("--aruco-param", "aruco_param", multiple=True,
+              help="OpenCV aruco/charuco only: a cv2.aruco.DetectorParameters field as NAME=VALUE, in that "
+                   "field's own unit (repeatable); constants by name (cornerRefinementMethod=CORNER_REFINE_SUBPIX).")
+@click.option("--array", "array_spec", default=None,
+              help="Array spec (*.array.json, tag corners in metres) for the array pose; the images must be the "
+                   "camera's size.")
 @click.option("--camera", default="jevois-ar0135-125deg", show_default=True,
-              help="Camera preset or YAML/JSON file (intrinsics, k1 k2 p1 p2 k3).")
+              help="Camera preset or YAML/JSON file (size and fx fy cx cy in pixels, k1 k2 p1 p2 k3); corners are "
+                   "undistorted with it for the pose and the edges refinement.")
 @click.option("--pose", "pose_methods", multiple=True, type=click.Choice(ARRAY_METHODS),
-              help="Array pose method(s); default largest_tag and joint.")
+              help="Array pose method (repeatable); default largest_tag and joint. joint_tracked uses the previous "
+                   "image's pose.")
 @click.option("--tag-pose", type=click.Choice(TAG_METHODS), default="apriltag", show_default=True,
-              help="Tag pose used by largest_tag.")
+              help="Tag pose solver used by largest_tag: libapriltag's orthogonal iteration or OpenCV's IPPE.")
 @click.option("--mount", type=click.Choice(["none", "thesis"]), default="none", show_default=True,
-              help="Also give the deck pose in the vehicle frame through this camera mount.")
-@click.option("--json", "json_path", default=None, help="Write everything found to this JSON file.")
+              help="Also give the deck pose in the vehicle frame (metres, degrees) through this camera mount "
+                   "(thesis: eq. 4.6-4.7).")
+@click.option("--json", "json_path", default=None,
+              help="Write everything found (pixels, metres, degrees) to this JSON file, atomically.")
 def cli(images, detector, family, bits_corrected, quad_decimate, quad_sigma, refine_edges, decode_sharpening,
-        nthreads, min_cluster_pixels, max_line_fit_mse, critical_angle_deg, min_white_black_diff, corner_refinement,
-        aruco_param, array_spec, camera, pose_methods, tag_pose, mount, json_path):
+        nthreads, min_cluster_pixels, max_nmaxima, max_line_fit_mse, critical_angle_deg, min_white_black_diff,
+        deglitch, corner_refinement, aruco_param, array_spec, camera, pose_methods, tag_pose, mount, json_path):
     """Detect tags in IMAGES; with --array, estimate the array pose per image."""
     from deckmark.camera import load_camera
 
-    config = DetectorConfig(detector=detector, family=family, bits_corrected=bits_corrected,
-                            quad_decimate=quad_decimate, quad_sigma=quad_sigma, refine_edges=refine_edges,
-                            decode_sharpening=decode_sharpening, nthreads=nthreads,
-                            min_cluster_pixels=min_cluster_pixels, max_line_fit_mse=max_line_fit_mse,
-                            critical_angle_rad=math.radians(critical_angle_deg),
-                            min_white_black_diff=min_white_black_diff, corner_refinement=corner_refinement,
-                            aruco_params=_aruco_params(aruco_param))
+    if json_path:
+        check_output_file(json_path, "--json")
+    if not 0.0 <= critical_angle_deg <= 90.0:
+        raise DeckmarkError(f"expected an angle from 0 to 90 degrees, got {critical_angle_deg:g}",
+                            source="command line", field="--critical-angle-deg")
+    try:
+        config = DetectorConfig(detector=detector, family=family, bits_corrected=bits_corrected,
+                                quad_decimate=quad_decimate, quad_sigma=quad_sigma, refine_edges=refine_edges,
+                                decode_sharpening=decode_sharpening, nthreads=nthreads,
+                                min_cluster_pixels=min_cluster_pixels, max_nmaxima=max_nmaxima,
+                                max_line_fit_mse=max_line_fit_mse, critical_angle_rad=math.radians(critical_angle_deg),
+                                min_white_black_diff=min_white_black_diff, deglitch=deglitch,
+                                corner_refinement=corner_refinement, aruco_params=_aruco_params(aruco_param))
+    except DeckmarkError as exc:
+        # name the option the user typed, not only the config field behind it
+        if exc.source == CONFIG_SOURCE and exc.field in _OPTION_OF:
+            raise DeckmarkError(exc.message, source="command line",
+                                field=f"{_OPTION_OF[exc.field]} ({exc.field})") from None
+        raise
     cam = load_camera(camera)
     spec = None
     if array_spec is not None:
         from deckmark.markers.spec import load_array_spec
 
         spec = load_array_spec(array_spec)
+    if detector == "charuco" and spec is None:
+        raise DeckmarkError("the charuco detector needs the board; expected --array BOARD.array.json of a ChArUco "
+                            "board", source="command line", field="--array")
     frames = [(path, read_image(path)) for path in images]
-    for path, img in frames:
-        if img.shape != (cam.height_px, cam.width_px) and spec is not None:
-            raise DeckmarkError(f"image is {img.shape[1]}x{img.shape[0]} but camera {cam.name} is "
-                                f"{cam.width_px}x{cam.height_px}; give the camera these images came from",
-                                source=path, field="camera")
+    # the camera model is used on the pixels for the pose and for the edges refinement
+    if spec is not None or corner_refinement == "edges":
+        for path, img in frames:
+            if img.shape != (cam.height_px, cam.width_px):
+                raise DeckmarkError(f"image is {img.shape[1]}x{img.shape[0]} but camera {cam.name} is "
+                                    f"{cam.width_px}x{cam.height_px}; give the camera these images came from",
+                                    source=path, field="camera")
     methods = list(pose_methods) or ["largest_tag", "joint"]
     det_rows, pose_rows, out_images = [], [], []
     previous = None
@@ -165,7 +217,6 @@ def cli(images, detector, family, bits_corrected, quad_decimate, quad_sigma, ref
                                  "margin": d.decision_margin, "u_px": d.center_px[0], "v_px": d.center_px[1],
                                  "side_px": d.side_px})
             entry = {"image": path, **fr.to_dict(), "poses": {}}
-            entry.pop("extra", None)
             if spec is not None:
                 for m in methods:
                     pose = estimate_array_pose(fr, spec, cam, method=m, previous=previous, tag_method=tag_pose)

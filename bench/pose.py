@@ -37,7 +37,8 @@ from deckmark.camera import CameraModel
 from deckmark.errors import DeckmarkError
 from deckmark.frames import euler321_to_matrix, invert_T, make_T, rotation_angle_rad, transform_points
 
-from .detect import Detection
+from .aruco_detector import ARUCO_PREFIX
+from .detect import TAG_COORDS_APRILTAG, TAG_COORDS_ARUCO, Detection
 
 TAG_METHODS = ("apriltag", "ippe_square")
 ARRAY_METHODS = ("largest_tag", "joint", "joint_tracked")
@@ -80,12 +81,12 @@ def deck_pose_in_vehicle(T_cam_array: np.ndarray, *, T_vehicle_cam: np.ndarray |
 # -- helpers -------------------------------------------------------------------------------
 
 def is_aruco_family(family: str) -> bool:
-    return family.startswith("aruco:")
+    return family.startswith(ARUCO_PREFIX)
 
 
 # corners of a tag of side 1 in its own frame (x right, y down), in each detector's order
-_APRILTAG_ORDER = np.array([[-0.5, 0.5], [0.5, 0.5], [0.5, -0.5], [-0.5, -0.5]])
-_ARUCO_ORDER = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])
+_APRILTAG_ORDER = TAG_COORDS_APRILTAG / 2
+_ARUCO_ORDER = TAG_COORDS_ARUCO / 2
 # ArUco's order (TL, TR, BR, BL) to libapriltag's (BL, BR, TR, TL)
 _ARUCO_TO_APRILTAG = [3, 2, 1, 0]
 

@@ -49,7 +49,8 @@ def test_schedule_phase_is_in_order_greedy():
     assert armcost.schedule_phase([5, 3, 4, 1], 2) == [6, 7]
     assert armcost.schedule_phase([5, 3, 4, 1], 1) == [13]
     assert armcost.schedule_phase([], 3) == [0, 0, 0]
-    assert sum(armcost.schedule_phase([7, 1, 9, 2, 2, 8], 4)) == 29
+    # 7, 1, 9, 2 start on workers 0-3; the next 2 goes to worker 1 (free at 1), the 8 to worker 3 (free at 2)
+    assert armcost.schedule_phase([7, 1, 9, 2, 2, 8], 4) == [7, 3, 9, 10]
 
 
 def test_split_threads_critical_path():
@@ -154,3 +155,32 @@ def test_summarize_needs_every_frame_to_fit():
     assert one["emulated_fps_min"] == 40.0 and one["margin_hz"] == -8.0 and one["emulated_fps_median"] == 50.0
     assert one["peak_rss_mb_max"] == 12.0 and one["margin_mb"] == 244.0
     assert two["nthreads"] == 2 and two["fits_budget"] is True and two["margin_hz"] == 42.0
+
+
+def test_cli_refuses_bad_options_before_any_work(tmp_path, capsys):
+    # checked before the ARM build or the emulation runs (so it needs neither)
+    from deckmark.cli import main
+    image = tmp_path / "f.pgm"
+    armcost.write_pgm(image, np.full((60, 80), 128, np.uint8))
+    cases = [
+        (["armcost", str(image), "--family", "tag36h11", "--csv", str(tmp_path)], "'--csv'", "folder"),
+        (["armcost", "calibrate", str(image), "--family", "tag36h11", "--measured-hz", "0"], "'--measured-hz'",
+         "positive frame rate"),
+        (["armcost", str(image), "--family", "tag36h11", "--critical-angle-deg", "100"], "'--critical-angle-deg'",
+         "0 to 90 degrees"),
+        (["armcost", str(image), "--family", "tag36h11", "--ipc", "-1"], "--ipc, field 'ipc'", "positive number"),
+        (["armcost", "thesis", "--cores", "0"], "--cores, field 'cores'", "whole number >= 1"),
+    ]
+    for args, where, words in cases:
+        assert main(args) == 2, args
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and where in err[0] and words in err[0], (args, err)
+
+
+def test_every_cli_option_is_explained():
+    import click
+    from deckmark.bench.armcost_cli import cli
+    for name, command in cli.commands.items():
+        for param in command.params:
+            if isinstance(param, click.Option) and "--help" not in param.opts:
+                assert param.help and len(param.help) > 20, (name, param.opts)

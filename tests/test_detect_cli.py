@@ -78,7 +78,12 @@ def test_bad_inputs_give_one_line(scene, tmp_path, capsys):
     cam = tmp_path / "cam.yaml"
     cam.write_text("width_px: 640\nheight_px: 480\n")
     out = tmp_path / "never.json"
+    small = tmp_path / "small.png"
+    cv2.imwrite(str(small), np.full((120, 160), 128, np.uint8))
     cases = [
+        # the edges refinement undistorts with the camera: it must be the images' camera
+        ([str(small), "--corner-refinement", "edges"], "image is 160x120 but camera jevois-ar0135-125deg is 640x480"),
+        ([str(small), "--detector", "charuco", "--family", "DICT_4X4_50"], "field '--array'"),
         ([str(tmp_path / "missing.png")], "no such image"),
         ([str(deep)], "8-bit"),
         ([str(img), "--bits-corrected", "4"], "at most 3"),
@@ -87,9 +92,35 @@ def test_bad_inputs_give_one_line(scene, tmp_path, capsys):
         ([str(img), "--detector", "aruco", "--family", "DICT_4X4_50", "--aruco-param", "nope"], "NAME=VALUE"),
         ([str(img), "--array", str(spec_file), "--camera", "generic-640x480-90deg", "--json", str(out),
           "--family", "tagNoSuch"], "unknown family"),
+        # the option typed is named, in its own unit
+        ([str(img), "--decimate", "0.5"], "field '--decimate (quad_decimate)': expected a number of at least 1"),
+        ([str(img), "--critical-angle-deg", "200"], "field '--critical-angle-deg': expected an angle from 0 to 90"),
+        # an output that cannot be written is refused before the detector runs
+        ([str(img), "--json", str(tmp_path)], "is a folder"),
+        ([str(img), "--json", str(img / "x.json")], "is a file, not a folder"),
     ]
     for args, words in cases:
         rc = main(["detect", *args])
         line = _error_line(capsys)
         assert rc == 2 and words in line, (args, line)
     assert not out.exists()
+
+
+def test_every_quad_threshold_option_reaches_the_config(tmp_path, capsys):
+    img = tmp_path / "g.png"
+    cv2.imwrite(str(img), np.full((120, 160), 128, np.uint8))
+    out = tmp_path / "o.json"
+    assert main(["detect", str(img), "--family", "tag36h11", "--bits-corrected", "1", "--max-nmaxima", "4",
+                 "--deglitch", "--min-cluster-pixels", "9", "--critical-angle-deg", "20", "--json", str(out)]) == 0
+    c = json.loads(out.read_text())["config"]
+    assert (c["max_nmaxima"], c["deglitch"], c["min_cluster_pixels"]) == (4, True, 9)
+    assert c["critical_angle_rad"] == pytest.approx(math.radians(20))
+    assert "(no detections)" in capsys.readouterr().out
+
+
+def test_every_option_is_explained():
+    import click
+    from deckmark.bench.detect_cli import cli
+    for param in cli.params:
+        if isinstance(param, click.Option) and "--help" not in param.opts:
+            assert param.help and len(param.help) > 20, param.opts
