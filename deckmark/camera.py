@@ -92,8 +92,9 @@ class CameraModel:
         Beyond it r_d(r) = r (1 + k1 r^2 + k2 r^4 + k3 r^6) decreases, so a distorted position
         no longer has a unique ray: the calibration is not valid there. The thesis's 125-degree
         calibration (Table 3.2) folds at r = 1.286 (52 degrees off axis), which maps to a
-        distorted radius of 0.798, inside its 640-pixel-wide image (half-width 0.812).
-        Searched up to 89 degrees off axis.
+        distorted radius of 0.798, inside its 640-pixel-wide image: the left edge lies at
+        (cx + 0.5) / fx = 0.842 from the principal point and every corner 0.96 or more
+        (computed from the preset's coefficients). Searched up to 89 degrees off axis.
         """
         # dr_d/dr = 1 + 3 k1 s + 5 k2 s^2 + 7 k3 s^3 with s = r^2; its smallest positive root.
         coefficients = [7.0 * self.k3, 5.0 * self.k2, 3.0 * self.k1, 1.0]
@@ -152,10 +153,10 @@ class CameraModel:
             dx = 2.0 * self.p1 * x * y + self.p2 * (r2 + 2.0 * x * x)
             dy = self.p1 * (r2 + 2.0 * y * y) + 2.0 * self.p2 * x * y
             x_new, y_new = (xd - dx) / radial, (yd - dy) / radial
-            if np.allclose(x_new, x, atol=1e-12, rtol=0) and np.allclose(y_new, y, atol=1e-12, rtol=0):
-                x, y = x_new, y_new
-                break
+            converged = np.allclose(x_new, x, atol=1e-12, rtol=0) and np.allclose(y_new, y, atol=1e-12, rtol=0)
             x, y = x_new, y_new
+            if converged:
+                break
         return np.stack([x, y], axis=1)
 
     def undistort_to_pixels(self, pixels: np.ndarray) -> np.ndarray:
@@ -202,12 +203,18 @@ class CameraModel:
         for required in ("width_px", "height_px"):
             if required not in values:
                 raise DeckmarkError("missing; expected the image size in pixels", source=source, field=required)
+            _check_pixels(values[required], source, required)
+        if "name" in values and not isinstance(values["name"], str):
+            raise DeckmarkError(f"expected a camera name (text), got {values['name']!r}", source=source, field="name")
         fov = values.pop("fov_x_deg", None)
         if fov is not None:
-            if not (isinstance(fov, (int, float)) and 0 < fov < 180):
+            if isinstance(fov, bool) or not (isinstance(fov, (int, float)) and 0 < fov < 180):
                 raise DeckmarkError(f"expected a field of view between 0 and 180 degrees, got {fov!r}",
                                     source=source, field="fov_x_deg")
             f_from_fov = values["width_px"] / (2.0 * math.tan(math.radians(fov) / 2.0))
+            if "fx" in values and not _is_number(values["fx"]):
+                raise DeckmarkError(f"expected a positive focal length in pixels, got {values['fx']!r}",
+                                    source=source, field="fx")
             if "fx" in values and abs(values["fx"] - f_from_fov) > 1e-3 * f_from_fov:
                 raise DeckmarkError(f"fov_x_deg {fov} implies fx = {f_from_fov:.2f} px but fx is {values['fx']}; "
                                     "give one of them, or make them agree", source=source, field="fx")
@@ -219,7 +226,21 @@ class CameraModel:
         values.setdefault("cx", values["width_px"] / 2.0 - 0.5)
         values.setdefault("cy", values["height_px"] / 2.0 - 0.5)
         values.setdefault("name", Path(source).stem if source != "camera" else "camera")
-        return cls(**values)
+        try:
+            return cls(**values)
+        except DeckmarkError as exc:
+            if source == "camera":
+                raise
+            raise DeckmarkError(exc.message, source=source, field=exc.field) from None  # name the file
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+
+
+def _check_pixels(value: Any, source: str, field: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
+        raise DeckmarkError(f"expected a positive whole number of pixels, got {value!r}", source=source, field=field)
 
 
 def camera_from_fov(name: str, width_px: int, height_px: int, fov_x_deg: float, **distortion: float) -> CameraModel:
@@ -260,11 +281,13 @@ def load_camera(name_or_path: str | Path) -> CameraModel:
     data = read_mapping(text, what="camera")
     if "preset" in data:
         preset = data.pop("preset")
-        if preset not in PRESETS:
+        if not isinstance(preset, str) or preset not in PRESETS:
             raise DeckmarkError(f"unknown preset {preset!r}; expected one of {sorted(PRESETS)}",
                                 source=text, field="preset")
         base = PRESETS[preset]
         size = (data.pop("width_px", base.width_px), data.pop("height_px", base.height_px))
+        for field, value in zip(("width_px", "height_px"), size):
+            _check_pixels(value, text, field)
         if size != (base.width_px, base.height_px):
             base = base.scaled(*size)
         merged = {**base.to_dict(), **data}

@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from .errors import DeckmarkError
+
 
 def _jsonable(obj: Any) -> Any:
     if isinstance(obj, np.ndarray):
@@ -48,11 +50,31 @@ def _umask_mode() -> int:
     return 0o666 & ~mask
 
 
+def _cannot_write(path: Path, exc: OSError) -> DeckmarkError:
+    return DeckmarkError(f"cannot write the file ({exc.strerror or exc}); expected a path in a writable folder",
+                         source=str(path))
+
+
+def _temp_beside(path: Path, suffix: str) -> tuple[int, str]:
+    # An unwritable or impossible destination is bad input (a DeckmarkError naming the path),
+    # found before anything is written.
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    except OSError as exc:
+        raise _cannot_write(path, exc) from None
+
+
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to a temporary file beside ``path`` and rename it into place."""
+    """Write ``data`` to a temporary file beside ``path`` and rename it into place.
+
+    Raises
+    ------
+    DeckmarkError
+        Naming ``path`` when its folder cannot be made or written to.
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = _temp_beside(path, ".tmp")
     try:
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
@@ -90,8 +112,7 @@ class _AtomicPath:
         self.path = path
 
     def __enter__(self) -> Path:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.stem}.", suffix=self.path.suffix, dir=self.path.parent)
+        fd, tmp = _temp_beside(self.path, self.path.suffix)
         os.close(fd)
         self.tmp = Path(tmp)
         return self.tmp
@@ -118,13 +139,14 @@ def read_mapping(path: str | os.PathLike, *, what: str, allow_empty: bool = Fals
     """
     import yaml  # local: only file readers need it
 
-    from .errors import DeckmarkError
-
     path = Path(path)
     if not path.is_file():
         raise DeckmarkError(f"no such {what} file", source=str(path))
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DeckmarkError(f"cannot read it ({exc.__class__.__name__}); expected a UTF-8 YAML or JSON {what} file",
+                            source=str(path)) from None
     except yaml.YAMLError as exc:
         raise DeckmarkError(f"not valid YAML: {exc}", source=str(path)) from None
     if data is None and allow_empty:

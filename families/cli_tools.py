@@ -31,15 +31,20 @@ def _output_path(path: str, suffixes: tuple[str, ...], option: str) -> Path:
 @click.command("generate")
 @click.option("--layout", "layout_spec", required=True,
               help="classic_N, standard_N, circle_N, custom_<dbwx string> or a dbwx string.")
-@click.option("--min-hamming", type=int, required=True, help="Minimum Hamming distance h.")
+@click.option("--min-hamming", type=int, required=True,
+              help="Minimum Hamming distance h between any two codes, in bits.")
 @click.option("--seed-convention", type=click.Choice(["public", "official"]), default="public", show_default=True,
               help="public: seed nbits*10000+h*100+7 (the Java source); official: +min_complexity "
                    "(the AprilTag 3 lists).")
 @click.option("--min-complexity", type=int, default=None,
-              help="The official seed's min_complexity (known for the official families).")
+              help="The seed's min_complexity, a whole number >= 0 (official convention: known for the "
+                   "official families; classic algorithm: also the fewest rectangles a code needs, "
+                   "default min(10, nbits // 3)).")
 @click.option("--seed", type=int, default=None, help="An explicit java.util.Random seed (overrides the convention).")
-@click.option("--max-codes", type=int, default=None, help="Stop after this many codes.")
-@click.option("--max-candidates", type=int, default=None, help="Stop after this many walk positions.")
+@click.option("--max-codes", type=int, default=None,
+              help="Stop after this many accepted codes (default: search the whole walk).")
+@click.option("--max-candidates", type=int, default=None,
+              help="Stop after this many candidates of the walk (default: all 2**nbits).")
 @click.option("--algorithm", type=click.Choice(["apriltag3", "classic"]), default="apriltag3", show_default=True,
               help="classic: the older search of tag16h5/tag25h9/tag36h11 (classic_N layouts only).")
 @click.option("--name", default=None, help="Family name (default tag<Kind><nbits>h<h>).")
@@ -59,6 +64,11 @@ def generate_cmd(layout_spec, min_hamming, seed_convention, min_complexity, seed
     for opt, value in (("--max-codes", max_codes), ("--max-candidates", max_candidates)):
         if value is not None and value < 1:
             raise DeckmarkError(f"{value}; expected a whole number >= 1", source=opt, field=opt.lstrip("-"))
+    if min_complexity is not None and min_complexity < 0:
+        raise DeckmarkError(f"{min_complexity}; expected a whole number >= 0", source="--min-complexity",
+                            field="min_complexity")
+    if seed is not None and not -(1 << 63) <= seed < (1 << 63):
+        raise DeckmarkError(f"{seed}; expected a Java long (-2**63 to 2**63 - 1)", source="--seed", field="seed")
     if seed is None and algorithm == "apriltag3":
         seed_for(layout, min_hamming, seed_convention, min_complexity)  # validates before the long run
     total = 1 << layout.nbits

@@ -26,8 +26,9 @@ from pathlib import Path
 import numpy as np
 
 from deckmark.errors import DeckmarkError
-from deckmark.store import atomic_write_text
+from deckmark.store import atomic_path, atomic_write_text
 
+from .codes import render_cells
 from .family import Family, save_family
 
 ORIENTATIONS = ("opencv", "apriltag")
@@ -39,6 +40,11 @@ def c_identifier(name: str) -> str:
     if not ident or ident[0].isdigit():
         ident = "f_" + ident
     return ident
+
+
+def _c_comment(text: str) -> str:
+    """``text`` safe inside a C block comment (a family name or setting from a JSON file)."""
+    return str(text).replace("*/", "* /")
 
 
 def _c_string(text: str) -> str:
@@ -64,7 +70,7 @@ def to_c_source(family: Family, *, ident: str | None = None) -> tuple[str, str]:
     n = family.ncodes
     digits = 16
     lines = [
-        f"/* {family.name}: AprilTag family written by deckmark.",
+        f"/* {_c_comment(family.name)}: AprilTag family written by deckmark.",
         f" * layout {layout.name if len(layout.name) < 60 else 'custom'}: {layout.string}",
         f" * nbits {layout.nbits}, minimum Hamming distance {family.h}, {n} codes.",
     ]
@@ -73,7 +79,7 @@ def to_c_source(family: Family, *, ident: str | None = None) -> tuple[str, str]:
         lines.append(" *   " + ", ".join(str(int(i)) for i in family.ids))
     if family.generator:
         settings = ", ".join(f"{k}={v}" for k, v in family.generator.items() if v is not None)
-        lines.append(f" * generator: {settings}")
+        lines.append(f" * generator: {_c_comment(settings)}")
     lines.append(" */")
     lines += [
         "#include <stdlib.h>",
@@ -266,11 +272,8 @@ def opencv_bits(family: Family, *, orientation: str = "opencv") -> np.ndarray:
         raise DeckmarkError(f"layout {layout.name[:60]} cannot be an OpenCV ArUco dictionary; expected a "
                             f"square block of data cells right inside a black ring, nothing reversed "
                             f"(the classic_N layouts)", source=family.name, field="layout")
-    out = np.empty((family.ncodes, size, size), dtype=np.uint8)
-    for k, code in enumerate(family.codes):
-        cells = layout.render(int(code))[inner0:inner0 + size, inner0:inner0 + size].astype(np.uint8)
-        out[k] = np.rot90(cells, 2) if orientation == "opencv" else cells
-    return out
+    cells = render_cells(family.codes, layout)[:, inner0:inner0 + size, inner0:inner0 + size].astype(np.uint8)
+    return np.ascontiguousarray(np.rot90(cells, 2, axes=(1, 2)) if orientation == "opencv" else cells)
 
 
 def to_opencv_dictionary(family: Family, *, orientation: str = "opencv", max_correction_bits: int | None = None):
@@ -302,8 +305,6 @@ def write_opencv_dictionary(family: Family, path, *, orientation: str = "opencv"
     Read it back with ``cv2.aruco.Dictionary().readDictionary(fs.root())``.
     """
     import cv2
-
-    from deckmark.store import atomic_path
 
     dictionary = to_opencv_dictionary(family, orientation=orientation)
     path = Path(path)

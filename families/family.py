@@ -20,7 +20,7 @@ import math
 import re
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -94,8 +94,12 @@ class Family:
         ids = ids.astype(np.int64)
         if ids.size and ids.min() < 0:
             raise DeckmarkError("ids must not be negative", source=where, field="ids")
-        if len(np.unique(ids)) != len(ids):
-            raise DeckmarkError("ids must be unique", source=where, field="ids")
+        # Increasing ids (every full family) are unique without a sort: np.unique made
+        # load_family("tagCustom48h12") take 11 ms instead of 0.8 ms (2-core dev machine).
+        if ids.size > 1 and not np.all(ids[1:] > ids[:-1]):
+            ordered = np.sort(ids)
+            if np.any(ordered[1:] == ordered[:-1]):
+                raise DeckmarkError("ids must be unique", source=where, field="ids")
         if self.generator is not None and not isinstance(self.generator, dict):
             raise DeckmarkError("generator must be a mapping of settings or null", source=where, field="generator")
         codes.setflags(write=False)
@@ -345,18 +349,27 @@ class _Spec:
     ids: list[int] | None
 
 
-def _parse_ids(text: str, spec: str) -> list[int]:
+def parse_ids(text: str, *, source: str | None = None, field: str = "ids",
+              example: str = "0,1,2,3 or 0-3") -> list[int]:
+    """Tag ids from ``0,1,2,3``, ``0-3`` or a mix (``0-3,7``), in the order written.
+
+    Raises
+    ------
+    DeckmarkError
+        Naming ``source`` and ``field``, for an item that is not a whole number or a range, or
+        a range that runs backwards.
+    """
     ids: list[int] = []
-    for part in text.split(","):
+    for part in str(text).split(","):
         part = part.strip()
         m = re.fullmatch(r"(\d+)(?:\s*-\s*(\d+))?", part)
         if not m:
-            raise DeckmarkError(f"bad id list item {part!r}; expected whole numbers and ranges, e.g. "
-                                f"'tagCustom48h12[0,1,2,3]' or 'tagCustom48h12[0-3]'", source=spec, field="ids")
+            raise DeckmarkError(f"bad id list item {part!r}; expected whole numbers and ranges, e.g. {example}",
+                                source=source, field=field)
         lo = int(m.group(1))
         hi = int(m.group(2)) if m.group(2) is not None else lo
         if hi < lo:
-            raise DeckmarkError(f"range {part!r} runs backwards; expected low-high", source=spec, field="ids")
+            raise DeckmarkError(f"range {part!r} runs backwards; expected low-high", source=source, field=field)
         ids.extend(range(lo, hi + 1))
     return ids
 
@@ -364,15 +377,21 @@ def _parse_ids(text: str, spec: str) -> list[int]:
 def _parse_spec(spec: str) -> _Spec:
     m = _SUBSET.match(spec)
     if m:
-        return _Spec(m.group("base").strip(), _parse_ids(m.group("ids"), spec))
+        example = "'tagCustom48h12[0,1,2,3]' or 'tagCustom48h12[0-3]'"
+        return _Spec(m.group("base").strip(), parse_ids(m.group("ids"), source=spec, example=example))
     if "[" in spec or "]" in spec:
         raise DeckmarkError(f"bad subset syntax {spec!r}; expected NAME[ids], e.g. 'tagCustom48h12[0-3]'",
                             source=spec, field="family")
     return _Spec(spec, None)
 
 
+@lru_cache(maxsize=None)
 def builtin_family(name: str) -> Family:
-    """A libapriltag built-in family, its layout checked against what the library stores."""
+    """A libapriltag built-in family, its layout checked against what the library stores.
+
+    Built once per name (a Family is immutable), so repeated loads and subsets of the large
+    families do not redo the checks or the id index.
+    """
     d = libapriltag.read_builtin(name)
     layout = parse_layout(libapriltag.BUILTIN_LAYOUTS[name], source=name)
     for key in ("width_at_border", "total_width", "reversed_border", "nbits", "bit_x", "bit_y"):

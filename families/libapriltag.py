@@ -158,8 +158,7 @@ def read_builtin(name: str) -> dict:
     if name not in BUILTIN_NAMES:
         raise DeckmarkError(f"unknown built-in family {name!r}; expected one of {', '.join(BUILTIN_NAMES)}",
                             source=name, field="family")
-    out = dict(_read_builtin_cached(name))
-    return out
+    return dict(_read_builtin_cached(name))
 
 
 class CFamily:

@@ -81,7 +81,7 @@ def false_positive_rate(nbits: int, ncodes: int, bits_corrected: int, *, rotatio
 
 
 def false_positive_table(nbits: int, ncodes: int, bits_corrected=None) -> list[dict]:
-    """Tidy rows ``bits_corrected, fp_rate_pct, fp_rate_4rot_pct`` for k = 0 .. (h-1)//2 or as given."""
+    """Tidy rows ``nbits, ncodes, bits_corrected, fp_rate_pct, fp_rate_4rot_pct`` for k = 0 .. 3 or as given."""
     ks = range(0, 4) if bits_corrected is None else bits_corrected
     return [{"nbits": nbits, "ncodes": ncodes, "bits_corrected": int(k),
              "fp_rate_pct": 100.0 * false_positive_rate(nbits, ncodes, int(k)),
@@ -159,9 +159,14 @@ def decode_table_bytes(ncodes: int, nbits: int, bits_corrected: int) -> int:
     (432.2 KiB, the thesis's "432 Kb", section 3.6). Where the library's 32-bit arithmetic
     wraps, :func:`decode_table` says what the library really does.
     """
+    return LOAD_FACTOR_INV * ENTRY_BYTES * _exact_capacity(ncodes, nbits, bits_corrected)
+
+
+def _exact_capacity(ncodes: int, nbits: int, bits_corrected: int) -> int:
+    """quick_decode_init's capacity without 32-bit wrapping (ordered bit pairs and triples)."""
     k = min(int(bits_corrected), MAX_BITS_CORRECTED)
     per_code = 1 + (k >= 1) * nbits + (k >= 2) * nbits * (nbits - 1) + (k >= 3) * nbits * (nbits - 1) * (nbits - 2)
-    return LOAD_FACTOR_INV * ENTRY_BYTES * int(ncodes) * per_code
+    return int(ncodes) * per_code
 
 
 def decode_table(ncodes: int, nbits: int, bits_corrected: int) -> DecodeTable:
@@ -195,8 +200,7 @@ def decode_table(ncodes: int, nbits: int, bits_corrected: int) -> DecodeTable:
     if inserted > nentries:
         return DecodeTable(ncodes, nbits, k, capacity, nentries, table_bytes, inserted, "hangs_table_too_small",
                            "the 32-bit capacity wrapped: more entries than slots, the insertion loop never ends")
-    wrapped = capacity != ncodes * (1 + (kk >= 1) * nbits + (kk >= 2) * nbits * (nbits - 1)
-                                    + (kk >= 3) * nbits * (nbits - 1) * (nbits - 2))
+    wrapped = capacity != _exact_capacity(ncodes, nbits, kk)
     return DecodeTable(ncodes, nbits, k, capacity, nentries, table_bytes, inserted, "ok",
                        "capacity wrapped in 32 bits but still holds every entry" if wrapped else "")
 
@@ -244,7 +248,8 @@ def measure_decode_table(family, bits_corrected: int, *, limit_bytes: int = MEAS
     res = subprocess.run([sys.executable, "-c", _CHILD], input=payload, capture_output=True, text=True,
                          timeout=timeout_s)
     if res.returncode != 0:
-        raise DeckmarkError(f"measuring child failed: {res.stderr.strip().splitlines()[-1:]}",
+        last = (res.stderr.strip().splitlines() or [f"exit status {res.returncode}"])[-1]
+        raise DeckmarkError(f"measuring child failed: {last}",
                             source=family.name, field="bits_corrected")
     return json.loads(res.stdout.strip().splitlines()[-1])
 

@@ -26,9 +26,6 @@ from deckmark.errors import DeckmarkError
 from .draw import ARUCO_PREFIX, check_id, family_geometry
 from .spec import ArraySpec, TagPlacement, family_label, place_tag, validate_spec
 
-BOARD_KINDS = ("single", "grid", "bundle", "aruco_grid", "charuco")
-
-
 def _positive(value, field: str, source: str | None) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
         raise DeckmarkError(f"expected a positive length in metres, got {value!r}", source=source, field=field)

@@ -16,7 +16,7 @@ import click
 from deckmark.errors import DeckmarkError
 from deckmark.units import parse_length
 
-from .printout import FORMATS, render_print_files
+from .printout import FORMATS, write_print_files
 from .spec import SUFFIX, ArraySpec, load_array_spec, spec_path, validate_spec
 
 _UNITS = "with a unit: mm, cm, m, in"
@@ -37,18 +37,9 @@ def _signed_length(text: str, option: str) -> float:
 
 def _ids(text: str, option: str = "--ids") -> list[int]:
     """``0,1,2,3``, ``0-3`` or a mix (``0-3,7``)."""
-    out: list[int] = []
-    for part in str(text).split(","):
-        part = part.strip()
-        m = re.fullmatch(r"(\d+)(?:-(\d+))?", part)
-        if not m:
-            raise DeckmarkError(f"expected ids like 0,1,2,3 or 0-3, got {text!r}", source="command line",
-                                field=option)
-        a, b = int(m.group(1)), int(m.group(2) if m.group(2) is not None else m.group(1))
-        if b < a:
-            raise DeckmarkError(f"expected an increasing range, got {part!r}", source="command line", field=option)
-        out.extend(range(a, b + 1))
-    return out
+    from deckmark.families.family import parse_ids
+
+    return parse_ids(text, source="command line", field=option)
 
 
 def _pair(text: str, option: str) -> tuple[int, int]:
@@ -88,16 +79,25 @@ def _label(label: str | None, spec: ArraySpec) -> str | None:
             f"{spec.width_m * 1000:.6g} x {spec.height_m * 1000:.6g} mm")
 
 
+def _as_option(exc: DeckmarkError, options: dict[str, str]) -> DeckmarkError:
+    """A library error that names no source, restated for the command-line option behind it."""
+    if exc.source is not None:
+        return exc
+    return DeckmarkError(exc.message, source="command line", field=options.get(exc.field, exc.field))
+
+
 def _write(spec: ArraySpec, stem: Path, formats: tuple[str, ...], dpi: float, label: str | None,
            scale_bar: bool) -> None:
-    from deckmark.store import atomic_write_bytes, write_json
+    from deckmark.store import write_json
 
     validate_spec(spec)
-    files = render_print_files(spec, formats, dpi=dpi, label=_label(label, spec), scale_bar=scale_bar)
     target = spec_path(spec, stem.with_name(stem.name + SUFFIX))
-    for ext, data in files.items():
-        path = stem.with_name(f"{stem.name}.{ext}")
-        atomic_write_bytes(path, data)
+    try:  # builds every print file in memory before writing the first
+        paths = write_print_files(spec, stem, formats, dpi=dpi, label=_label(label, spec), scale_bar=scale_bar)
+    except DeckmarkError as exc:
+        # the PNG raster's size follows from --dpi
+        raise _as_option(exc, {"dpi": "--dpi", "px_per_m": "--dpi", "format": "--format"}) from None
+    for path in paths:
         click.echo(f"wrote {path}")
     write_json(target, spec.to_dict())
     click.echo(f"wrote {target}")
@@ -106,7 +106,7 @@ def _write(spec: ArraySpec, stem: Path, formats: tuple[str, ...], dpi: float, la
 def _print_options(f):
     f = click.option("--scale-bar", is_flag=True, help="Add a scale bar below the array.")(f)
     f = click.option("--label", default=None, help="Text printed below the array ('auto': name, layout and size).")(f)
-    f = click.option("--dpi", type=float, default=300.0, show_default=True, help="PNG resolution.")(f)
+    f = click.option("--dpi", type=float, default=300.0, show_default=True, help="PNG resolution, dots (pixels) per inch.")(f)
     f = click.option("--format", "formats", default="svg,pdf,png", show_default=True,
                      help="Print files to write (comma-separated: svg, pdf, png).")(f)
     f = click.option("-o", "--output", required=True,
@@ -319,21 +319,23 @@ def show_cmd(spec_file, as_json):
 @click.option("-o", "--output", required=True, help="PNG file; the pixel-to-array matrix goes beside it as .json.")
 def texture_cmd(spec_file, px_per_cell, px_per_m, output):
     """A raster of the whole array for the renderer, and its pixel-to-metres matrix."""
-    from deckmark.store import write_json
+    from deckmark.store import atomic_write_bytes, write_json
 
     from .printout import encode_png
     from .texture import array_texture, array_texture_at
 
-    spec = load_array_spec(spec_file)
     if (px_per_cell is None) == (px_per_m is None):
         raise DeckmarkError("give exactly one of --px-per-cell or --px-per-m", source="command line",
                             field="--px-per-cell")
-    img, A = array_texture(spec, px_per_cell) if px_per_cell is not None else array_texture_at(spec, px_per_m)
     out = Path(output)
     if out.suffix.lower() != ".png":
-        raise DeckmarkError("expected a .png file name", source="command line", field="-o")
-    from deckmark.store import atomic_write_bytes
-
+        raise DeckmarkError(f"expected a .png file name, got {output!r}", source="command line", field="-o")
+    spec = load_array_spec(spec_file)
+    try:
+        img, A = array_texture(spec, px_per_cell) if px_per_cell is not None else array_texture_at(spec, px_per_m)
+    except DeckmarkError as exc:
+        option = "--px-per-cell" if px_per_cell is not None else "--px-per-m"
+        raise _as_option(exc, {"px_per_cell": option, "px_per_m": option}) from None
     atomic_write_bytes(out, encode_png(img))
     write_json(out.with_suffix(".json"), {"spec": str(spec_file), "width_px": img.shape[1], "height_px": img.shape[0],
                                           "pixel_convention": "OpenCV: pixel (0,0) is the centre of the top-left pixel",

@@ -8,7 +8,7 @@ Orientation and bit order are libapriltag's: data bit ``i`` (most significant fi
 layout column ``bit_x[i] + border_start`` and row ``bit_y[i] + border_start``, white for a
 one, which is how the library's own ``apriltag_to_image`` draws a tag and how its decoder
 samples one. OpenCV's ``generateImageMarker`` draws its AprilTag dictionaries turned 180
-degrees from this; the drawing here is the reference (``tests/test_markers_draw.py`` checks
+degrees from this; the drawing here is the reference (``tests/test_markers_detect.py`` checks
 both against the real libraries).
 
 ArUco markers from OpenCV's predefined dictionaries are named ``aruco:DICT_...``; they are
@@ -153,16 +153,8 @@ def _cells_cached(family: str, tag_id: int) -> np.ndarray:
         cells = (img > 127).astype(np.int8)
     else:
         fam = _family(family)
-        layout = fam.layout
-        grid = layout.grid
-        cells = np.full(grid.shape, EMPTY, dtype=np.int8)
-        cells[grid == "b"] = BLACK
-        cells[grid == "w"] = WHITE
-        code = int(fam.code_of(int(tag_id)))
-        nbits = int(layout.nbits)
-        bits = (code >> np.arange(nbits - 1, -1, -1, dtype=np.int64)) & 1
-        col_row = layout.bit_cells()
-        cells[col_row[:, 1], col_row[:, 0]] = np.where(bits == 1, WHITE, BLACK)
+        cells = fam.layout.render(fam.code_of(int(tag_id)))  # 0 black, 1 white, 2 not in the tag
+        cells[cells == 2] = EMPTY
     cells.setflags(write=False)
     return cells
 

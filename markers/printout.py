@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from deckmark.errors import DeckmarkError
-from deckmark.store import atomic_write_bytes, atomic_write_text
+from deckmark.store import atomic_write_bytes
 from deckmark.units import INCH_M
 
 from .draw import BLACK, EMPTY, cell_runs, tag_cells
@@ -58,7 +58,8 @@ class PageLayout:
         """Label text size: the strip's, smaller where a long label must fit its room."""
         if not self.label:
             return self.text_size_m
-        # Helvetica averages about 0.56 em per character; 0.6 leaves a margin
+        # Helvetica's glyphs average 0.55 em over letters, digits and " _-.,:/" (widths from its
+        # AFM metrics, matplotlib's phvr8a.afm); 0.6 leaves a margin
         return min(self.text_size_m, self.label_width_m / (0.6 * len(self.label)))
 
     @property
@@ -297,6 +298,6 @@ def write_print_files(spec: ArraySpec, stem, formats=FORMATS, *, dpi: float = 30
     written = []
     for ext, data in files.items():
         p = stem.with_name(f"{stem.name}.{ext}")
-        (atomic_write_text(p, data.decode()) if ext == "svg" else atomic_write_bytes(p, data))
+        atomic_write_bytes(p, data)
         written.append(p)
     return written

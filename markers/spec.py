@@ -12,7 +12,7 @@ Corner order (the order detectors report corners in)
     with the tag-frame points (-s/2, +s/2), (+s/2, +s/2), (+s/2, -s/2), (-s/2, -s/2) (tag frame x
     right, y down): bottom-left, bottom-right, top-right, top-left as the print is viewed
     (the Python binding's ``lb-rb-rt-lt``). The corners lie on the black/white border,
-    ``s = size_at_border_m`` apart. ``tests/test_markers_draw.py`` checks this order against the
+    ``s = size_at_border_m`` apart. ``tests/test_markers_detect.py`` checks this order against the
     real library.
     ArUco (``aruco:DICT_...``): OpenCV's order, top-left, top-right, bottom-right, bottom-left,
     on the marker's outer black edge.
@@ -341,6 +341,8 @@ def spec_from_dict(d: dict, *, source: str | None = None) -> ArraySpec:
             center_m=_array(td["center_m"], (3,), src, f"{fld}.center_m")))
     if not isinstance(d["name"], str):
         raise DeckmarkError(f"expected a string, got {d['name']!r}", source=src, field="name")
+    if not isinstance(d.get("extra") or {}, dict):
+        raise DeckmarkError(f"expected an object or null, got {d['extra']!r}", source=src, field="extra")
     spec = ArraySpec(name=d["name"], kind=d["kind"], width_m=d["width_m"], height_m=d["height_m"], tags=tags,
                      board=d.get("board"), background=d.get("background"),
                      description=str(d.get("description", "")), extra=dict(d.get("extra") or {}))
@@ -360,8 +362,9 @@ def load_array_spec(path) -> ArraySpec:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise DeckmarkError("no such array spec file", source=str(p)) from None
-    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
-        raise DeckmarkError(f"cannot read the array spec ({exc.__class__.__name__})", source=str(p)) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DeckmarkError(f"cannot read the array spec ({exc.__class__.__name__}); expected a UTF-8 JSON file",
+                            source=str(p)) from None
     try:
         d = json.loads(text)
     except json.JSONDecodeError as exc:

@@ -17,8 +17,7 @@ from deckmark.families import codes as C
 from deckmark.families import family as F
 from deckmark.families.family import Family, family_names, load_family, register_generated, save_family
 from deckmark.families.layout import generated_layout_string, parse_layout
-from deckmark.families.libapriltag import (BUILTIN_NAMES, CFamily, apriltag_family_t, library_path, load_library,
-                                           read_builtin)
+from deckmark.families.libapriltag import BUILTIN_NAMES, CFamily, apriltag_family_t, library_path, read_builtin
 
 
 def _private_library():
@@ -325,6 +324,12 @@ def test_bad_family_constructor_and_names(tmp_path):
         Family(name="x", layout=lay, h=17, codes=np.zeros(1, np.uint64), ids=np.zeros(1, np.int64))
     with pytest.raises(DeckmarkError, match=r"field 'codes'.*more than nbits = 16"):
         Family(name="x", layout=lay, h=5, codes=np.array([1 << 16], np.uint64), ids=np.zeros(1, np.int64))
+    codes = np.array([1, 2, 3], np.uint64)
+    assert list(Family(name="x", layout=lay, h=1, codes=codes, ids=np.array([0, 7, 3])).ids) == [0, 7, 3]
+    with pytest.raises(DeckmarkError, match=r"field 'ids': ids must be unique"):
+        Family(name="x", layout=lay, h=1, codes=codes, ids=np.array([5, 2, 5]))
+    with pytest.raises(DeckmarkError, match=r"field 'ids': ids must be unique"):
+        Family(name="x", layout=lay, h=1, codes=codes, ids=np.array([4, 4, 9]))
     with pytest.raises(DeckmarkError, match=r"tag99h1, field 'family': unknown family 'tag99h1'; expected one of"):
         load_family("tag99h1")
     with pytest.raises(DeckmarkError, match=r"bad id list item 'a'"):

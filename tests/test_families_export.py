@@ -101,6 +101,12 @@ def test_c_source_has_libapriltag_shape():
     assert '#include "apriltag.h"' in hdr and "tag36h11_create(void);" in hdr
     assert "tf->width_at_border = 8;" in src and "tf->total_width = 10;" in src
     assert "tf->reversed_border = false;" in src
+    # a name or setting from a family file cannot end the header comment early
+    fam = load_family("tag16h5")
+    odd = export.Family(name="odd*/name", layout=fam.layout, h=fam.h, codes=fam.codes, ids=fam.ids,
+                        generator={"note": "x */ y"})
+    src, _ = export.to_c_source(odd)
+    assert src.split("#include")[0].count("*/") == 1 and "odd__name_create" in src
 
 
 @pytest.mark.parametrize("name,tag_id,expect_index", [

@@ -171,6 +171,13 @@ def test_cli_generate_writes_json_and_reports_bad_input(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "63" in err[0]
 
+    for opt, value, field in (("--min-complexity", "-5", "min_complexity"), ("--seed", str(1 << 63), "seed")):
+        rc = main(["families", "generate", "--layout", "classic_8", "--min-hamming", "5", "--seed-convention",
+                   "official", opt, value, "--quiet", "-o", str(tmp_path / "x.json")])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert rc == 2 and len(err) == 1 and err[0].startswith(f"error: {opt}, field '{field}': {value}; expected")
+    assert not (tmp_path / "x.json").exists()
+
 
 # --------------------------------------------------------------------------- classic (stretch goal)
 

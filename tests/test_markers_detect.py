@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from deckmark.families.family import load_family
-from deckmark.families.libapriltag import BUILTIN_NAMES, CFamily, apriltag_family_t, load_library
+from deckmark.families.libapriltag import BUILTIN_NAMES, CFamily, apriltag_family_t
 from deckmark.markers.draw import cells_to_image, family_geometry, tag_cells, tag_image
 from deckmark.markers.spec import load_array_spec
 from deckmark.markers.texture import array_texture, array_to_pixels, rasterize

@@ -277,10 +277,15 @@ def test_cli_writes_print_files_and_spec(tmp_path, capsys):
      "cannot host a nested tag"),
     (["markers", "array", "recursive", "--family", "tagCustom24h13", "--ids", "0-2", "--size", "24in"],
      "at most 2 levels"),
+    (["markers", "array", "recursive", "--family", "tagCustom48h12", "--ids", "3-1", "--size", "24in"],
+     "field '--ids': range '3-1' runs backwards"),
     (["markers", "array", "hexagonal", "--size", "1m"], "unknown board type 'hexagonal'"),
     (["markers", "array", "charuco", "--dictionary", "DICT_NOPE", "--squares", "8x5", "--square-length", "35mm",
       "--marker-length", "26mm"], "unknown OpenCV ArUco dictionary"),
     (["markers", "tag", "tag36h11", "5", "--size", "10cm", "--format", "jpg"], "unknown print format"),
+    (["markers", "tag", "tag36h11", "5", "--size", "10cm", "--dpi", "0"], "field '--dpi': expected a positive DPI"),
+    # the PNG raster follows from --dpi, so its size limit names --dpi
+    (["markers", "tag", "tag36h11", "5", "--size", "10cm", "--dpi", "1e9"], "field '--dpi': a 3937007875 x"),
 ])
 def test_cli_bad_input_one_line_nothing_written(tmp_path, capsys, args, words):
     target = tmp_path / "out"
@@ -288,6 +293,18 @@ def test_cli_bad_input_one_line_nothing_written(tmp_path, capsys, args, words):
     assert rc == 2
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert len(lines) == 1 and lines[0].startswith("error: ") and words in lines[0], err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("args,words", [
+    (["--px-per-cell", "0", "-o", "t.png"], "command line, field '--px-per-cell': expected a whole number"),
+    (["--px-per-m", "1e9", "-o", "t.png"], "command line, field '--px-per-m': a 609600000 x 609600000"),
+    (["--px-per-cell", "2", "-o", "t.jpg"], "command line, field '-o': expected a .png file name"),
+])
+def test_cli_texture_bad_input_names_the_option(tmp_path, capsys, monkeypatch, args, words):
+    monkeypatch.chdir(tmp_path)
+    rc, _, err = _run(["markers", "texture", str(READY / "thesis_48h12_24in.array.json")] + args, capsys)
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and words in err, err
     assert list(tmp_path.iterdir()) == []
 
 

@@ -130,6 +130,7 @@ def _spec_dict():
     (lambda d: d.update(tags=[]), "tags", "at least one"),
     (lambda d: d.update(width_m=0.1, height_m=0.1), "tags[0].center_m", "does not fit"),
     (lambda d: d.update(format="other"), "format", "expected format"),
+    (lambda d: d.update(extra=[1, 2]), "extra", "expected an object or null"),
 ])
 def test_bad_spec_fields_name_file_and_field(tmp_path, mutate, field, words):
     d = _spec_dict()
@@ -150,6 +151,8 @@ def test_unreadable_spec_files(tmp_path):
     p.write_text("{not json")
     with pytest.raises(DeckmarkError, match="not valid JSON"):
         load_array_spec(p)
+    with pytest.raises(DeckmarkError, match="cannot read the array spec"):
+        load_array_spec(p / "inside_a_file.array.json")  # NotADirectoryError
 
 
 def test_board_specs_record_opencv_geometry():

@@ -90,6 +90,30 @@ def test_camera_file_errors(tmp_path):
         cam.load_camera(tmp_path / "missing.yaml")
 
 
+@pytest.mark.parametrize("text,field,words", [
+    ("width_px: abc\nheight_px: 480\nfov_x_deg: 60\n", "width_px", "positive whole number of pixels"),
+    ("width_px: 640\nheight_px: 480\nfov_x_deg: 60\nfx: abc\n", "fx", "positive focal length"),
+    ("width_px: 640\nheight_px: 480\nfov_x_deg: 60\nname: [1]\n", "name", "camera name"),
+    ("preset: jevois-60deg\nwidth_px: abc\n", "width_px", "positive whole number of pixels"),
+    ("preset: [1]\n", "preset", "unknown preset"),
+    ("width_px: 640\nheight_px: 480\nfx: 300\nfy: 300\ncx: abc\n", "cx", "finite number"),
+])
+def test_bad_camera_fields_name_the_file_and_field(tmp_path, text, field, words):
+    f = tmp_path / "cam.yaml"
+    f.write_text(text)
+    with pytest.raises(DeckmarkError, match=words) as info:
+        cam.load_camera(f)
+    assert info.value.source == str(f) and info.value.field == field
+
+
+def test_undecodable_mapping_file_is_a_deckmark_error(tmp_path):
+    f = tmp_path / "cam.yaml"
+    f.write_bytes(b"\xa6\xff\x00binary")
+    with pytest.raises(DeckmarkError, match="cannot read it") as info:
+        cam.load_camera(f)
+    assert info.value.source == str(f)
+
+
 def test_content_hash_is_canonical():
     assert store.content_hash({"a": 1, "b": [1, 2]}) == store.content_hash({"b": [1, 2], "a": 1})
     assert store.content_hash({"a": 1}) != store.content_hash({"a": 2})
@@ -136,3 +160,16 @@ def test_fold_radius_of_the_thesis_lens():
     assert cam.camera_from_fov("pin", 640, 480, 90.0).fold_radius == math.inf
     # barrel-only k1 < 0 folds at 1/sqrt(-3 k1)
     assert cam.CameraModel("k1", 640, 480, 300, 300, 320, 240, k1=-0.1).fold_radius == pytest.approx(1 / math.sqrt(0.3))
+
+
+def test_unwritable_destination_is_a_deckmark_error(tmp_path):
+    from deckmark.errors import DeckmarkError
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    # a folder that cannot be made (a file is in the way) names the destination, not a temp file
+    with pytest.raises(DeckmarkError, match=r"a_file/out\.json: cannot write"):
+        store.atomic_write_text(blocker / "out.json", "{}")
+    with pytest.raises(DeckmarkError, match=r"a_file/frame\.exr: cannot write"):
+        with store.atomic_path(blocker / "frame.exr"):
+            pass
+    assert blocker.read_text() == "x"

@@ -1,6 +1,6 @@
 """Build the ready array specs (and their SVG print files) in this folder.
 
-Run ``.venv/bin/python scenarios/markers/make_ready.py`` to regenerate; ``tests/test_markers_ready.py``
+Run ``.venv/bin/python scenarios/markers/make_ready.py`` to regenerate; ``tests/test_markers_print.py``
 checks the committed files equal what this script builds. Every array but the thesis's A4
 calibration board is 24 in (609.6 mm) across, the size of the thesis's recursive array, so
 layouts compare like for like.
