@@ -148,7 +148,11 @@ def read_mapping(path: str | os.PathLike, *, what: str, allow_empty: bool = Fals
         raise DeckmarkError(f"cannot read it ({exc.__class__.__name__}); expected a UTF-8 YAML or JSON {what} file",
                             source=str(path)) from None
     except yaml.YAMLError as exc:
-        raise DeckmarkError(f"not valid YAML: {exc}", source=str(path)) from None
+        # one line: the parser's problem and where, not its multi-line excerpt of the file
+        mark = getattr(exc, "problem_mark", None)
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        raise DeckmarkError(f"not valid YAML{where}: {problem}", source=str(path)) from None
     if data is None and allow_empty:
         return {}
     if not isinstance(data, dict):

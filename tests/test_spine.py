@@ -173,3 +173,12 @@ def test_unwritable_destination_is_a_deckmark_error(tmp_path):
         with store.atomic_path(blocker / "frame.exr"):
             pass
     assert blocker.read_text() == "x"
+
+
+def test_bad_yaml_is_one_line_naming_the_place(tmp_path):
+    bad = tmp_path / "scene.yaml"
+    bad.write_text("camera:\n  preset: [unclosed\n")
+    with pytest.raises(DeckmarkError) as err:
+        store.read_mapping(bad, what="scene")
+    text = str(err.value)
+    assert "\n" not in text and str(bad) in text and "line 3" in text
