@@ -133,6 +133,11 @@ def scene_dict(spec: SceneSpec, geo: Geometry, *, force_plugin: bool = False) ->
                           env.surface_bsdf(0.5), **ext)
 
     for i, (kind, rect, height, refl) in enumerate(geo.clutter):
+        if kind == "texture":
+            tex = {"type": "bitmap", "bitmap": mi.Bitmap(np.ascontiguousarray(refl[:, :, None])), "raw": True,
+                   "filter_type": "nearest", "wrap_mode": "clamp"}
+            d[f"clutter{i}"] = _rect_shape(rect, env.surface_bsdf(tex, wet=spec.deck.wet), **ext)
+            continue
         bsdf = env.surface_bsdf(refl, wet=spec.deck.wet)
         if kind == "patch":
             d[f"clutter{i}"] = _rect_shape(rect, bsdf, **ext)

@@ -22,7 +22,7 @@ from .camera_sensor import RayModel, rodrigues
 from .scene import SceneSpec, load_marker
 
 # Separate random streams per purpose, so adding clutter does not move the spray.
-_STREAM = {"spray": 1, "dome": 2, "clutter": 3, "waves": 4, "sensor": 5}
+_STREAM = {"spray": 1, "dome": 2, "clutter": 3, "waves": 4, "sensor": 5, "random_textures": 6}
 
 
 def rng_for(seed: int, purpose: str) -> np.random.Generator:
@@ -74,7 +74,7 @@ class Geometry:
     occluder: Rect | None = None
     drops: Drops | None = None
     dome_drops: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (u_px, v_px, radius_px)
-    clutter: list = field(default_factory=list)   # (kind, Rect, height_m, reflectance)
+    clutter: list = field(default_factory=list)   # (kind, Rect, height_m, reflectance or (n, n) cells)
     exposure_s: float = 0.0
 
     @property
@@ -224,8 +224,47 @@ def _clutter(spec: SceneSpec, T_L_deck: np.ndarray, T_deck_array: np.ndarray, ar
         height = float(rng.uniform(0.03, 0.25)) if box else 0.0
         refl = float(rng.uniform(0.05, 0.75))
         R = T_L_deck[:3, :3] @ rot_z(yaw)
-        center = transform_points(T_L_deck, (c + np.array([0, 0, -0.0005 - height / 2]))[None])[0]
+        # each patch 20 um above the one before: coplanar overlapping faces would make the
+        # render depend on the order rays meet them
+        lift = 0.0005 + 2e-5 * len(items)
+        center = transform_points(T_L_deck, (c + np.array([0, 0, -lift - height / 2]))[None])[0]
         items.append(("box" if box else "patch", Rect(center, R[:, 0], -R[:, 1], size[0] / 2, size[1] / 2), height, refl))
+    return items
+
+
+def _random_textures(spec: SceneSpec, T_L_deck: np.ndarray, T_deck_array: np.ndarray, array) -> list:
+    """Square panels of random cells: ("texture", Rect, 0, reflectance cells (n, n))."""
+    n = spec.deck.random_textures
+    if n == 0:
+        return []
+    rng = rng_for(spec.seed, "random_textures")
+    black, white = ((spec.marker.black_reflectance, spec.marker.white_reflectance) if spec.marker is not None
+                    else (0.04, 0.85))
+    Lx, Ly = spec.deck.size_m
+    keep_out = (max(array.width_m, array.height_m) / 2 * math.sqrt(2) + 0.05) if array is not None else 0.0
+    c_arr = T_deck_array[:3, 3]
+    items, placed = [], []
+    tries = 0
+    while len(items) < n and tries < 50 * n:
+        tries += 1
+        side = float(rng.uniform(0.1, min(0.6, Lx / 2, Ly / 2)))
+        c = np.array([rng.uniform(-Lx / 2 + side, Lx / 2 - side), rng.uniform(-Ly / 2 + side, Ly / 2 - side), 0.0])
+        if np.hypot(*(c[:2] - c_arr[:2])) < keep_out + side / math.sqrt(2):
+            continue
+        # no two panels overlap: coplanar overlapping faces would make the render depend on
+        # the order rays meet them
+        if any(np.hypot(*(c[:2] - c2[:2])) < (side + s2) / math.sqrt(2) for c2, s2 in placed):
+            continue
+        placed.append((c, side))
+        cells = int(rng.integers(6, 13))
+        bits = rng.random((cells, cells)) < 0.5
+        if rng.random() < 0.5:   # a black ring around random bits, like a tag's border
+            bits[0, :] = bits[-1, :] = bits[:, 0] = bits[:, -1] = False
+        refl = np.where(bits, white, black).astype(np.float32)
+        R = T_L_deck[:3, :3] @ rot_z(float(rng.uniform(0, math.pi)))
+        # 5 mm above the deck (a print on a board), above the painted clutter patches (at most 4.5 mm)
+        center = transform_points(T_L_deck, (c + np.array([0, 0, -0.005]))[None])[0]
+        items.append(("texture", Rect(center, R[:, 0], -R[:, 1], side / 2, side / 2), 0.0, refl))
     return items
 
 
@@ -295,5 +334,5 @@ def scene_geometry(spec: SceneSpec, array=None) -> Geometry:
         k = spec.spray.dome_drops
         geo.dome_drops = np.stack([rng.uniform(0, camera.width_px, k), rng.uniform(0, camera.height_px, k),
                                    spec.spray.dome_drop_radius_px * rng.uniform(0.5, 1.5, k)], axis=1)
-    geo.clutter = _clutter(spec, T_L_deck, T_deck_array, array)
+    geo.clutter = _clutter(spec, T_L_deck, T_deck_array, array) + _random_textures(spec, T_L_deck, T_deck_array, array)
     return geo

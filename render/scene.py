@@ -147,6 +147,10 @@ class DeckSpec(_Model):
     sea_reflectance: Fraction = 0.03
     wet: WetSpec | None = None
     clutter: int = Field(0, ge=0, le=200)         # random painted patches and boxes on the deck
+    # Printed panels of random black and white cells, half of them inside a black border
+    # ring: every quad a detector finds there holds random bits, the harshest false-positive
+    # test (the thesis saw false detections from quads "fit to noise", section 4.2).
+    random_textures: int = Field(0, ge=0, le=50)
 
 
 class MarkerSpec(_Model):

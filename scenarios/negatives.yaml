@@ -1,6 +1,6 @@
-# Frames with no marker at all (sea, deck, sky, clutter, cast shadows, spray), for false
-# positives per frame and per million candidate quads, by family and bits corrected, to set
-# next to the families issue's theory (n * sum_{i<=k} C(nbits, i) / 2^nbits per quad, thesis
+# Frames with no marker at all (sea, deck, sky, clutter, random-texture panels, cast shadows,
+# spray), for false positives per frame and per million candidate quads, by family and bits
+# corrected, to set next to the families issue's theory (n * sum_{i<=k} C(nbits, i) / 2^nbits per quad, thesis
 # Table 3.1, with and without the 4 rotations): see hamming_tradeoff.csv.
 #
 # Bits corrected per family stop where libapriltag's decode table gets large on the host:
@@ -9,7 +9,7 @@
 # subset at 0..3; tag36h11 and tagStandard41h12 stop at 2 (3 bits: about 1.2 GB and 4.7 GB).
 name: negatives
 description: >-
-  Frames without a marker (sea, deck, sky, clutter, shadows, spray, varied sun and range):
+  Frames without a marker (sea, deck, sky, clutter, random-texture panels, shadows, spray, varied sun and range):
   false positives by family and bits corrected, next to the theory.
 seed: 17
 spp: 16
@@ -55,5 +55,6 @@ negatives:
     sun.elevation_deg: {uniform: [10.0, 85.0]}
     sun.azimuth_deg: {uniform: [0.0, 360.0]}
     deck.clutter: {choice: [0, 10, 40, 120]}
+    deck.random_textures: {choice: [0, 0, 4, 12]}       # printed panels of random cells
     spray.density_m3: {choice: [0.0, 0.0, 5.0, 12.0]}   # up to 10 m away the view holds ~1200 m^3; 20000 drops at most
     shadow.cover_fraction: {choice: [0.0, 0.5]}

@@ -169,3 +169,25 @@ def test_frame_files_round_trip_exactly(tmp_path):
     write_png(tmp_path / "a.png", image)
     assert np.array_equal(read_exr(tmp_path / "a.exr"), radiance)
     assert np.array_equal(cv2.imread(str(tmp_path / "a.png"), cv2.IMREAD_UNCHANGED), image)
+
+
+def test_random_texture_panels_for_false_positive_frames(tmp_path):
+    # Negative frames carry printed panels of random cells: the panel count changes the
+    # image, zero panels is the scene without them, and the same seed gives the same panels.
+    import cv2
+    import numpy as np
+    from deckmark.render import load_scene, render_frame
+    base = {"camera": {"preset": "jevois-ar0135-125deg", "width_px": 160, "height_px": 120},
+            "marker": None, "pose": {"range_m": 2.0, "azimuth_deg": 180.0, "elevation_deg": 90.0},
+            "sun": {"elevation_deg": 60.0, "azimuth_deg": 135.0}, "render": {"spp": 4}}
+    plain = render_frame(load_scene(base), tmp_path / "a")
+    zero = render_frame(load_scene(base, overrides={"deck.random_textures": 0}), tmp_path / "b")
+    panels = render_frame(load_scene(base, overrides={"deck.random_textures": 8}), tmp_path / "c")
+    again = render_frame(load_scene(base, overrides={"deck.random_textures": 8}), tmp_path / "d")
+    read = lambda r: cv2.imread(str(r.png_path), cv2.IMREAD_GRAYSCALE).astype(float)
+    assert np.array_equal(read(plain), read(zero))
+    assert np.array_equal(read(panels), read(again))
+    diff = np.abs(read(panels) - read(plain))
+    # the panels cover part of the deck (not the whole frame) with black/white cells
+    assert 0.01 < (diff > 10).mean() < 0.5
+    assert panels.truth["tags"] == []
