@@ -45,7 +45,7 @@ def frames(family: str, n: int) -> list[np.ndarray]:
     from deckmark.markers.recursive import recursive_array
     from deckmark.markers.texture import array_texture
 
-    from .pose import look_at_T_cam_array, render_planar_view
+    from deckmark.bench.pose import look_at_T_cam_array, render_planar_view
 
     cam = load_camera("jevois-ar0135-125deg")
     if family == "tagCustom48h12":
@@ -67,8 +67,8 @@ def frames(family: str, n: int) -> list[np.ndarray]:
 def time_rows(family: str, images: list[np.ndarray], decimate: float, bits: int, repeats: int) -> dict:
     import apriltag as wheel
 
-    from . import apriltag_detector as ad
-    from .detect import DetectorConfig, make_detector
+    from deckmark.bench import apriltag_detector as ad
+    from deckmark.bench.detect import DetectorConfig, make_detector
 
     theirs = wheel.apriltag(family, threads=1, maxhamming=bits, decimate=decimate, blur=0.0, refine_edges=True)
     ours = make_detector(DetectorConfig(family=family, bits_corrected=bits, quad_decimate=decimate))
