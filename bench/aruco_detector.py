@@ -208,16 +208,21 @@ class ArucoDetector:
                                     camera=self.camera) for d in out]
         return out
 
-    def detect(self, image: np.ndarray) -> FrameDetections:
-        """Detect markers in an 8-bit grayscale image (H, W)."""
+    def _run(self, image: np.ndarray, call):
+        """``call(img)`` on the checked image, timed; OpenCV's errors become DeckmarkErrors."""
         if self._closed:
             raise DeckmarkError("the detector is closed", source="detector")
         img = as_image_u8(image)
         t0 = time.perf_counter()
         try:
-            corners, ids, rejected = self._detector.detectMarkers(img)
+            result = call(img)
         except cv2.error as exc:
             raise _opencv_error(exc, img) from None
+        return img, result, t0
+
+    def detect(self, image: np.ndarray) -> FrameDetections:
+        """Detect markers in an 8-bit grayscale image (H, W)."""
+        img, (corners, ids, rejected), t0 = self._run(image, self._detector.detectMarkers)
         detections = self._finish(img, corners, ids)
         elapsed = time.perf_counter() - t0
         nq = len(detections) + (0 if rejected is None else len(rejected))
@@ -263,14 +268,7 @@ class CharucoDetector(ArucoDetector):
         return cls(config, board=board, camera=camera)
 
     def detect(self, image: np.ndarray) -> FrameDetections:
-        if self._closed:
-            raise DeckmarkError("the detector is closed", source="detector")
-        img = as_image_u8(image)
-        t0 = time.perf_counter()
-        try:
-            ch_corners, ch_ids, corners, ids = self._charuco.detectBoard(img)
-        except cv2.error as exc:
-            raise _opencv_error(exc, img) from None
+        img, (ch_corners, ch_ids, corners, ids), t0 = self._run(image, self._charuco.detectBoard)
         detections = self._finish(img, corners, ids)
         elapsed = time.perf_counter() - t0
         out = FrameDetections(detections, len(detections), -1, -1, elapsed, img.shape[1], img.shape[0])
