@@ -12,7 +12,8 @@ does not match stops with a clear error rather than writing into the wrong field
 Lifetimes: the detector owns one ``CFamily`` per family (libapriltag keeps its decode table
 in the family's ``impl`` and frees it in ``apriltag_detector_destroy``); each frame's
 ``zarray`` of detections is copied into Python records and freed at once with
-``apriltag_detections_destroy``.
+``apriltag_detections_destroy``, by a small compiled readout (``apriltag_frame``: one call
+a frame) or, where no C compiler is at hand, by :meth:`AprilTagDetector._read` in Python.
 
 Memory: every family's decode table is sized before the library builds it
 (:func:`decode_table_bytes`) and a configuration whose table exceeds the limit
@@ -42,6 +43,7 @@ from deckmark.families.libapriltag import CFamily, apriltag_family_t, load_libra
 from deckmark.families.theory import ENTRY_BYTES as DECODE_ENTRY_BYTES
 from deckmark.families.theory import MAX_BITS_CORRECTED, decode_table_bytes
 
+from . import apriltag_frame
 from .detect import (CONFIG_SOURCE, Detection, DetectorConfig, FrameDetections, as_image_u8, homography_from_corners,
                      refine_detection)
 
@@ -143,10 +145,11 @@ class apriltag_pose_t(ctypes.Structure):
 
 
 _PTR = ctypes.sizeof(ctypes.c_void_p)
+_perf_counter = time.perf_counter
 _U8P = ctypes.POINTER(ctypes.c_uint8)
 _U8 = np.dtype(np.uint8)
 
-# -- the per-frame readout ---------------------------------------------------------------------
+# -- the per-frame readout in Python (where apriltag_frame.c cannot be built) --------------------
 # Right after apriltag_detector_detect has run over a frame, the caches hold the image, not
 # Python: each distinct kind of operation (a ctypes call, a struct unpack, a numpy function)
 # then costs microseconds the first time. The readout therefore uses few kinds, each once per
@@ -185,6 +188,11 @@ if not (_D.p.offset == _D.c.offset + 16 and _DET_RECORD.size == _DET_SIZE == _D.
         and apriltag_detector_t.nsegments.offset == _COUNTS_OFFSET + 4
         and apriltag_detector_t.nquads.offset == _COUNTS_OFFSET + 8):  # pragma: no cover - a platform ABI
     raise ImportError("deckmark.bench.apriltag_detector: struct formats disagree with the ctypes layouts")
+
+# the sizes and offsets apriltag_frame.c must have been compiled with (its deckmark_frame_layout)
+_FRAME_LAYOUT = (ctypes.sizeof(zarray_t), zarray_t.size.offset, zarray_t.data.offset, ctypes.sizeof(matd_t),
+                 matd_t.data.offset, _DET_SIZE, _D.id.offset, _D.hamming.offset, _D.decision_margin.offset,
+                 _D.H.offset, _D.c.offset, _D.p.offset, ctypes.sizeof(image_u8_t), image_u8_t.buf.offset)
 
 _LIB: SimpleNamespace | None = None
 _DECLARE_LOCK = threading.Lock()
@@ -467,6 +475,10 @@ class AprilTagDetector:
         :func:`decode_table_limit_bytes`).
     config : DetectorConfig, optional
         Kept as ``self.config`` (``from_config`` sets it).
+    readout : {"auto", "c", "python"}, optional
+        How each frame's detections are copied out (default ``$DECKMARK_APRILTAG_READOUT``,
+        else ``"auto"``): see :mod:`deckmark.bench.apriltag_frame`. The same records either
+        way; ``self.readout`` says which one runs.
     """
 
     def __init__(self, families: Family | Sequence[Family], *, bits_corrected: int | Sequence[int] = 2,
@@ -475,9 +487,11 @@ class AprilTagDetector:
                  max_nmaxima: int = 10, critical_angle_rad: float = math.radians(10.0),
                  max_line_fit_mse: float = 10.0, min_white_black_diff: int = 5, deglitch: bool = False,
                  corner_refinement: str = "none", camera=None, max_decode_table_bytes: int | None = None,
-                 config: DetectorConfig | None = None):
+                 config: DetectorConfig | None = None, readout: str | None = None):
         self._td = None
+        self._reader = None
         self._cfamilies: list[CFamily] = []
+        readout = apriltag_frame.readout_mode(readout)
         fams = [families] if isinstance(families, Family) else list(families)
         if not fams or not all(isinstance(f, Family) for f in fams):
             raise DeckmarkError("expected one or more Family objects (deckmark.families.family.load_family)",
@@ -544,19 +558,33 @@ class AprilTagDetector:
                     raise DeckmarkError(f"libapriltag built no decode table for {fam.name} at bits_corrected = {b} "
                                         f"(out of memory?)", source=CONFIG_SOURCE, field="bits_corrected")
                 self._ids[ctypes.addressof(cfam.ptr.contents)] = (fam.base_name, [int(i) for i in fam.ids])
+            self.readout = "python"
+            if readout != "python":
+                try:
+                    frame_lib = apriltag_frame.load(_FRAME_LAYOUT)
+                except MissingToolError as e:
+                    if readout == "c":
+                        raise
+                    apriltag_frame.warn_fallback(e)
+                else:
+                    self._reader = apriltag_frame.FrameReader(
+                        frame_lib, ctypes.cast(lib.detect_raw, ctypes.c_void_p).value,
+                        ctypes.cast(lib.destroy_raw, ctypes.c_void_p).value, self._td_addr, _COUNTS_OFFSET,
+                        [(address, name, ids) for address, (name, ids) in self._ids.items()])
+                    self.readout = "c"
         except BaseException:
             self.close()
             raise
 
     @classmethod
-    def from_config(cls, config: DetectorConfig, *, camera=None,
-                    max_decode_table_bytes: int | None = None) -> "AprilTagDetector":
+    def from_config(cls, config: DetectorConfig, *, camera=None, max_decode_table_bytes: int | None = None,
+                    readout: str | None = None) -> "AprilTagDetector":
         if config.detector != "apriltag":
             raise DeckmarkError(f"detector {config.detector!r} is not 'apriltag'", source=CONFIG_SOURCE,
                                 field="detector")
         family = load_family(config.family)
         return cls(family, bits_corrected=config.bits_corrected, camera=camera,
-                   max_decode_table_bytes=max_decode_table_bytes, config=config)
+                   max_decode_table_bytes=max_decode_table_bytes, config=config, readout=readout)
 
     # -- detection --------------------------------------------------------------------------
     def detect(self, image: np.ndarray) -> FrameDetections:
@@ -565,35 +593,48 @@ class AprilTagDetector:
         A C-contiguous uint8 array is handed to the library as it is; anything else goes
         through :func:`~deckmark.bench.detect.as_image_u8` (checked, made contiguous).
         """
-        if (type(image) is np.ndarray and image.dtype is _U8 and image.ndim == 2 and image.flags.c_contiguous
-                and min(image.shape) >= self._min_side_px):
-            img = image
-        else:
+        # The checks cost microseconds with cold caches, so the common case is tested with the
+        # fewest operations: a 2-D uint8 array large enough, whose buffer ctypes can take as it
+        # is (from_buffer refuses a read-only or non-C-contiguous one).
+        buf = None
+        if type(image) is np.ndarray and image.dtype is _U8 and image.ndim == 2 and not self._copy_input:
+            h, w = image.shape
+            if h >= self._min_side_px and w >= self._min_side_px:
+                try:
+                    buf = ctypes.addressof(ctypes.c_char.from_buffer(image))
+                except (TypeError, ValueError):
+                    pass
+        if buf is None:
             img = self._checked_image(image)
-        if self._copy_input:
-            img = img.copy()
-        h, w = img.shape
-        try:
-            buf = ctypes.addressof(ctypes.c_char.from_buffer(img))
-        except (TypeError, ValueError):  # a read-only array: the library only reads it
-            buf = img.__array_interface__["data"][0]
+            if self._copy_input:
+                img = img.copy()
+            h, w = img.shape
+            try:
+                buf = ctypes.addressof(ctypes.c_char.from_buffer(img))
+            except (TypeError, ValueError):  # a read-only array: the library only reads it
+                buf = img.__array_interface__["data"][0]
+        else:
+            img = image
         with self._lock:
             if self._td is None:
                 raise DeckmarkError("the detector is closed", source="detector")
-            t0 = time.perf_counter()
-            # image_u8_t packed into a bytes object: the library reads it during the call only
-            za = self._detect(self._td_addr, _IMAGE_U8.pack(w, h, w, buf))
-            if not za:
-                raise MissingToolError("apriltag_detector_detect returned NULL", source="libapriltag")
-            try:
-                detections = self._read(za)
-            finally:
-                self._destroy(za)
-            nedges, nsegments, nquads = self._counts
+            t0 = _perf_counter()
+            if self._reader is not None:
+                detections, nquads, nedges, nsegments = self._reader.read(w, h, buf)
+            else:
+                # image_u8_t packed into a bytes object: the library reads it during the call only
+                za = self._detect(self._td_addr, _IMAGE_U8.pack(w, h, w, buf))
+                if not za:
+                    raise MissingToolError("apriltag_detector_detect returned NULL", source="libapriltag")
+                try:
+                    detections = self._read(za)
+                finally:
+                    self._destroy(za)
+                nedges, nsegments, nquads = self._counts
             if self._refine_edges:
                 detections = [refine_detection(img, d, self._width_at_border[d.family], camera=self.camera)
                               for d in detections]
-            elapsed = time.perf_counter() - t0
+            elapsed = _perf_counter() - t0
         return FrameDetections(detections, nquads, nedges, nsegments, elapsed, w, h)
 
     def _checked_image(self, image) -> np.ndarray:
@@ -646,6 +687,9 @@ class AprilTagDetector:
             return
         with lock:
             if self._td is not None:
+                if self._reader is not None:
+                    self._reader.close()
+                    self._reader = None
                 self._lib.apriltag_detector_destroy(self._td)
                 self._td = None
             self._cfamilies = []

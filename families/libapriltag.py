@@ -68,6 +68,11 @@ class apriltag_family_t(ctypes.Structure):
 def library_path() -> Path:
     """Path of ``libapriltag.so``: ``$DECKMARK_LIBAPRILTAG`` if set, else the apriltag wheel's copy.
 
+    Of the wheel's three identical files (``libapriltag.so``, ``.so.3``, ``.so.3.4.5``, copies
+    rather than links) the one its own extension module links against (its SONAME, ``.so.3``)
+    comes first, so that a process using both deckmark and the wheel's binding holds one copy
+    of the library, and the two bindings run the same code (``bench/detect_speed.py``).
+
     Raises
     ------
     MissingToolError
@@ -83,7 +88,7 @@ def library_path() -> Path:
     spec = importlib.util.find_spec("apriltag")
     if spec is not None and spec.submodule_search_locations:
         for folder in spec.submodule_search_locations:
-            for candidate in ("libapriltag.so", "libapriltag.so.3", "libapriltag.dylib"):
+            for candidate in ("libapriltag.so.3", "libapriltag.so", "libapriltag.dylib"):
                 path = Path(folder) / candidate
                 if path.is_file():
                     return path

@@ -13,7 +13,7 @@ import pytest
 import apriltag as wheel
 
 from deckmark.camera import CameraModel
-from deckmark.errors import DeckmarkError
+from deckmark.errors import DeckmarkError, MissingToolError
 from deckmark.families.family import Family, load_family
 from deckmark.families.generator import generate
 from deckmark.families.libapriltag import CFamily
@@ -95,16 +95,18 @@ def test_quad_parameters_change_what_is_found():
 
 # -- cross-check against the wheel's own binding ------------------------------------------------
 
+@pytest.mark.parametrize("readout", ["c", "python"])
 @pytest.mark.parametrize("family_name, decimate, refine", [("tag36h11", 2.0, True), ("tag36h11", 1.0, False),
                                                            ("tagStandard41h12", 1.0, True),
                                                            ("tagCircle21h7", 2.0, True)])
-def test_results_equal_the_wheel_binding(family_name, decimate, refine):
+def test_results_equal_the_wheel_binding(family_name, decimate, refine, readout):
     fam = load_family(family_name)
     images = [tag_scene(fam, [0, 5, 11], px_per_cell=7, seed=1),
               warped_tag(fam, 4, [0.05, -0.03, -0.55]),
               warped_tag(fam, 9, [0.25, 0.1, -0.5])]
-    ours = make_detector(DetectorConfig(family=family_name, bits_corrected=1, quad_decimate=decimate,
-                                        refine_edges=refine))
+    ours = AprilTagDetector.from_config(DetectorConfig(family=family_name, bits_corrected=1, quad_decimate=decimate,
+                                                       refine_edges=refine), readout=readout)
+    assert ours.readout == readout
     theirs = wheel.apriltag(family_name, threads=1, maxhamming=1, decimate=decimate, blur=0.0, refine_edges=refine)
     n = 0
     with ours:
@@ -412,6 +414,92 @@ def test_records_are_copies_that_outlive_the_frame():
     # each record's arrays are its own rows (views of one per-frame array, not of C memory)
     assert d.corners_px.shape == (4, 2) and d.center_px.shape == (2,) and d.homography.shape == (3, 3)
     assert d.corners_px.flags.writeable and not np.shares_memory(d.corners_px, first[1].corners_px)
+
+
+# -- the compiled readout (apriltag_frame.c) against the Python one ----------------------------------
+
+def _frames_of_two_families():
+    a, b = load_family("tag36h11"), load_family("tag25h9")
+    frames = [np.vstack([tag_scene(a, [1, 7, 30], px_per_cell=6, size=(240, 640), seed=1),
+                         tag_scene(b, [2, 5], px_per_cell=7, size=(240, 640), seed=2)]),
+              warped_tag(a, 4, [0.05, -0.03, -0.55]), np.full((120, 160), 128, np.uint8),
+              tag_scene(b, [0, 9, 11, 20], px_per_cell=6, seed=3)]
+    return [a, b], frames
+
+
+def _record(fr):
+    return (_as_tuples(fr), fr.nquads, fr.nedges, fr.nsegments, fr.width_px, fr.height_px)
+
+
+def test_compiled_and_python_readouts_give_identical_records():
+    fams, frames = _frames_of_two_families()
+    with AprilTagDetector(fams, bits_corrected=[1, 2], readout="c") as compiled, \
+            AprilTagDetector(fams, bits_corrected=[1, 2], readout="python") as python:
+        assert (compiled.readout, python.readout) == ("c", "python")
+        got = [_record(compiled.detect(f)) for f in frames]
+        want = [_record(python.detect(f)) for f in frames]
+    assert got == want  # bit for bit: ids, hamming, margins, corners, centres, homographies, counts
+    assert [len(g[0]) for g in got] == [5, 1, 0, 4]
+    assert {r[0] for r in got[0][0]} == {"tag36h11", "tag25h9"}
+    assert all(g[1] > 0 for g in got if g[0])
+
+
+def test_compiled_readout_spills_into_new_pools(monkeypatch):
+    # A pool of 4 rows holds a header and 3 detections: the 5-tag frame cannot fit even in a
+    # fresh pool, so the detections wait in C (ctx->pending) until a larger pool is made;
+    # records of earlier pools stay as they were.
+    from deckmark.bench import apriltag_frame
+
+    monkeypatch.setattr(apriltag_frame, "POOL_ROWS", 4)
+    spills = []
+    spill = apriltag_frame.FrameReader._read_into_new_pool
+    monkeypatch.setattr(apriltag_frame.FrameReader, "_read_into_new_pool",
+                        lambda self, n: spills.append(n) or spill(self, n))
+    fams, frames = _frames_of_two_families()
+    with AprilTagDetector(fams, bits_corrected=1, readout="c") as det, \
+            AprilTagDetector(fams, bits_corrected=1, readout="python") as ref:
+        kept = [det.detect(f) for f in frames * 3]
+        want = [_record(ref.detect(f)) for f in frames * 3]
+        assert det._reader._ctx.pending is None
+    assert [_record(fr) for fr in kept] == want
+    assert spills.count(5) == 3 and spills.count(4) == 3  # larger than any pool: always spilled
+
+
+def test_readout_choice_and_fallback(monkeypatch, tmp_path):
+    from deckmark.bench import apriltag_frame
+
+    fam = load_family("tag36h11")
+    img = tag_scene(fam, [6], px_per_cell=6)
+    monkeypatch.setenv(apriltag_frame.READOUT_ENV, "fortran")
+    with pytest.raises(DeckmarkError, match="auto, c, python") as e:
+        AprilTagDetector(fam, bits_corrected=1)
+    assert e.value.field == apriltag_frame.READOUT_ENV
+    monkeypatch.setenv(apriltag_frame.READOUT_ENV, "python")
+    with AprilTagDetector(fam, bits_corrected=1) as det:
+        assert det.readout == "python" and [d.id for d in det.detect(img)] == [6]
+    # no compiler: "c" is refused, "auto" falls back to the Python readout with one warning
+    monkeypatch.delenv(apriltag_frame.READOUT_ENV)
+    monkeypatch.setenv(apriltag_frame.CACHE_ENV, str(tmp_path / "native"))
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    monkeypatch.setattr(apriltag_frame, "_LOADED", {})
+    monkeypatch.setattr(apriltag_frame, "_FAILED", {})
+    monkeypatch.setattr(apriltag_frame, "_WARNED", False)
+    with pytest.raises(MissingToolError, match="apriltag_frame.c"):
+        AprilTagDetector(fam, bits_corrected=1, readout="c")
+    with pytest.warns(RuntimeWarning, match="read out in Python"):
+        with AprilTagDetector(fam, bits_corrected=1) as det:
+            assert det.readout == "python" and [d.id for d in det.detect(img)] == [6]
+    assert not list((tmp_path / "native").glob("*"))  # no half-written library left behind
+
+
+def test_compiled_readout_checks_its_struct_layouts():
+    from deckmark.bench import apriltag_frame
+
+    wrong = list(ad._FRAME_LAYOUT)
+    wrong[2] += 8  # zarray.data one word later
+    with pytest.raises(MissingToolError, match="struct layouts"):
+        apriltag_frame.load(wrong)
+    apriltag_frame.load(ad._FRAME_LAYOUT)
 
 
 def test_detector_keeps_its_own_function_types():
