@@ -12,7 +12,7 @@
  * common/zarray.h, common/matd.h, common/image_types.h); deckmark_frame_layout reports
  * them so that Python checks them against its own declarations before the first call.
  *
- * A frame's rows, DECKMARK_ROW_DOUBLES 8-byte words each: first a header, whose words 0-2 are
+ * A frame's rows, DECKMARK_ROW_WORDS 8-byte words each: first a header, whose words 0-2 are
  * the detector's nedges, nsegments and nquads after this frame (int64; consecutive uint32_t
  * at ctx->counts_offset in apriltag_detector_t); then one deckmark_row per detection, in
  * deckmark's pixel convention (OpenCV's: pixel centres at integers; libapriltag puts them at
@@ -51,7 +51,7 @@ typedef struct {
 typedef at_zarray *(*at_detect_fn)(void *td, at_image_u8 *im);
 typedef void (*at_destroy_fn)(at_zarray *detections);
 
-#define DECKMARK_ROW_DOUBLES 23
+#define DECKMARK_ROW_WORDS 23
 #define DECKMARK_MAX_FAMILIES 64
 #define PIXEL_OFFSET 0.5
 
@@ -70,7 +70,7 @@ static void write_rows(const deckmark_frame_ctx *ctx, const at_zarray *za, deckm
   const double o = PIXEL_OFFSET;
   const uint32_t *counts = (const uint32_t *)((const char *)ctx->td + ctx->counts_offset);
   int64_t *header = (int64_t *)rows;
-  for (int i = 0; i < DECKMARK_ROW_DOUBLES; i++) header[i] = i < 3 ? (int64_t)counts[i] : 0;
+  for (int i = 0; i < DECKMARK_ROW_WORDS; i++) header[i] = i < 3 ? (int64_t)counts[i] : 0;
   at_detection *const *dets = (at_detection *const *)za->data;
   for (int k = 0; k < za->size; k++) {
     const at_detection *d = dets[k];
@@ -146,7 +146,7 @@ int deckmark_frame_layout(int64_t *out, int capacity) {
       offsetof(deckmark_frame_ctx, counts_offset), offsetof(deckmark_frame_ctx, nfamilies),
       offsetof(deckmark_frame_ctx, families),
       sizeof(deckmark_row), offsetof(deckmark_row, decision_margin), offsetof(deckmark_row, c),
-      offsetof(deckmark_row, p), offsetof(deckmark_row, H), DECKMARK_ROW_DOUBLES, DECKMARK_MAX_FAMILIES,
+      offsetof(deckmark_row, p), offsetof(deckmark_row, H), DECKMARK_ROW_WORDS, DECKMARK_MAX_FAMILIES,
   };
   const int n = (int)(sizeof v / sizeof v[0]);
   for (int i = 0; i < n && i < capacity; i++) out[i] = v[i];

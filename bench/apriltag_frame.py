@@ -48,9 +48,9 @@ CACHE_ENV = "DECKMARK_NATIVE_CACHE"
 SOURCE = Path(__file__).with_name("apriltag_frame.c")
 CFLAGS = ("-O2", "-std=c99", "-shared", "-fPIC")
 # as in apriltag_frame.c
-ROW_DOUBLES = 23
+ROW_WORDS = 23
 MAX_FAMILIES = 64
-_ROW_BYTES = 8 * ROW_DOUBLES
+_ROW_BYTES = 8 * ROW_WORDS
 # word offsets in a row (deckmark_row): slot, code index, hamming (int64), then doubles
 _SLOT, _CODE, _HAMMING, _MARGIN, _CENTRE, _CORNERS, _H = 0, 1, 2, 3, 4, 6, 14
 # Rows (a header per frame, then a row per detection) are written into pools of this many and
@@ -145,7 +145,7 @@ def _own_layout() -> tuple[int, ...]:
     # (slot, code index, hamming), the decision margin, c[2], p[8], H[9] (doubles)
     f = frame_ctx
     return (ctypes.sizeof(f), f.td.offset, f.pending.offset, f.counts_offset.offset, f.nfamilies.offset,
-            f.families.offset, _ROW_BYTES, 8 * _MARGIN, 8 * _CENTRE, 8 * _CORNERS, 8 * _H, ROW_DOUBLES,
+            f.families.offset, _ROW_BYTES, 8 * _MARGIN, 8 * _CENTRE, 8 * _CORNERS, 8 * _H, ROW_WORDS,
             MAX_FAMILIES)
 
 
@@ -246,10 +246,10 @@ class FrameReader:
         self._new_pool(POOL_ROWS)
 
     def _new_pool(self, rows: int) -> None:
-        pool = np.zeros((rows, ROW_DOUBLES))
+        pool = np.zeros((rows, ROW_WORDS))
         # the integers and the margin are read through ctypes views, one value at a time
-        self._ints = (ctypes.c_int64 * (rows * ROW_DOUBLES)).from_buffer(pool)
-        self._doubles = (ctypes.c_double * (rows * ROW_DOUBLES)).from_buffer(pool)
+        self._ints = (ctypes.c_int64 * (rows * ROW_WORDS)).from_buffer(pool)
+        self._doubles = (ctypes.c_double * (rows * ROW_WORDS)).from_buffer(pool)
         self._base = ctypes.addressof(self._ints)
         # Every row's arrays are made now, by numpy in one loop each: right after the detector
         # has run, numpy's indexing code is as cold as the rest and costs more than a list lookup.
@@ -270,17 +270,18 @@ class FrameReader:
         n = self._detect(self._ctx_addr, width, height, width, buf, self._base + _ROW_BYTES * used, self._rows - used)
         if n < 0:
             raise MissingToolError("apriltag_detector_detect returned NULL", source="libapriltag")
-        if n + 1 > self._rows - used:
-            used = self._read_into_new_pool(n)
+        if n + 1 > self._rows - used:  # C's own test: the header and rows did not fit, they wait
+            self._read_into_new_pool(n)
+            used = 0
         else:
             self._used = used + n + 1
-        ints, header = self._ints, ROW_DOUBLES * used
+        ints, header = self._ints, ROW_WORDS * used
         out = []
         if n:
             slots, doubles, centres, corners, hs = self._slots, self._doubles, self._centres, self._corners, self._hs
             try:
                 for r in range(used + 1, used + n + 1):
-                    i = ROW_DOUBLES * r
+                    i = ROW_WORDS * r
                     name, ids = slots[ints[i]]
                     out.append(Detection(name, ids[ints[i + _CODE]], ints[i + _HAMMING], doubles[i + _MARGIN],
                                          corners[r], centres[r], hs[r]))
@@ -289,7 +290,8 @@ class FrameReader:
                                        source="libapriltag") from None
         return out, ints[header + 2], ints[header], ints[header + 1]
 
-    def _read_into_new_pool(self, n: int) -> int:
+    def _read_into_new_pool(self, n: int) -> None:
+        """A pool large enough for the waiting frame; its header and rows are written at row 0."""
         try:
             self._new_pool(max(POOL_ROWS, n + 1))
         except BaseException:
@@ -300,7 +302,6 @@ class FrameReader:
             self._drop_pending(self._ctx_addr)
             raise MissingToolError(f"{n} detections waited, {got} were read", source=_WHAT)
         self._used = n + 1
-        return 0
 
     def close(self) -> None:
         self._drop_pending(self._ctx_addr)

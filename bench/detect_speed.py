@@ -140,9 +140,7 @@ def time_rows(family: str, images: list[np.ndarray], decimate: float, bits: int,
         raise AssertionError(f"{family}: detections {found} differ between the bindings")
     pooled = {name: [t for per_view in v for t in per_view] for name, v in times.items()}
     m = {name: statistics.median(v) for name, v in pooled.items()}
-    # The views differ up to 3x in time: a median pooled over all of them falls between two
-    # views and jumps with either. Each view's time is therefore also its own median over the
-    # passes, and the per-frame time the sum of those over the views.
+    # each view's median over the passes, summed over the views (``view_ratio``, see above)
     per_view = {name: sum(statistics.median(t) for t in v) for name, v in times.items()}
 
     def paired(a: str, b: str, op) -> float:

@@ -26,6 +26,16 @@ from deckmark.bench.pose import look_at_T_cam_array, render_planar_view
 CAM = CameraModel("test-pinhole", 640, 480, 500.0, 500.0, 319.5, 239.5)
 
 
+def _skip_without_compiled_readout():
+    # scripts/setup.d/25-families.sh installs the C compiler it needs (as root)
+    from deckmark.bench import apriltag_frame
+
+    try:
+        apriltag_frame.load(ad._FRAME_LAYOUT)
+    except MissingToolError as e:
+        pytest.skip(f"no compiled AprilTag readout: {e}")
+
+
 def tag_scene(family: Family, ids, *, px_per_cell=8, size=(480, 640), seed=0) -> np.ndarray:
     """libapriltag's own tag images (apriltag_to_image), scaled, on a grey background, plus
     one warped copy so corners fall off the pixel grid."""
@@ -100,6 +110,8 @@ def test_quad_parameters_change_what_is_found():
                                                            ("tagStandard41h12", 1.0, True),
                                                            ("tagCircle21h7", 2.0, True)])
 def test_results_equal_the_wheel_binding(family_name, decimate, refine, readout):
+    if readout == "c":
+        _skip_without_compiled_readout()
     fam = load_family(family_name)
     images = [tag_scene(fam, [0, 5, 11], px_per_cell=7, seed=1),
               warped_tag(fam, 4, [0.05, -0.03, -0.55]),
@@ -432,6 +444,7 @@ def _record(fr):
 
 
 def test_compiled_and_python_readouts_give_identical_records():
+    _skip_without_compiled_readout()
     fams, frames = _frames_of_two_families()
     with AprilTagDetector(fams, bits_corrected=[1, 2], readout="c") as compiled, \
             AprilTagDetector(fams, bits_corrected=[1, 2], readout="python") as python:
@@ -450,6 +463,7 @@ def test_compiled_readout_spills_into_new_pools(monkeypatch):
     # records of earlier pools stay as they were.
     from deckmark.bench import apriltag_frame
 
+    _skip_without_compiled_readout()
     monkeypatch.setattr(apriltag_frame, "POOL_ROWS", 4)
     spills = []
     spill = apriltag_frame.FrameReader._read_into_new_pool
@@ -495,6 +509,7 @@ def test_readout_choice_and_fallback(monkeypatch, tmp_path):
 def test_compiled_readout_checks_its_struct_layouts():
     from deckmark.bench import apriltag_frame
 
+    _skip_without_compiled_readout()
     wrong = list(ad._FRAME_LAYOUT)
     wrong[2] += 8  # zarray.data one word later
     with pytest.raises(MissingToolError, match="struct layouts"):
@@ -530,6 +545,10 @@ def test_speed_script_runs_both_bindings_on_the_same_frames():
     # detect_speed.time_rows raises if the two bindings find different numbers of tags
     from deckmark.bench import detect_speed
 
+    _skip_without_compiled_readout()
     row = detect_speed.time_rows("tag36h11", detect_speed.frames("tag36h11", 2), 2.0, 1, 1)
     assert row["frames"] == 2 and row["detections_per_frame"] >= 1
     assert row["ours_median_ms"] > 0 and row["wheel_median_ms"] > 0 and row["bare_c_median_ms"] > 0
+    assert row["readout"] == "c"  # the target pass times the compiled readout, the context pass the Python one
+    for key in ("ratio_of_medians", "median_of_ratios", "per_view_ratio", "use_ratio", "py_readout_ratio"):
+        assert 0.2 < row[key] < 5, (key, row[key])  # the same work on both sides of each ratio

@@ -95,26 +95,29 @@ def test_shadowed_white_print_is_darker_by_the_sun_sky_ratio(out):
     assert implied > 2.5   # sun 600 W/m2 at 50 deg plus sky 150 over sky alone
 
 
+def _hazed_deck_centre(out, rng_m, haze, spp):
+    """The centre 40x40 pixels of a bare deck seen straight down through haze at ``rng_m``,
+    and exp(-sigma_t d) for the distance d from the camera to the deck point each pixel sees."""
+    s = load_scene({"seed": 3, "camera": {"preset": "jevois-60deg", **SMALL}, "sensor": {"noise": False},
+                    "marker": None, "deck": {"size_m": [12.0, 12.0]},
+                    "pose": {"range_m": rng_m, "elevation_deg": 90},
+                    "haze": {"albedo": 0.0, "layer_height_m": 8.0, **haze},
+                    "render": {"spp": spp, "max_depth": 2}})
+    L = read_exr(render_frame(s, out).exr_path).astype(np.float64)
+    cam = scene_geometry(s).camera
+    H, W = L.shape
+    vv, uu = np.mgrid[H // 2 - 20:H // 2 + 20, W // 2 - 20:W // 2 + 20]
+    d = rng_m * np.sqrt(1 + ((uu - cam.cx) / cam.fx) ** 2 + ((vv - cam.cy) / cam.fy) ** 2)
+    return L[vv, uu], np.exp(-sigma_t_per_m(haze["visibility_m"]) * d)
+
+
 def test_haze_transmittance_follows_exp_minus_sigma_d(out):
     vis = 25.0
     sigma = sigma_t_per_m(vis)
     means = {}
     for rng_m in (1.0, 4.0):
-        s = load_scene({"seed": 3, "camera": {"preset": "jevois-60deg", **SMALL}, "sensor": {"noise": False},
-                        "marker": None, "deck": {"size_m": [12.0, 12.0]},
-                        "pose": {"range_m": rng_m, "elevation_deg": 90},
-                        "haze": {"visibility_m": vis, "albedo": 0.0, "layer_height_m": 8.0},
-                        "render": {"spp": 64, "max_depth": 2}})
-        rec = render_frame(s, out)
-        L = read_exr(rec.exr_path).astype(np.float64)
-        geo = scene_geometry(s)
-        H, W = L.shape
-        vv, uu = np.mgrid[H // 2 - 20:H // 2 + 20, W // 2 - 20:W // 2 + 20]
-        cam = geo.camera
-        # distance from the camera to the deck point each pixel sees
-        x, y = (uu - cam.cx) / cam.fx, (vv - cam.cy) / cam.fy
-        d = rng_m * np.sqrt(1 + x ** 2 + y ** 2)
-        means[rng_m] = (L[vv, uu].mean(), np.exp(-sigma * d).mean(), L[vv, uu].std() / math.sqrt(L[vv, uu].size))
+        L, t = _hazed_deck_centre(out, rng_m, {"visibility_m": vis}, spp=64)
+        means[rng_m] = (L.mean(), t.mean(), L.std() / math.sqrt(L.size))
     (l1, t1, e1), (l4, t4, e4) = means[1.0], means[4.0]
     measured, expected = l4 / l1, t4 / t1
     print(f"haze transmittance 1 m -> 4 m: measured {measured:.4f}, exp(-sigma_t d) {expected:.4f}")
@@ -174,22 +177,8 @@ def test_sensor_noise_matches_shot_plus_read_plus_quantization():
 
 
 def test_koschmieder_haze_follows_exp_minus_sigma_d_without_noise(out):
-    vis = 25.0
-    sigma = sigma_t_per_m(vis)
-    res = {}
-    for rng_m in (1.0, 4.0):
-        s = load_scene({"seed": 3, "camera": {"preset": "jevois-60deg", **SMALL}, "sensor": {"noise": False},
-                        "marker": None, "deck": {"size_m": [12.0, 12.0]},
-                        "pose": {"range_m": rng_m, "elevation_deg": 90},
-                        "haze": {"visibility_m": vis, "albedo": 0.0, "layer_height_m": 8.0, "model": "koschmieder"},
-                        "render": {"spp": 4, "max_depth": 2}})
-        rec = render_frame(s, out)
-        L = read_exr(rec.exr_path).astype(np.float64)
-        cam = scene_geometry(s).camera
-        H, W = L.shape
-        vv, uu = np.mgrid[H // 2 - 20:H // 2 + 20, W // 2 - 20:W // 2 + 20]
-        d = rng_m * np.sqrt(1 + ((uu - cam.cx) / cam.fx) ** 2 + ((vv - cam.cy) / cam.fy) ** 2)
-        res[rng_m] = (L[vv, uu], np.exp(-sigma * d))
+    res = {rng_m: _hazed_deck_centre(out, rng_m, {"visibility_m": 25.0, "model": "koschmieder"}, spp=4)
+           for rng_m in (1.0, 4.0)}
     # per pixel: the 4 m image over the 1 m one is the ratio of transmittances (albedo 0: no airlight)
     (l1, t1), (l4, t4) = res[1.0], res[4.0]
     assert np.allclose(l4 / l1, t4 / t1, rtol=2e-3)
