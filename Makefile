@@ -14,7 +14,7 @@ test: setup
 	@$(PY) -m pytest -q $(PYTEST_ARGS)
 
 bench: setup
-	@for f in bench/*_speed.py; do echo "== $$f"; $(PY) $$f || exit 1; done
+	@for f in bench/speed/*_speed.py; do echo "== $$f"; $(PY) $$f || exit 1; done
 
 clean:
 	rm -rf out .pytest_cache .hypothesis build

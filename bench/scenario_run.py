@@ -159,8 +159,8 @@ def build_plan(scenario: Scenario) -> Plan:
     """
     from deckmark.render import load_scene  # bench may import render
 
-    from .apriltag_detector import check_config
-    from .detect import DetectorConfig
+    from .detect.config import DetectorConfig
+    from .detect.registry import check_config
 
     src = scenario.source or f"scenario {scenario.name}"
     frames = frame_plans(scenario)
@@ -188,9 +188,9 @@ def build_plan(scenario: Scenario) -> Plan:
     for c in configs:
         try:
             dc = DetectorConfig.from_dict(dict(c.settings), source=src)
-            if dc.detector == "apriltag":
-                # refuse a decode table over the limit now, not after rendering every frame
-                check_config(dc)
+            # an unknown detector, or a decode table over the limit, is refused now, not after
+            # rendering every frame
+            check_config(dc)
         except DeckmarkError as exc:
             raise DeckmarkError(f"layout '{c.layout}' configuration {c.index}: {exc.message}", source=src,
                                 field=f"detectors.{exc.field}" if exc.field else "detectors") from None

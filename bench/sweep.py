@@ -127,7 +127,7 @@ def _detector(config: Any, spec: Any = None, camera: Any = None) -> Any:
     image with k1 = -0.35). So only then is it passed and part of the key: other detectors,
     and their decode tables, are shared by every camera.
     """
-    from .detect import make_detector
+    from .detect.registry import make_detector
 
     cache = getattr(_local, "detectors", None)
     if cache is None:
@@ -223,7 +223,7 @@ def _armcost_records(task: PartTask, images: list[np.ndarray]) -> list[dict] | s
     """The emulated cost records of ``images``, or the reason there are none (tools missing)."""
     from deckmark.errors import MissingToolError
 
-    from . import armcost
+    from .armcost import model as armcost
 
     budget = armcost.parse_budget(task.armcost.get("budget", "48hz,256mb"), source="armcost.budget")
     try:
@@ -239,7 +239,7 @@ def score_part(task: PartTask, *records: Any) -> dict[str, Any]:
     """Detect, score and write one part (skipped if its id exists). Runs on a worker."""
     from deckmark.camera import CameraModel
 
-    from .pose import estimate_array_pose
+    from .detect.pose import estimate_array_pose
 
     frame_ids = [r.frame_id for r in records]
     part_id = task.part_id(frame_ids)
@@ -505,7 +505,7 @@ def _wait(client: Any, futures: list[Any], what: str, progress: bool) -> list[An
 
 def _theory_columns(family: str, bits_corrected: int) -> dict[str, float]:
     """Per-quad false-positive rate of a family (families issue's theory), 1 and 4 rotations."""
-    from deckmark.families.family import load_family
+    from deckmark.families.registry import load_family
     from deckmark.families.theory import false_positive_rate
 
     nan = {"theory_fp_per_quad": math.nan, "theory_fp_per_quad_4rot": math.nan}

@@ -20,8 +20,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "families": ("deckmark.families.cli", "AprilTag code families: list, show, generate, export, theory."),
     "markers": ("deckmark.markers.cli", "Printable tags, recursive arrays, ArUco grids and ChArUco boards."),
     "render": ("deckmark.render.cli", "Physically based frames of a marker on a deck, with ground truth."),
-    "detect": ("deckmark.bench.detect_cli", "Run a detector on images and estimate tag and array poses."),
-    "armcost": ("deckmark.bench.armcost_cli", "Emulated JeVois A33 (Cortex-A7) cost of a detector configuration."),
+    "detect": ("deckmark.bench.detect.cli", "Run a detector on images and estimate tag and array poses."),
+    "armcost": ("deckmark.bench.armcost.cli", "Emulated JeVois A33 (Cortex-A7) cost of a detector configuration."),
     "bench": ("deckmark.bench.cli", "Render, detect and score a scenario; write tidy results."),
     "report": ("deckmark.reports.cli", "HTML reports: layout selection, parameter sweep, lens sizing, thesis."),
 }

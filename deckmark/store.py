@@ -125,6 +125,19 @@ class _AtomicPath:
             self.tmp.unlink()
 
 
+def check_output_file(path: str | os.PathLike, option: str) -> None:
+    """Refuse, before any work, an output path that cannot become a file (a folder, a file as folder)."""
+    p = Path(path)
+    if p.is_dir():
+        raise DeckmarkError("is a folder; expected a file name to write", source=str(path), field=option)
+    for parent in p.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise DeckmarkError(f"{parent} is a file, not a folder; expected a writable path", source=str(path),
+                                    field=option)
+            break
+
+
 def read_mapping(path: str | os.PathLike, *, what: str, allow_empty: bool = False) -> dict:
     """The top-level mapping of a YAML (or JSON) file, or a DeckmarkError naming the file.
 

@@ -5,8 +5,9 @@ importable from here; the generator, export and theory live in their own modules
 """
 
 from .codes import complexity, hamming, is_complex_enough, max_complexity, min_distance, rotate90, rotations
-from .family import Family, family_names, load_family, register_generated, save_family
+from .family import Family, save_family
 from .layout import Layout, parse_layout
+from .registry import family_names, load_family, register_generated
 
 __all__ = [
     "Family", "Layout", "complexity", "family_names", "hamming", "is_complex_enough", "load_family",

@@ -11,9 +11,10 @@ import time
 import click
 
 from .codes import complexity, max_complexity, min_distance
-from .family import Family, family_names, load_family
+from .family import Family
 from .layout import Layout, parse_layout
 from .libapriltag import BUILTIN_NAMES
+from .registry import family_names, load_family
 
 # Text drawing of cells: data, black, white, not part of the tag.
 _LAYOUT_GLYPHS = {"d": "[]", "b": "##", "w": "..", "x": "  "}

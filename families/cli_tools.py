@@ -109,7 +109,7 @@ def generate_cmd(layout_spec, min_hamming, seed_convention, min_complexity, seed
 def export_cmd(family_spec, fmt, output, minimal_header, orientation):
     """Export a family as JSON, libapriltag C source or an OpenCV ArUco dictionary."""
     from . import export
-    from .family import load_family
+    from .registry import load_family
 
     family = load_family(family_spec)
     if fmt == "json":
@@ -140,7 +140,7 @@ def theory_cmd(family_spec, ks, measure, csv_path):
     from deckmark.store import atomic_write_text
 
     from . import theory
-    from .family import load_family
+    from .registry import load_family
 
     family = load_family(family_spec)
     csv_out = _output_path(csv_path, (".csv",), "--csv") if csv_path else None

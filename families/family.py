@@ -1,11 +1,8 @@
 """A tag family: a layout, a minimum Hamming distance and the codes, each with its id.
 
-Families come from three places, all through :func:`load_family`:
-
-* the built-ins, read at run time from libapriltag (``tag36h11``, ``tagCustom48h12`` ...);
-* generated definitions registered by the generator with :func:`register_generated`
-  (``tagCustom24h13``), built when first asked for;
-* family JSON files written by :func:`save_family`.
+This module holds the :class:`Family` record itself and imports no other part of
+``families`` but the layout; where families come from (the built-ins, generated definitions,
+JSON files) is ``registry.load_family``'s business.
 
 A *subset* keeps only the ids actually printed, with their original ids, so the detector's
 decode table stays small: the thesis kept 4 of tagCustom48h12's 42,211 codes so the table
@@ -14,13 +11,11 @@ fit the JeVois camera's memory. ``load_family("tagCustom48h12[0-3]")`` gives tha
 
 from __future__ import annotations
 
-import importlib
-import json
 import math
 import re
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from dataclasses import dataclass, field
-from functools import cached_property, lru_cache
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -29,12 +24,11 @@ import numpy as np
 from deckmark.errors import DeckmarkError
 from deckmark.store import write_json
 
-from . import libapriltag
 from .layout import MAX_NBITS, Layout, parse_layout
 
 FORMAT = "deckmark.family/1"
-_SUBSET = re.compile(r"^(?P<base>[^\[\]]+)\[(?P<ids>[^\[\]]*)\]$")
-_GENERATOR_MODULE = "deckmark.families.generator"
+# NAME[ids]: a subset of a family, by the ids written in the brackets
+SUBSET_PATTERN = re.compile(r"^(?P<base>[^\[\]]+)\[(?P<ids>[^\[\]]*)\]$")
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,7 +113,7 @@ class Family:
     @property
     def base_name(self) -> str:
         """The name without a subset suffix: ``tagCustom48h12`` for ``tagCustom48h12[0,1]``."""
-        m = _SUBSET.match(self.name)
+        m = SUBSET_PATTERN.match(self.name)
         return m.group("base") if m else self.name
 
     @cached_property
@@ -302,53 +296,6 @@ def save_family(family: Family, path) -> Path:
     return write_json(path, family.to_dict())
 
 
-# ----------------------------------------------------------------------------- registry
-
-_GENERATED: dict[str, Callable[[], Family]] = {}
-_GENERATED_CACHE: dict[str, Family] = {}
-_generator_imported = False
-
-
-def register_generated(name: str, factory: Callable[[], Family]) -> None:
-    """Make ``load_family(name)`` build a family with ``factory()`` (called once, then cached)."""
-    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", name):
-        raise DeckmarkError(f"family name {name!r}; expected letters, digits and underscores",
-                            source="register_generated", field="name")
-    if name in libapriltag.BUILTIN_NAMES:
-        raise DeckmarkError(f"{name!r} is a libapriltag built-in; expected a new name",
-                            source="register_generated", field="name")
-    if not callable(factory):
-        raise DeckmarkError("factory must be callable", source="register_generated", field="factory")
-    _GENERATED[name] = factory
-    _GENERATED_CACHE.pop(name, None)
-
-
-def _import_generator() -> None:
-    # The generator registers its definitions when imported; it imports this module, so
-    # the import happens here, on first need, not at the top.
-    global _generator_imported
-    if _generator_imported:
-        return
-    _generator_imported = True
-    try:
-        importlib.import_module(_GENERATOR_MODULE)
-    except ModuleNotFoundError as exc:
-        if exc.name != _GENERATOR_MODULE:
-            raise
-
-
-def family_names() -> list[str]:
-    """Built-in family names, then registered generated ones."""
-    _import_generator()
-    return list(libapriltag.BUILTIN_NAMES) + sorted(n for n in _GENERATED if n not in libapriltag.BUILTIN_NAMES)
-
-
-@dataclass(frozen=True)
-class _Spec:
-    base: str
-    ids: list[int] | None
-
-
 def parse_ids(text: str, *, source: str | None = None, field: str = "ids",
               example: str = "0,1,2,3 or 0-3") -> list[int]:
     """Tag ids from ``0,1,2,3``, ``0-3`` or a mix (``0-3,7``), in the order written.
@@ -372,86 +319,3 @@ def parse_ids(text: str, *, source: str | None = None, field: str = "ids",
             raise DeckmarkError(f"range {part!r} runs backwards; expected low-high", source=source, field=field)
         ids.extend(range(lo, hi + 1))
     return ids
-
-
-def _parse_spec(spec: str) -> _Spec:
-    m = _SUBSET.match(spec)
-    if m:
-        example = "'tagCustom48h12[0,1,2,3]' or 'tagCustom48h12[0-3]'"
-        return _Spec(m.group("base").strip(), parse_ids(m.group("ids"), source=spec, example=example))
-    if "[" in spec or "]" in spec:
-        raise DeckmarkError(f"bad subset syntax {spec!r}; expected NAME[ids], e.g. 'tagCustom48h12[0-3]'",
-                            source=spec, field="family")
-    return _Spec(spec, None)
-
-
-@lru_cache(maxsize=None)
-def builtin_family(name: str) -> Family:
-    """A libapriltag built-in family, its layout checked against what the library stores.
-
-    Built once per name (a Family is immutable), so repeated loads and subsets of the large
-    families do not redo the checks or the id index.
-    """
-    d = libapriltag.read_builtin(name)
-    layout = parse_layout(libapriltag.BUILTIN_LAYOUTS[name], source=name)
-    for key in ("width_at_border", "total_width", "reversed_border", "nbits", "bit_x", "bit_y"):
-        if getattr(layout, key) != d[key]:
-            raise DeckmarkError(f"libapriltag's {key} differs from layout {layout.name}; expected AprilTag 3.4.5",
-                                source=str(libapriltag.library_path()), field=key)
-    return Family(name=d["name"], layout=layout, h=d["h"], codes=d["codes"],
-                  ids=np.arange(d["ncodes"], dtype=np.int64))
-
-
-def _read_family_json(path: Path, spec: str) -> Family:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise DeckmarkError(f"cannot read: {exc.strerror}; expected a family JSON file", source=spec) from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise DeckmarkError(f"not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg}); expected a "
-                            f"family JSON file", source=str(path)) from None
-    return Family.from_dict(data, source=str(path))
-
-
-def load_family(name_or_path: str) -> Family:
-    """A family by built-in name, registered generated name, or JSON path; ``NAME[ids]`` gives a subset.
-
-    Parameters
-    ----------
-    name_or_path : str
-        ``tag36h11``, ``tagCustom24h13``, ``out/tagCustom24h13.json``,
-        ``tagCustom48h12[0,1,2,3]`` or ``tagCustom48h12[0-3]``.
-
-    Raises
-    ------
-    DeckmarkError
-        Unknown name, unreadable or invalid file, or ids not in the family.
-    """
-    if not isinstance(name_or_path, (str, Path)) or not str(name_or_path).strip():
-        raise DeckmarkError(f"{name_or_path!r}; expected a family name or a family JSON path", source="family")
-    text = str(name_or_path).strip()
-    path = Path(text)
-    if path.suffix.lower() == ".json" or path.is_file():
-        return _read_family_json(path, text)
-    spec = _parse_spec(text)
-    base_path = Path(spec.base)
-    if spec.base in libapriltag.BUILTIN_NAMES:
-        family = builtin_family(spec.base)
-    elif base_path.suffix.lower() == ".json" or base_path.is_file():
-        family = _read_family_json(base_path, spec.base)
-    else:
-        _import_generator()
-        if spec.base in _GENERATED:
-            if spec.base not in _GENERATED_CACHE:
-                built = _GENERATED[spec.base]()
-                if not isinstance(built, Family):
-                    raise DeckmarkError(f"the generated definition returned {type(built).__name__}; expected a "
-                                        f"Family", source=spec.base, field="family")
-                _GENERATED_CACHE[spec.base] = built
-            family = _GENERATED_CACHE[spec.base]
-        else:
-            raise DeckmarkError(f"unknown family {spec.base!r}; expected one of {', '.join(family_names())}, "
-                                f"or a path to a family JSON file", source=spec.base, field="family")
-    return family if spec.ids is None else family.subset(spec.ids)

@@ -12,19 +12,16 @@ thesis: the full walk of 2**24 candidates gives exactly two codes (tests check t
 
 from __future__ import annotations
 
-from .family import Family, register_generated
+from .family import Family
+from .generator import generate
 
 TAG_CUSTOM_24H13_LAYOUT = "ddddddddbbbbbddbwwwbddbwxwbddbwwwbddbbbbbdddddddd"
 
 
 def tag_custom_24h13() -> Family:
     """tagCustom24h13: the full lexicode search over the reconstructed 7x7 layout, h = 13."""
-    from .generator import generate
-
     return generate("custom_" + TAG_CUSTOM_24H13_LAYOUT, 13, name="tagCustom24h13", seed_convention="public")
 
 
+# name -> factory; ``registry.load_family`` builds each on first use and keeps it
 GENERATED = {"tagCustom24h13": tag_custom_24h13}
-
-for _name, _factory in GENERATED.items():
-    register_generated(_name, _factory)

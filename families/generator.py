@@ -51,6 +51,7 @@ import numpy as np
 
 from deckmark.errors import DeckmarkError
 
+from .family import Family
 from .layout import MAX_NBITS, Layout, parse_layout
 
 PRIME = 982451653  # the walk's step, from the tooling
@@ -489,8 +490,6 @@ def generate(layout: Layout | str, min_hamming: int, *, name: str | None = None,
     algorithm, seed and its convention, min_complexity, the walk's step and origin, how much
     of the walk was examined and whether it is complete.
     """
-    from .family import Family
-
     if isinstance(layout, str):
         layout = parse_layout(layout, source="--layout")
     if algorithm not in ALGORITHMS:
@@ -672,8 +671,3 @@ def generate_classic_codes(d: int, min_hamming: int, *, min_complexity: int | No
     return GenerationResult(codes=classic_upgrade(np.array(accepted, dtype=np.uint64), layout),
                             candidates_tested=k, complete=k >= total, seconds=time.perf_counter() - t0,
                             seed=int(seed), v0=int(v0))
-
-
-# The built-in generated definitions register themselves with the family registry, which
-# imports this module when a name it does not know is asked for.
-from . import generated as _generated  # noqa: E402,F401

@@ -13,14 +13,12 @@ import importlib.util
 import os
 from functools import lru_cache
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from deckmark.errors import DeckmarkError, MissingToolError
 
-if TYPE_CHECKING:  # pragma: no cover
-    from .family import Family
+from .family import Family
 
 LIBRARY_ENV = "DECKMARK_LIBAPRILTAG"
 
@@ -71,7 +69,7 @@ def library_path() -> Path:
     Of the wheel's three identical files (``libapriltag.so``, ``.so.3``, ``.so.3.4.5``, copies
     rather than links) the one its own extension module links against (its SONAME, ``.so.3``)
     comes first, so that a process using both deckmark and the wheel's binding holds one copy
-    of the library, and the two bindings run the same code (``bench/detect_speed.py``).
+    of the library, and the two bindings run the same code (``bench/speed/detect_speed.py``).
 
     Raises
     ------
@@ -175,7 +173,7 @@ class CFamily:
     or the detector destroyed.
     """
 
-    def __init__(self, family: "Family"):
+    def __init__(self, family: Family):
         layout = family.layout
         self.family = family
         self._codes = np.ascontiguousarray(family.codes, dtype=np.uint64).copy()

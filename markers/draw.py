@@ -80,7 +80,7 @@ def _aruco_dictionary(name: str, source: str | None = None):
 @lru_cache(maxsize=64)
 def _family(name: str):
     # Loading a built-in family reads its code list from libapriltag; do it once per name.
-    from deckmark.families.family import load_family
+    from deckmark.families.registry import load_family
 
     return load_family(name)
 
@@ -100,7 +100,7 @@ def family_geometry(family: str, *, source: str | None = None) -> TagGeometry:
     Parameters
     ----------
     family : str
-        A name ``deckmark.families.family.load_family`` understands, or ``aruco:DICT_...``.
+        A name ``deckmark.families.registry.load_family`` understands, or ``aruco:DICT_...``.
     source : str, optional
         Named in error messages.
     """

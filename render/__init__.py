@@ -11,7 +11,7 @@ Importing this package does not import Mitsuba; rendering sets the variant once 
 from __future__ import annotations
 
 _EXPORTS = {
-    "load_scene": "scene", "SceneSpec": "scene",
+    "load_scene": "load", "SceneSpec": "scene",
     "render_frame": "frame", "FrameRecord": "frame",
     "render_batch": "batch", "scene_grid": "batch", "contact_sheet": "batch",
     "ensure_variant": "variant",

@@ -16,7 +16,8 @@ from deckmark.errors import DeckmarkError
 from deckmark.store import read_mapping
 
 from .frame import FRAMES_DIR, FrameRecord, render_frame
-from .scene import SceneSpec, load_scene
+from .load import load_scene
+from .scene import SceneSpec
 
 
 def scene_grid(base: SceneSpec | str | Path | dict, grid: dict[str, Iterable]) -> list[SceneSpec]:

@@ -21,8 +21,9 @@ from deckmark.store import content_hash
 from . import environment as env
 from .geometry import rng_for, scene_geometry
 from .groundtruth import ground_truth
+from .load import load_scene
 from .output import finite, write_exr, write_png, write_truth
-from .scene import SceneSpec, load_marker, load_scene
+from .scene import SceneSpec, load_marker
 from .sensor import sensor_image
 from .variant import ensure_variant
 

@@ -17,9 +17,10 @@ from deckmark.errors import DeckmarkError
 from deckmark.frames import euler321_to_matrix, invert_T, make_T, rot_z, transform_points
 
 from . import seastate
-from .environment import sun_direction_L
 from .camera_sensor import RayModel, rodrigues
+from .environment import sun_direction_L
 from .scene import SceneSpec, load_marker
+from .sensor import exposure_for
 
 # Separate random streams per purpose, so adding clutter does not move the spray.
 _STREAM = {"spray": 1, "dome": 2, "clutter": 3, "waves": 4, "sensor": 5, "random_textures": 6}
@@ -312,8 +313,6 @@ def scene_geometry(spec: SceneSpec, array=None) -> Geometry:
     w_cam = np.array([Omega[2, 1] - Omega[1, 2], Omega[0, 2] - Omega[2, 0], Omega[1, 0] - Omega[0, 1]]) / 2.0
     v_cam[np.abs(v_cam) < 1e-12] = 0.0
     w_cam[np.abs(w_cam) < 1e-12] = 0.0
-
-    from .sensor import exposure_for
 
     exposure = exposure_for(spec, T_L_deck)
     s = spec.sensor

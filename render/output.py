@@ -16,7 +16,7 @@ from deckmark.store import atomic_path, write_json
 
 # OpenEXR compresses 16-scanline ZIP blocks independently, so the bytes do not depend on how
 # many threads compress them (checked: identical files with 0, 2 and 8). Measured on a
-# 640x480 frame, 2 shared cores, ext4 (bench/render_speed.py, medians of 20): 10.5 ms with 2
+# 640x480 frame, 2 shared cores, ext4 (bench/speed/render_speed.py, medians of 20): 10.5 ms with 2
 # threads against 11.9 ms with none. Mitsuba already uses every core for a frame (see
 # bench/sweep.py), so this adds no new contention between frames.
 EXR_MAX_THREADS = 8
@@ -57,7 +57,7 @@ def png_params() -> list[int]:
 
     Level 1 rather than libpng's default 3 and no row filter rather than the adaptive
     choice: on these renders (flat print, sharp edges, sensor noise) both cost time and save
-    little. ``bench/render_speed.py`` prints the comparison.
+    little. ``bench/speed/render_speed.py`` prints the comparison.
     """
     import cv2
 

@@ -1,6 +1,6 @@
-"""The scene specification: typed, validated, from YAML, before anything renders.
+"""The scene specification: typed and validated, before anything renders.
 
-One YAML file (or dict) says what to render: the deck, the marker, where the camera is, the
+One YAML file (or dict, read by ``load.load_scene``) says what to render: the deck, the marker, where the camera is, the
 sun and sky, a cast shadow, spray, haze, the camera and its sensor, and the seed. Every field
 is checked here; a bad one raises :class:`deckmark.errors.DeckmarkError` naming the file and
 the dotted field (``pose.range_m``) and saying what was expected.
@@ -18,17 +18,15 @@ moves in L by roll, pitch and heave; the camera is placed in L relative to the a
 
 from __future__ import annotations
 
-import copy
 import math
 import re
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 
 from deckmark.camera import PRESETS, CameraModel, load_camera
 from deckmark.errors import DeckmarkError
-from deckmark.store import read_mapping
 from deckmark.units import parse_length
 
 from .seastate import thesis_condition
@@ -360,101 +358,3 @@ def load_marker(spec: SceneSpec):
     from deckmark.markers.spec import load_array_spec
 
     return load_array_spec(resolve_array_path(spec.marker.array, source=spec.source))
-
-
-def apply_overrides(data: dict, overrides: dict | None, *, source: str) -> dict:
-    """Set dotted fields (``pose.range_m``) in a nested dict; a null section is created on demand."""
-    data = copy.deepcopy(data)
-    for dotted, value in (overrides or {}).items():
-        keys = str(dotted).split(".")
-        node = data
-        for i, key in enumerate(keys[:-1]):
-            child = node.get(key)
-            if child is None:
-                child = node[key] = {}
-            if not isinstance(child, dict):
-                raise DeckmarkError(f"cannot set {dotted!r}: {'.'.join(keys[:i + 1])} is not a section",
-                                    source=source, field=dotted)
-            node = child
-        node[keys[-1]] = value
-    return data
-
-
-def _error_from_validation(exc: ValidationError, source: str) -> DeckmarkError:
-    err = exc.errors()[0]
-    loc = [str(p) for p in err["loc"]]
-    # drop pydantic's union-branch tags (e.g. 'float', 'literal[...]') from the dotted path
-    loc = [p for p in loc if not re.match(r"^(float|int|str|literal\[.*\]|function-.*|tuple\[.*\])$", p)]
-    fieldname = ".".join(loc) or None
-    msg = err["msg"]
-    if err["type"] == "extra_forbidden":
-        msg = "unknown field"
-        parent = loc[:-1]
-        model: Any = SceneSpec
-        for part in parent:
-            ann = model.model_fields.get(part) if hasattr(model, "model_fields") else None
-            if ann is None:
-                break
-            inner = ann.annotation
-            args = getattr(inner, "__args__", None) or ()
-            model = next((a for a in (inner, *args) if isinstance(a, type) and issubclass(a, BaseModel)), None)
-            if model is None:
-                break
-        if model is not None and hasattr(model, "model_fields"):
-            msg += f"; expected one of {sorted(set(model.model_fields) - {'source'})}"
-    elif msg.startswith("Value error, "):
-        inner = msg.removeprefix("Value error, ")
-        m = re.match(r"^(\w+): (.*)$", inner)
-        if m and fieldname is not None:
-            fieldname, inner = f"{fieldname}.{m.group(1)}", m.group(2)
-        elif m:
-            fieldname, inner = m.group(1), m.group(2)
-        msg = inner
-    else:
-        msg = f"{msg} (got {err.get('input')!r})"
-    return DeckmarkError(msg, source=source, field=fieldname)
-
-
-def load_scene(path_or_dict: str | Path | dict, *, overrides: dict | None = None,
-               source: str | None = None) -> SceneSpec:
-    """Read and validate a scene spec.
-
-    Parameters
-    ----------
-    path_or_dict : str, Path or dict
-        A YAML file, or the same content as a mapping.
-    overrides : dict, optional
-        Dotted field names to values (``{"pose.range_m": 3.0, "spray.density_m3": 200}``),
-        applied before validation.
-    source : str, optional
-        For a mapping: the file it was read from, named in error messages and used to find a
-        ``marker.array`` path relative to it (default ``"scene"``, relative to the working folder).
-
-    Returns
-    -------
-    SceneSpec
-
-    Raises
-    ------
-    DeckmarkError
-        For any bad field, naming it; the camera, the marker's array spec and the camera's
-        position relative to the deck are checked too, before any rendering.
-    """
-    if isinstance(path_or_dict, dict):
-        data, source = path_or_dict, source or "scene"
-    else:
-        source = str(path_or_dict)
-        data = read_mapping(path_or_dict, what="scene", allow_empty=True)
-        data.setdefault("name", Path(path_or_dict).stem)
-    data = apply_overrides(data, overrides, source=source)
-    data = {k: v for k, v in data.items() if k != "source"}
-    try:
-        spec = SceneSpec(**data, source=source)
-    except ValidationError as exc:
-        raise _error_from_validation(exc, source) from None
-    spec.camera_model()
-    load_marker(spec)
-    from .geometry import scene_geometry
-
-    scene_geometry(spec)  # checks the camera is above the deck and the marker on it
-    return spec

@@ -50,7 +50,7 @@ def _decimals(text: str) -> int:
 def table_3_1() -> tuple[pd.DataFrame | None, str | None]:
     """Printed Table 3.1 beside the theory (percent)."""
     try:
-        from deckmark.families.family import load_family
+        from deckmark.families.registry import load_family
         from deckmark.families.theory import false_positive_rate
     except ModuleNotFoundError as exc:  # pragma: no cover - only before families.theory exists
         return None, f"deckmark.families.theory ({exc.name}): the theory column is left out"
@@ -81,7 +81,7 @@ def measured_false_positives(data: BenchData) -> pd.DataFrame:
     """False detections per candidate quad on frames without the marker, per family as run and
     bits corrected, beside the theory for the codes that family actually holds (percent)."""
     from deckmark.errors import DeckmarkError
-    from deckmark.families.family import load_family
+    from deckmark.families.registry import load_family
     from deckmark.families.theory import false_positive_rate
 
     neg = data.negatives

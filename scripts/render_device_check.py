@@ -32,7 +32,7 @@ def main() -> int:
     import numpy as np
 
     from deckmark.render.frame import render_frame
-    from deckmark.render.scene import load_scene
+    from deckmark.render.load import load_scene
 
     scene = load_scene(ROOT / "scenarios/render/thesis-faceon.yaml")
     print(f"variant {variant}")

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from deckmark.bench import armcost
+from deckmark.bench.armcost import model as armcost
 from deckmark.errors import DeckmarkError
 
 
@@ -118,7 +118,7 @@ def test_driver_args_carry_every_libapriltag_field_exactly():
 
 
 def test_family_text_format(tmp_path):
-    from deckmark.families.family import load_family
+    from deckmark.families.registry import load_family
     fam = load_family("tag36h11[3,7]")
     path = tmp_path / "f.txt"
     armcost.write_family_text(fam, path)
@@ -179,7 +179,7 @@ def test_cli_refuses_bad_options_before_any_work(tmp_path, capsys):
 
 def test_every_cli_option_is_explained():
     import click
-    from deckmark.bench.armcost_cli import cli
+    from deckmark.bench.armcost.cli import cli
     for name, command in cli.commands.items():
         for param in command.params:
             if isinstance(param, click.Option) and "--help" not in param.opts:

@@ -202,7 +202,7 @@ def test_dask_local_cluster_of_processes_gives_the_same_results(tiny_run, tmp_pa
 
 
 def test_emulated_cost_of_a_sampled_frame(tiny_run, tmp_path):
-    from deckmark.bench import armcost
+    from deckmark.bench.armcost import model as armcost
     from deckmark.errors import MissingToolError
 
     try:

@@ -12,23 +12,24 @@ import pytest
 
 import apriltag as wheel
 
+from deckmark.bench.detect import apriltag as ad
 from deckmark.camera import CameraModel
 from deckmark.errors import DeckmarkError, MissingToolError
-from deckmark.families.family import Family, load_family
+from deckmark.families.family import Family
 from deckmark.families.generator import generate
 from deckmark.families.libapriltag import CFamily
-from deckmark.bench import apriltag_detector as ad
-from deckmark.bench.apriltag_detector import (AprilTagDetector, check_bits_corrected, decode_table_bytes,
+from deckmark.families.registry import load_family
+from deckmark.bench.detect.apriltag import (AprilTagDetector, check_bits_corrected, decode_table_bytes,
                                               family_image)
 from deckmark.bench.detect import DetectorConfig, as_image_u8, make_detector
-from deckmark.bench.pose import look_at_T_cam_array, render_planar_view
+from deckmark.bench.detect.pose import look_at_T_cam_array, render_planar_view
 
 CAM = CameraModel("test-pinhole", 640, 480, 500.0, 500.0, 319.5, 239.5)
 
 
 def _skip_without_compiled_readout():
     # scripts/setup.d/25-families.sh installs the C compiler it needs (as root)
-    from deckmark.bench import apriltag_frame
+    from deckmark.bench.detect import apriltag_frame
 
     try:
         apriltag_frame.load(ad._FRAME_LAYOUT)
@@ -326,7 +327,7 @@ def test_strided_view_is_accepted():
 @pytest.mark.parametrize("changes, field", [
     ({"bits_corrected": -1}, "bits_corrected"), ({"quad_decimate": 0.5}, "quad_decimate"),
     ({"nthreads": 0}, "nthreads"), ({"refine_edges": "yes"}, "refine_edges"),
-    ({"detector": "orb"}, "detector"), ({"critical_angle_rad": 3.0}, "critical_angle_rad"),
+    ({"detector": ""}, "detector"), ({"critical_angle_rad": 3.0}, "critical_angle_rad"),
     ({"corner_refinement": "subpix"}, "corner_refinement"), ({"quad_sigma": float("nan")}, "quad_sigma"),
 ])
 def test_bad_config_names_the_field(changes, field):
@@ -336,6 +337,19 @@ def test_bad_config_names_the_field(changes, field):
     with pytest.raises(DeckmarkError) as e:
         DetectorConfig.from_dict({"familly": "tag36h11"}, source="sweep.yaml")
     assert e.value.field == "familly" and e.value.source == "sweep.yaml"
+
+
+def test_unregistered_detector_is_refused_by_the_registry():
+    # which detectors exist is the registry's to say: the config is data, and every way in
+    # (make_detector, a scenario's plan via check_config, the CLI's choice) asks the registry
+    from deckmark.bench.detect.registry import DETECTORS, check_config
+
+    config = DetectorConfig(detector="orb")
+    for call in (make_detector, check_config):
+        with pytest.raises(DeckmarkError, match="unknown detector 'orb'; expected one of apriltag, aruco") as e:
+            call(config)
+        assert e.value.field == "detector"
+    assert list(DETECTORS) == ["apriltag", "aruco", "charuco"]
 
 
 def test_bad_family_file_is_refused(tmp_path):
@@ -461,7 +475,7 @@ def test_compiled_readout_spills_into_new_pools(monkeypatch):
     # A pool of 4 rows holds a header and 3 detections: the 5-tag frame cannot fit even in a
     # fresh pool, so the detections wait in C (ctx->pending) until a larger pool is made;
     # records of earlier pools stay as they were.
-    from deckmark.bench import apriltag_frame
+    from deckmark.bench.detect import apriltag_frame
 
     _skip_without_compiled_readout()
     monkeypatch.setattr(apriltag_frame, "POOL_ROWS", 4)
@@ -480,7 +494,7 @@ def test_compiled_readout_spills_into_new_pools(monkeypatch):
 
 
 def test_readout_choice_and_fallback(monkeypatch, tmp_path):
-    from deckmark.bench import apriltag_frame
+    from deckmark.bench.detect import apriltag_frame
 
     fam = load_family("tag36h11")
     img = tag_scene(fam, [6], px_per_cell=6)
@@ -507,7 +521,7 @@ def test_readout_choice_and_fallback(monkeypatch, tmp_path):
 
 
 def test_compiled_readout_checks_its_struct_layouts():
-    from deckmark.bench import apriltag_frame
+    from deckmark.bench.detect import apriltag_frame
 
     _skip_without_compiled_readout()
     wrong = list(ad._FRAME_LAYOUT)
@@ -542,8 +556,15 @@ def test_detector_keeps_its_own_function_types():
 
 
 def test_speed_script_runs_both_bindings_on_the_same_frames():
-    # detect_speed.time_rows raises if the two bindings find different numbers of tags
-    from deckmark.bench import detect_speed
+    # detect_speed.time_rows raises if the two bindings find different numbers of tags; the
+    # speed scripts are not part of the package, so it is loaded from its file
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "bench" / "speed" / "detect_speed.py"
+    spec = importlib.util.spec_from_file_location("detect_speed", path)
+    detect_speed = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(detect_speed)
 
     _skip_without_compiled_readout()
     row = detect_speed.time_rows("tag36h11", detect_speed.frames("tag36h11", 2), 2.0, 1, 1)

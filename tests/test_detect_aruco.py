@@ -8,17 +8,17 @@ import cv2
 import numpy as np
 import pytest
 
+from deckmark.bench.detect.apriltag import family_image
 from deckmark.camera import CameraModel
 from deckmark.errors import DeckmarkError
-from deckmark.families.family import load_family
+from deckmark.families.registry import load_family
 from deckmark.frames import pose_error, transform_points
 from deckmark.markers.boards import aruco_grid_board, charuco_board
 from deckmark.markers.texture import array_texture_at
-from deckmark.bench.apriltag_detector import family_image
-from deckmark.bench.aruco_detector import (detector_parameter_names, detector_parameters, dictionary_from_family,
+from deckmark.bench.detect.aruco import (detector_parameter_names, detector_parameters, dictionary_from_family,
                                            predefined_dictionaries)
 from deckmark.bench.detect import DetectorConfig, make_detector
-from deckmark.bench.pose import estimate_array_pose, look_at_T_cam_array, render_planar_view
+from deckmark.bench.detect.pose import estimate_array_pose, look_at_T_cam_array, render_planar_view
 
 CAM = CameraModel("pin", 640, 480, 450.0, 450.0, 319.5, 239.5)
 

@@ -9,13 +9,13 @@ import cv2
 import numpy as np
 import pytest
 
+from deckmark.bench.detect.pose import look_at_T_cam_array, render_planar_view
 from deckmark.camera import load_camera
 from deckmark.cli import main
 from deckmark.frames import pose_error
 from deckmark.markers.recursive import recursive_array
 from deckmark.markers.spec import save_array_spec
 from deckmark.markers.texture import array_texture
-from deckmark.bench.pose import look_at_T_cam_array, render_planar_view
 
 CAM = load_camera("jevois-ar0135-125deg")
 
@@ -120,7 +120,7 @@ def test_every_quad_threshold_option_reaches_the_config(tmp_path, capsys):
 
 def test_every_option_is_explained():
     import click
-    from deckmark.bench.detect_cli import cli
+    from deckmark.bench.detect.cli import cli
     for param in cli.params:
         if isinstance(param, click.Option) and "--help" not in param.opts:
             assert param.help and len(param.help) > 20, param.opts

@@ -6,10 +6,10 @@ import numpy as np
 import psutil
 import pytest
 
+from deckmark.bench.detect import apriltag as ad
 from deckmark.errors import DeckmarkError
-from deckmark.families.family import load_family
-from deckmark.bench import apriltag_detector as ad
-from deckmark.bench.apriltag_detector import (DEFAULT_MAX_DECODE_TABLE_MB, MAX_DECODE_TABLE_ENV, check_config,
+from deckmark.families.registry import load_family
+from deckmark.bench.detect.apriltag import (DEFAULT_MAX_DECODE_TABLE_MB, MAX_DECODE_TABLE_ENV, check_config,
                                               decode_table_bytes, decode_table_limit_bytes, family_image)
 from deckmark.bench.detect import DetectorConfig, make_detector
 

@@ -13,14 +13,14 @@ import math
 import numpy as np
 import pytest
 
+from deckmark.bench.detect import Detection, DetectorConfig, make_detector
 from deckmark.camera import CameraModel, load_camera
 from deckmark.errors import DeckmarkError
 from deckmark.frames import invert_T, make_T, pose_error, transform_points
 from deckmark.markers.boards import grid_array
 from deckmark.markers.recursive import recursive_array
 from deckmark.markers.texture import array_texture
-from deckmark.bench.detect import Detection, DetectorConfig, make_detector
-from deckmark.bench.pose import (T_deck_array_top_to_bow, T_vehicle_cam_thesis, deck_pose_in_vehicle,
+from deckmark.bench.detect.pose import (T_deck_array_top_to_bow, T_vehicle_cam_thesis, deck_pose_in_vehicle,
                                  estimate_array_pose, estimate_tag_pose, look_at_T_cam_array, render_planar_view,
                                  tag_object_points)
 

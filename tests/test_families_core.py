@@ -14,10 +14,11 @@ from hypothesis import strategies as st
 from deckmark.cli import main
 from deckmark.errors import DeckmarkError, MissingToolError
 from deckmark.families import codes as C
-from deckmark.families import family as F
-from deckmark.families.family import Family, family_names, load_family, register_generated, save_family
+from deckmark.families import registry as R
+from deckmark.families.family import Family, save_family
 from deckmark.families.layout import generated_layout_string, parse_layout
 from deckmark.families.libapriltag import BUILTIN_NAMES, CFamily, apriltag_family_t, library_path, read_builtin
+from deckmark.families.registry import family_names, load_family, register_generated
 
 
 def _private_library():
@@ -250,11 +251,9 @@ def test_cfamily_detected_by_libapriltag():
 
 
 def test_register_generated(monkeypatch):
-    # Register the package's own generated families first, into the real registry: imported
-    # for the first time inside this test, they would land in the throw-away copy below.
-    family_names()
-    monkeypatch.setattr(F, "_GENERATED", dict(F._GENERATED))
-    monkeypatch.setattr(F, "_GENERATED_CACHE", {})
+    # a throw-away copy of the registry: the test's family must not outlive it
+    monkeypatch.setattr(R, "_GENERATED", dict(R._GENERATED))
+    monkeypatch.setattr(R, "_GENERATED_CACHE", {})
     calls = []
 
     def build():
@@ -264,6 +263,7 @@ def test_register_generated(monkeypatch):
 
     register_generated("tagTestOnly16h5", build)
     assert "tagTestOnly16h5" in family_names()
+    assert "tagCustom24h13" in family_names()  # the package's own generated definitions stay
     assert load_family("tagTestOnly16h5").ncodes == 6
     assert load_family("tagTestOnly16h5[1-2]").ids.tolist() == [1, 2]
     assert len(calls) == 1

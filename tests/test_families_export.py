@@ -12,8 +12,8 @@ import pytest
 
 from deckmark.errors import DeckmarkError
 from deckmark.families import export
-from deckmark.families.family import load_family
 from deckmark.families.libapriltag import library_path
+from deckmark.families.registry import load_family
 
 DRIVER = r"""
 #include <stdio.h>

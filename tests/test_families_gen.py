@@ -10,10 +10,10 @@ import pytest
 from deckmark.errors import DeckmarkError
 from deckmark.families import codes as fcodes
 from deckmark.families import generator as g
-from deckmark.families.family import load_family
 from deckmark.families.generated import TAG_CUSTOM_24H13_LAYOUT
 from deckmark.families.layout import parse_layout
 from deckmark.families.libapriltag import BUILTIN_LAYOUTS, read_builtin
+from deckmark.families.registry import load_family
 
 
 def test_java_random_next_long_matches_java():

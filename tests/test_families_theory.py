@@ -9,7 +9,7 @@ import pytest
 
 from deckmark.errors import DeckmarkError
 from deckmark.families import theory
-from deckmark.families.family import load_family
+from deckmark.families.registry import load_family
 
 # Nicholson 2022, Table 3.1 (thesis text line ~555): false positive rate in percent per
 # maximum bits corrected k, printed as the apriltag-generation tooling prints it (%.8f).

@@ -14,8 +14,8 @@ import cv2
 import numpy as np
 import pytest
 
-from deckmark.families.family import load_family
 from deckmark.families.libapriltag import BUILTIN_NAMES, CFamily, apriltag_family_t
+from deckmark.families.registry import load_family
 from deckmark.markers.draw import cells_to_image, family_geometry, tag_cells, tag_image
 from deckmark.markers.spec import load_array_spec
 from deckmark.markers.texture import array_texture, array_to_pixels, rasterize

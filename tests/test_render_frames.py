@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from deckmark.render.frame import render_frame
+from deckmark.render.load import load_scene
 from deckmark.render.output import read_exr
-from deckmark.render.scene import load_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 FACEON = ROOT / "scenarios/render/thesis-faceon.yaml"

@@ -28,7 +28,7 @@ import pytest
 
 from deckmark.bench.detect import DetectorConfig, make_detector
 from deckmark.render.frame import render_frame
-from deckmark.render.scene import load_scene
+from deckmark.render.load import load_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 FACEON = ROOT / "scenarios/render/thesis-faceon.yaml"

@@ -11,8 +11,8 @@ from deckmark.render.environment import parallel_rect_view_factor, sigma_t_per_m
 from deckmark.render.frame import render_frame
 from deckmark.render.geometry import scene_geometry
 from deckmark.render.groundtruth import _rays_hit_rect
+from deckmark.render.load import load_scene
 from deckmark.render.output import read_exr
-from deckmark.render.scene import load_scene
 
 SMALL = {"width_px": 160, "height_px": 120}
 

@@ -11,7 +11,7 @@ from deckmark.errors import DeckmarkError
 from deckmark.frames import transform_points
 from deckmark.render.geometry import scene_geometry
 from deckmark.render.groundtruth import ground_truth
-from deckmark.render.scene import load_scene
+from deckmark.render.load import load_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 BASE = {"marker": {"array": "thesis_48h12_24in"}}

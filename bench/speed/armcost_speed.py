@@ -1,6 +1,6 @@
 """Wall time of one counted ARM frame against one native frame, side by side.
 
-    .venv/bin/python bench/armcost_speed.py [--frames 10] [--repeats 5]
+    .venv/bin/python bench/speed/armcost_speed.py [--frames 10] [--repeats 5]
 
 One 640x480 frame (the thesis's recursive tagCustom48h12 array, 4-code subset, bits
 corrected 2, decimate 2, one thread) is detected by the same driver source run three ways:
@@ -24,7 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from deckmark.bench import armcost
+from deckmark.bench.armcost import model as armcost
 
 
 def _times(cmd: list[str]) -> tuple[float, float]:
@@ -50,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
         tmpdir = Path(tmp)
         frame = tmpdir / "frame.pgm"
         armcost.write_pgm(frame, armcost.recursive_array_image())
-        from deckmark.families.family import load_family
+        from deckmark.families.registry import load_family
         fam_file = tmpdir / "family.txt"
         armcost.write_family_text(load_family(armcost.THESIS_FAMILY), fam_file)
         counts = tmpdir / "counts.txt"

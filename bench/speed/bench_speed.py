@@ -13,10 +13,10 @@ Measures, on this machine, side by side in one run:
 
 Prints (frames x configurations) per second for both, the ratio, and our overhead split into
 the fixed part (cluster start, validation, merging) and the part per frame x configuration.
-Rendering throughput is the render issue's figure (``bench/render_speed.py``); this script
+Rendering throughput is the render issue's figure (``bench/speed/render_speed.py``); this script
 prints the rendering time of its own frames when it has to render them (first run only).
 
-Run: ``.venv/bin/python bench/bench_speed.py [--frames N] [--repeats R]``.
+Run: ``.venv/bin/python bench/speed/bench_speed.py [--frames N] [--repeats R]``.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from pathlib import Path
 
 import yaml
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CACHE = ROOT / ".cache" / "bench_speed"
 
 

@@ -15,7 +15,7 @@ Prints medians (seconds and frames per second) of, at 640x480:
 - the Monte Carlo noise of the default 16 spp against the sensor's own noise (shot + read), in
   8-bit numbers, from two renders with different seeds.
 
-Run: ``.venv/bin/python bench/render_speed.py [--reps N] [--variant V] [--stages-only]``.
+Run: ``.venv/bin/python bench/speed/render_speed.py [--reps N] [--variant V] [--stages-only]``.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def main() -> None:
@@ -45,7 +45,7 @@ def main() -> None:
     from deckmark.render.build import scene_dict
     from deckmark.render.frame import render_frame, render_radiance
     from deckmark.render.geometry import scene_geometry
-    from deckmark.render.scene import load_scene
+    from deckmark.render.load import load_scene
     from deckmark.render.sensor import dn_per_electron, electrons, noise_std_dn
     from deckmark.render.variant import ensure_variant
 
@@ -215,7 +215,7 @@ def stages(base, hover: Path, size: dict, reps: int) -> None:
         print(f"{stage:<26}{how:<28}{ms:>8.2f}{sizes.get(i, ''):>10}")
     print(f"{'sum of the stages now':<54}{now_total:>8.2f}")
     # The PNG filter choice on other content: a face-on print and a hazy frame.
-    from deckmark.render.scene import load_scene
+    from deckmark.render.load import load_scene
 
     for name, overrides in (("thesis-faceon", {}), ("hover, Koschmieder haze 20 m", {"haze.visibility_m": 20,
                                                                                   "haze.model": "koschmieder"})):

@@ -21,10 +21,12 @@ import numpy as np
 
 from deckmark.errors import DeckmarkError
 from deckmark.frames import matrix_to_euler321
+from deckmark.store import check_output_file
 
-from .detect import (CONFIG_SOURCE, CORNER_REFINEMENTS, DETECTORS, PARAMETER_HELP, DetectorConfig, FrameDetections,
-                     as_image_u8, make_detector)
+from .config import CONFIG_SOURCE, CORNER_REFINEMENTS, PARAMETER_HELP, DetectorConfig
+from .interface import FrameDetections, as_image_u8
 from .pose import ARRAY_METHODS, TAG_METHODS, deck_pose_in_vehicle, estimate_array_pose
+from .registry import DETECTORS, make_detector
 
 
 def read_image(path: str) -> np.ndarray:
@@ -41,19 +43,6 @@ def read_image(path: str) -> np.ndarray:
     if img.ndim == 3 and img.shape[2] in (3, 4) and img.dtype == np.uint8:
         img = cv2.cvtColor(img, cv2.COLOR_BGRA2GRAY if img.shape[2] == 4 else cv2.COLOR_BGR2GRAY)
     return as_image_u8(img, source=path)
-
-
-def check_output_file(path: str, option: str) -> None:
-    """Refuse, before any work, an output path that cannot become a file (a folder, a file as folder)."""
-    p = Path(path)
-    if p.is_dir():
-        raise DeckmarkError("is a folder; expected a file name to write", source=path, field=option)
-    for parent in p.parents:
-        if parent.exists():
-            if not parent.is_dir():
-                raise DeckmarkError(f"{parent} is a file, not a folder; expected a writable path", source=path,
-                                    field=option)
-            break
 
 
 def _parse_value(text: str):
@@ -120,7 +109,7 @@ _H = PARAMETER_HELP
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
 @click.argument("images", nargs=-1, required=True)
-@click.option("--detector", type=click.Choice(DETECTORS), default=_D.detector, show_default=True,
+@click.option("--detector", type=click.Choice(list(DETECTORS)), default=_D.detector, show_default=True,
               help="libapriltag 3.4.5 (apriltag) or OpenCV (aruco, charuco: needs --array of a ChArUco board).")
 @click.option("--family", default=_D.family, show_default=True, help=_H["family"])
 @click.option("--bits-corrected", type=int, default=_D.bits_corrected, show_default=True, help=_H["bits_corrected"])

@@ -7,7 +7,7 @@
  *     -c min_cluster_pixels  -n max_nmaxima  -a critical_angle_rad  -e max_line_fit_mse
  *     -w min_white_black_diff  -g deglitch(0/1)
  *   Options not given keep apriltag_detector_create's defaults. deckmark passes every one,
- *   so the ARM run is set up field for field as the host detector (apriltag_detector.py).
+ *   so the ARM run is set up field for field as the host detector (bench/detect/apriltag.py).
  *
  * Counted segments (between armcost_segment_begin/_end): first the detector set-up (adding
  * the family, which builds its decode table), then one per image around

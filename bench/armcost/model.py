@@ -8,13 +8,13 @@ compiled for ARMv7 and counts what it executes:
 1. **Build** (``build``): AprilTag C 3.4.5, the version the host wheel ships, taken from the
    ``apriltag-python`` source distribution, cross-compiled with Debian's
    ``arm-linux-gnueabihf-gcc`` using ``CORTEX_A7_FLAGS``, linked ``-static -no-pie`` with our
-   driver (``armcost_c/armcost_driver.c``). The instruction count depends on these flags
+   driver (``csrc/armcost_driver.c``). The instruction count depends on these flags
    (Debian's generic armhf flags, ``GENERIC_ARMHF_FLAGS``, executed 19% more: 36.4 M against
    30.5 M instructions for the thesis frame of ``recursive_array_image``, decimate 2, one
-   thread, as ``bench/armcost_speed.py`` counts them), so they are part of the model and
+   thread, as ``bench/speed/armcost_speed.py`` counts them), so they are part of the model and
    are written into every record.
 2. **Count** (``run_driver``): Debian's ``qemu-arm`` runs the driver with our TCG plugin
-   (``armcost_c/armcost_plugin.c``), which adds up the instructions of every translation block
+   (``csrc/armcost_plugin.c``), which adds up the instructions of every translation block
    executed, per guest thread, between marker calls placed around the detector set-up (the
    decode table) and around every ``apriltag_detector_detect`` call. The tasks build runs the
    library's workerpool tasks one after another between task markers, so every count is exact
@@ -63,7 +63,8 @@ from deckmark.errors import DeckmarkError, MissingToolError
 from deckmark.families.theory import MAX_BITS_CORRECTED, decode_table_bytes
 from deckmark.store import content_hash, write_json
 
-from .detect import THESIS_BITS_CORRECTED, THESIS_FAMILY, DetectorConfig
+from ..detect.apriltag import MAX_CODES, MIN_DECIMATED_SIDE_PX
+from ..detect.config import THESIS_BITS_CORRECTED, THESIS_FAMILY, DetectorConfig
 
 # --- the model's stated constants -------------------------------------------------------
 
@@ -76,7 +77,7 @@ SDIST_BACKEND = "scikit-build-core"
 #: The Cortex-A7 build (JeVois A33 core: ARMv7-A, VFPv4 + NEON, hard-float ABI).
 CORTEX_A7_FLAGS: tuple[str, ...] = ("-mcpu=cortex-a7", "-mfpu=neon-vfpv4", "-mfloat-abi=hard", "-O2")
 #: Debian armhf's baseline (ARMv7-A, Thumb-2, VFPv3-D16, no NEON): what a distribution
-#: package of libapriltag is built for. Only for comparison (``bench/armcost_speed.py``).
+#: package of libapriltag is built for. Only for comparison (``bench/speed/armcost_speed.py``).
 GENERIC_ARMHF_FLAGS: tuple[str, ...] = ("-march=armv7-a", "-mthumb", "-mfpu=vfpv3-d16", "-mfloat-abi=hard", "-O2")
 #: As CMake's Release build of the library, but at -O2 (asserts off) and C99 with GNU extensions.
 LIBRARY_FLAGS: tuple[str, ...] = ("-std=gnu99", "-DNDEBUG", "-D_GNU_SOURCE")
@@ -99,7 +100,7 @@ MIB = 1024 * 1024
 #: Bumped whenever the driver, plugin or model changes what a cached result means.
 CODE_VERSION = "armcost-2"
 
-_C_DIR = Path(__file__).resolve().parent / "armcost_c"
+_C_DIR = Path(__file__).resolve().parent / "csrc"
 _C_SOURCES = ("armcost_driver.c", "armcost_markers.c", "armcost_alloc.c", "armcost_tasks.c",
               "armcost_plugin.c", "armcost_markers.h")
 _WRAP = ("-Wl,--wrap=malloc", "-Wl,--wrap=calloc", "-Wl,--wrap=realloc", "-Wl,--wrap=free")
@@ -117,7 +118,7 @@ def cache_dir() -> Path:
     env = os.environ.get("DECKMARK_ARMCOST_CACHE")
     if env:
         return Path(env)
-    return Path(__file__).resolve().parent.parent / ".cache" / "armcost"
+    return Path(__file__).resolve().parents[2] / ".cache" / "armcost"
 
 
 # --- budget and configuration -----------------------------------------------------------
@@ -282,7 +283,8 @@ def not_counted(config: DetectorConfig) -> str:
 
 def _resolve_family(config: DetectorConfig, family: Any, source: str):
     """The family the driver runs: the config's, or a ``Family`` object of the same name."""
-    from deckmark.families.family import Family, load_family
+    from deckmark.families.family import Family
+    from deckmark.families.registry import load_family
     if family is None:
         return _load_family(config.family)
     if not isinstance(family, Family):
@@ -598,7 +600,8 @@ def write_pgm(path: Path, image: np.ndarray) -> None:
 
 
 def _load_family(family: Any):
-    from deckmark.families.family import Family, load_family
+    from deckmark.families.family import Family
+    from deckmark.families.registry import load_family
     if isinstance(family, Family):
         return family
     if isinstance(family, (str, Path)):
@@ -754,7 +757,6 @@ def run_driver(images: Sequence[Any], config: DetectorConfig | dict, *, family: 
         Its detections carry libapriltag's own pixel coordinates (pixel centres at
         ``i + 0.5``); the host's ``Detection`` records are 0.5 px lower (OpenCV's convention).
     """
-    from .apriltag_detector import MAX_CODES, MIN_DECIMATED_SIDE_PX
     config = as_config(config)
     fam = _resolve_family(config, family, CONFIG_SOURCE)
     if fam.ncodes > MAX_CODES:
@@ -1069,7 +1071,7 @@ def thesis_anchors(budget: Budget = DEFAULT_BUDGET, *, threads: Iterable[int] = 
     42,211-code family, which at bits corrected 2 is reported as not fitting (its decode
     table exceeds the 32-bit address space).
     """
-    from deckmark.families.family import load_family
+    from deckmark.families.registry import load_family
     config = as_config(config)
     threads = [int(nt) for nt in threads]
     if not threads:

@@ -54,7 +54,7 @@ def frames(family: str, n: int) -> list[np.ndarray]:
     from deckmark.markers.recursive import recursive_array
     from deckmark.markers.texture import array_texture
 
-    from deckmark.bench.pose import look_at_T_cam_array, render_planar_view
+    from deckmark.bench.detect.pose import look_at_T_cam_array, render_planar_view
 
     cam = load_camera("jevois-ar0135-125deg")
     if family == "tagCustom48h12":
@@ -76,7 +76,7 @@ def frames(family: str, n: int) -> list[np.ndarray]:
 def time_rows(family: str, images: list[np.ndarray], decimate: float, bits: int, repeats: int) -> dict:
     import apriltag as wheel
 
-    from deckmark.bench import apriltag_detector as ad
+    from deckmark.bench.detect import apriltag as ad
     from deckmark.bench.detect import DetectorConfig
 
     theirs = wheel.apriltag(family, threads=1, maxhamming=bits, decimate=decimate, blur=0.0, refine_edges=True)

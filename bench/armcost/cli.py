@@ -20,9 +20,10 @@ from pathlib import Path
 import click
 
 from deckmark.errors import DeckmarkError
+from deckmark.store import check_output_file
 
-from . import armcost
-from .detect import CORNER_REFINEMENTS, PARAMETER_HELP, DetectorConfig
+from ..detect.config import CORNER_REFINEMENTS, PARAMETER_HELP, DetectorConfig
+from . import model as armcost
 
 
 class _DefaultRun(click.Group):
@@ -234,7 +235,6 @@ def cli() -> None:
 def run_cmd(images, config_path, family, decimate, threads, budget, clock, cores, ipc, csv_path, **settings) -> None:
     """Fits / does not fit, emulated frame rate and margin, per configuration and frame."""
     if csv_path:
-        from .detect_cli import check_output_file
         check_output_file(csv_path, "--csv")
     b = _budget(budget, clock, cores, ipc)
     records = []

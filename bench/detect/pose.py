@@ -26,8 +26,8 @@ into the tag; array frame likewise (``deckmark.markers.spec``).
 from __future__ import annotations
 
 import math
-from functools import lru_cache
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Iterable, Sequence
 
 import cv2
@@ -37,8 +37,9 @@ from deckmark.camera import CameraModel
 from deckmark.errors import DeckmarkError
 from deckmark.frames import euler321_to_matrix, invert_T, make_T, rotation_angle_rad, transform_points
 
-from .aruco_detector import ARUCO_PREFIX
-from .detect import TAG_COORDS_APRILTAG, TAG_COORDS_ARUCO, Detection
+from .apriltag import tag_pose_orthogonal_iteration
+from .aruco import ARUCO_PREFIX
+from .interface import TAG_COORDS_APRILTAG, TAG_COORDS_ARUCO, Detection
 
 TAG_METHODS = ("apriltag", "ippe_square")
 ARRAY_METHODS = ("largest_tag", "joint", "joint_tracked")
@@ -205,8 +206,6 @@ def estimate_tag_pose(detection: Detection, size_m: float, camera: CameraModel, 
         und_a, obj_a = und, obj
     solutions: list[PoseSolution] = []
     if method == "apriltag":
-        from .apriltag_detector import tag_pose_orthogonal_iteration
-
         for R, t, err in tag_pose_orthogonal_iteration(und_a, size_m, camera.fx, camera.fy, camera.cx, camera.cy,
                                                        n_iters=apriltag_iterations):
             T = make_T(R, t)

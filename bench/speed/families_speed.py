@@ -11,7 +11,7 @@ Prints, as medians of ``--repeats`` runs on one core:
   on the first 2**17 candidates of the tagCustom24h13 walk, extrapolated to the full walk,
   and the ratio to the vectorised search.
 
-Run: ``.venv/bin/python bench/families_speed.py [--repeats 3]``.
+Run: ``.venv/bin/python bench/speed/families_speed.py [--repeats 3]``.
 """
 
 from __future__ import annotations

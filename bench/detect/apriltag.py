@@ -38,14 +38,16 @@ from typing import Sequence
 import numpy as np
 
 from deckmark.errors import DeckmarkError, MissingToolError
-from deckmark.families.family import Family, load_family
+from deckmark.families.family import Family
 from deckmark.families.libapriltag import CFamily, apriltag_family_t, load_library
+from deckmark.families.registry import load_family
 from deckmark.families.theory import ENTRY_BYTES as DECODE_ENTRY_BYTES
 from deckmark.families.theory import MAX_BITS_CORRECTED, decode_table_bytes
 
 from . import apriltag_frame
-from .detect import (CONFIG_SOURCE, Detection, DetectorConfig, FrameDetections, as_image_u8, homography_from_corners,
-                     refine_detection)
+from .config import CONFIG_SOURCE, DetectorConfig
+from .interface import Detection, FrameDetections, as_image_u8, homography_from_corners
+from .refine import refine_detection
 
 # MAX_BITS_CORRECTED (3): apriltag.c quick_decode_init: "maxhamming beyond 3 not supported";
 # in 3.4.5 it then returns without building the table, leaving family->impl NULL, and the
@@ -187,7 +189,7 @@ if not (_D.p.offset == _D.c.offset + 16 and _DET_RECORD.size == _DET_SIZE == _D.
         and _IMAGE_U8.size == ctypes.sizeof(image_u8_t) and image_u8_t.buf.offset == _IMAGE_U8.size - _PTR
         and apriltag_detector_t.nsegments.offset == _COUNTS_OFFSET + 4
         and apriltag_detector_t.nquads.offset == _COUNTS_OFFSET + 8):  # pragma: no cover - a platform ABI
-    raise ImportError("deckmark.bench.apriltag_detector: struct formats disagree with the ctypes layouts")
+    raise ImportError("deckmark.bench.detect.apriltag: struct formats disagree with the ctypes layouts")
 
 # the sizes and offsets apriltag_frame.c must have been compiled with (its deckmark_frame_layout)
 _FRAME_LAYOUT = (ctypes.sizeof(zarray_t), zarray_t.size.offset, zarray_t.data.offset, ctypes.sizeof(matd_t),
@@ -477,7 +479,7 @@ class AprilTagDetector:
         Kept as ``self.config`` (``from_config`` sets it).
     readout : {"auto", "c", "python"}, optional
         How each frame's detections are copied out (default ``$DECKMARK_APRILTAG_READOUT``,
-        else ``"auto"``): see :mod:`deckmark.bench.apriltag_frame`. The same records either
+        else ``"auto"``): see :mod:`deckmark.bench.detect.apriltag_frame`. The same records either
         way; ``self.readout`` says which one runs.
     """
 
@@ -494,7 +496,7 @@ class AprilTagDetector:
         readout = apriltag_frame.readout_mode(readout)
         fams = [families] if isinstance(families, Family) else list(families)
         if not fams or not all(isinstance(f, Family) for f in fams):
-            raise DeckmarkError("expected one or more Family objects (deckmark.families.family.load_family)",
+            raise DeckmarkError("expected one or more Family objects (deckmark.families.registry.load_family)",
                                 source=CONFIG_SOURCE, field="family")
         bits = [bits_corrected] * len(fams) if isinstance(bits_corrected, (int, np.integer)) else list(bits_corrected)
         if len(bits) != len(fams):
@@ -577,14 +579,20 @@ class AprilTagDetector:
             raise
 
     @classmethod
-    def from_config(cls, config: DetectorConfig, *, camera=None, max_decode_table_bytes: int | None = None,
-                    readout: str | None = None) -> "AprilTagDetector":
+    def from_config(cls, config: DetectorConfig, *, board=None, camera=None,
+                    max_decode_table_bytes: int | None = None, readout: str | None = None) -> "AprilTagDetector":
+        # board: the registry passes every detector the same arguments; an AprilTag detector needs none
         if config.detector != "apriltag":
             raise DeckmarkError(f"detector {config.detector!r} is not 'apriltag'", source=CONFIG_SOURCE,
                                 field="detector")
         family = load_family(config.family)
         return cls(family, bits_corrected=config.bits_corrected, camera=camera,
                    max_decode_table_bytes=max_decode_table_bytes, config=config, readout=readout)
+
+    @classmethod
+    def check_config(cls, config: DetectorConfig) -> int:
+        """The registry's early check: :func:`check_config` (returns the decode-table bytes)."""
+        return check_config(config)
 
     # -- detection --------------------------------------------------------------------------
     def detect(self, image: np.ndarray) -> FrameDetections:

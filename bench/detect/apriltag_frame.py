@@ -1,11 +1,11 @@
 """The compiled per-frame readout of libapriltag's detections (``apriltag_frame.c``).
 
-:class:`~deckmark.bench.apriltag_detector.AprilTagDetector` still calls libapriltag
+:class:`~deckmark.bench.detect.apriltag.AprilTagDetector` still calls libapriltag
 through ctypes; this small C file only makes the call and copies the detections out, so
 that Python makes one call per frame and reads a few numbers per detection. Copied from
 Python, the detections cost 10-100 microseconds a frame, most of it because the caches are
 cold right after the detector has run: every Python object made or touched then costs a
-trip to memory (``bench/detect_speed.py`` measures both readouts).
+trip to memory (``bench/speed/detect_speed.py`` measures both readouts).
 
 The C file does not link against libapriltag: it receives the addresses of
 ``apriltag_detector_detect`` and ``apriltag_detections_destroy`` in a context
@@ -19,7 +19,7 @@ ahead of time. Which readout a detector uses: ``DECKMARK_APRILTAG_READOUT`` = ``
 (compiled or an error) or ``python``. Both give the same records, bit for bit
 (``tests/test_detect_apriltag.py``).
 
-Run ``python -m deckmark.bench.apriltag_frame`` to build it and print where it is.
+Run ``python -m deckmark.bench.detect.apriltag_frame`` to build it and print where it is.
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ import numpy as np
 
 from deckmark.errors import DeckmarkError, MissingToolError
 
-from .detect import Detection
+from .interface import Detection
 
 READOUT_ENV = "DECKMARK_APRILTAG_READOUT"
 READOUTS = ("auto", "c", "python")
@@ -83,7 +83,7 @@ def cache_dir() -> Path:
     env = os.environ.get(CACHE_ENV)
     if env:
         return Path(env)
-    return Path(__file__).resolve().parent.parent / ".cache" / "native"
+    return Path(__file__).resolve().parents[2] / ".cache" / "native"
 
 
 def library_path() -> Path:

@@ -3,7 +3,7 @@
  * as rows of doubles, free them.
  *
  * Why: done from Python, the copy costs 10-100 us a frame, most of it because the caches
- * are cold right after the detector has run over the image (bench/detect_speed.py). Here it
+ * are cold right after the detector has run over the image (bench/speed/detect_speed.py). Here it
  * is a loop over a few structs, and Python makes one call per frame.
  *
  * Nothing here links against libapriltag: the caller hands over the addresses of
@@ -18,7 +18,7 @@
  * deckmark's pixel convention (OpenCV's: pixel centres at integers; libapriltag puts them at
  * +0.5). Python reads the integers through an int64 view of the same memory, so that small
  * values come back as Python's cached small ints: every object made after the detector has
- * run costs a cache miss (bench/detect_speed.py).
+ * run costs a cache miss (bench/speed/detect_speed.py).
  */
 #include <stddef.h>
 #include <stdint.h>

@@ -28,8 +28,10 @@ import numpy as np
 
 from deckmark.errors import DeckmarkError
 
-from .detect import (CONFIG_SOURCE, TAG_COORDS_APRILTAG, TAG_COORDS_ARUCO, Detection, DetectorConfig,
-                     FrameDetections, as_image_u8, homography_from_corners, refine_detection)
+from .config import CONFIG_SOURCE, DetectorConfig
+from .interface import (TAG_COORDS_APRILTAG, TAG_COORDS_ARUCO, Detection, FrameDetections, as_image_u8,
+                        homography_from_corners)
+from .refine import refine_detection
 
 ARUCO_PREFIX = "aruco:"
 # OpenCV AprilTag dictionaries -> deckmark family names
@@ -149,7 +151,7 @@ class _Dictionary:
                 self.family = ARUCO_PREFIX + bare
                 self.order = None
         else:
-            from deckmark.families.family import load_family
+            from deckmark.families.registry import load_family
 
             fam = load_family(bare)
             self.dictionary = dictionary_from_family(fam)
@@ -195,7 +197,8 @@ class ArucoDetector:
         self._closed = False
 
     @classmethod
-    def from_config(cls, config: DetectorConfig, *, camera=None) -> "ArucoDetector":
+    def from_config(cls, config: DetectorConfig, *, board=None, camera=None) -> "ArucoDetector":
+        # board: the registry passes every detector the same arguments; only ChArUco reads it
         return cls(config, camera=camera)
 
     def _finish(self, img: np.ndarray, corners, ids) -> list[Detection]:
