@@ -223,14 +223,16 @@ def _armcost_records(task: PartTask, images: list[np.ndarray]) -> list[dict] | s
     """The emulated cost records of ``images``, or the reason there are none (tools missing)."""
     from deckmark.errors import MissingToolError
 
-    from .armcost import model as armcost
+    from .armcost.budget import parse_budget
+    from .armcost.cost import frame_costs
+    from .armcost.toolchain import build
 
-    budget = armcost.parse_budget(task.armcost.get("budget", "48hz,256mb"), source="armcost.budget")
+    budget = parse_budget(task.armcost.get("budget", "48hz,256mb"), source="armcost.budget")
     try:
         with _armcost_built:  # the first call builds the ARM detector once: not twice at a time
-            armcost.build()
+            build()
         # the bench's own config: the ARM driver runs every libapriltag field of it
-        return armcost.frame_costs(images, task.config, budget, timeout_s=task.armcost.get("timeout_s"))
+        return frame_costs(images, task.config, budget, timeout_s=task.armcost.get("timeout_s"))
     except MissingToolError as exc:
         return f"armcost unavailable: {exc}"
 

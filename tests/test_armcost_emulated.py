@@ -13,13 +13,18 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from deckmark.bench.armcost import model as armcost
+from deckmark.bench.armcost import toolchain
+from deckmark.bench.armcost.budget import DEFAULT_IPC, parse_budget
+from deckmark.bench.armcost.cost import frame_costs, summarize
+from deckmark.bench.armcost.driver import callgrind_instructions, run_driver, write_pgm
+from deckmark.bench.armcost.thesis import THESIS_CONFIG, THESIS_FULL_FAMILY, recursive_array_image
+from deckmark.bench.armcost.toolchain import APRILTAG_VERSION, CORTEX_A7_FLAGS, cache_dir, find_tools, source_dir
 from deckmark.bench.detect import DetectorConfig, make_detector
 from deckmark.bench.detect.apriltag import LIBAPRILTAG_PIXEL_OFFSET
 from deckmark.errors import DeckmarkError, MissingToolError
 
 try:
-    armcost.find_tools()
+    find_tools()
     _MISSING = None
 except MissingToolError as exc:
     _MISSING = str(exc)
@@ -53,29 +58,29 @@ def scene(width, height, ids, *, tag_px=80, seed=0, warp=0.0, noise=2.0):
 
 @pytest.fixture(scope="module")
 def build():
-    return armcost.build()
+    return toolchain.build()
 
 
 def test_build_is_the_host_version_with_the_stated_flags(build):
-    assert build.flags == armcost.CORTEX_A7_FLAGS
+    assert build.flags == CORTEX_A7_FLAGS
     assert build.driver_tasks.is_file() and build.plugin.is_file()
     head = build.driver_tasks.read_bytes()[:20]
     assert head[:4] == b"\x7fELF" and head[4] == 1 and head[18] == 40   # 32-bit, EM_ARM
     from importlib.metadata import version
     from pathlib import Path
     import apriltag
-    assert version("apriltag-python") == armcost.APRILTAG_VERSION
-    assert (Path(apriltag.__file__).parent / f"libapriltag.so.{armcost.APRILTAG_VERSION}").exists()
-    assert "3.4.5" in (armcost._source_dir() / "CMakeLists.txt").read_text()
+    assert version("apriltag-python") == APRILTAG_VERSION
+    assert (Path(apriltag.__file__).parent / f"libapriltag.so.{APRILTAG_VERSION}").exists()
+    assert "3.4.5" in (source_dir() / "CMakeLists.txt").read_text()
     # a second build() reuses the folder
-    assert armcost.build().dir == build.dir
+    assert toolchain.build().dir == build.dir
 
 
 @pytest.mark.parametrize("seed,warp", [(0, 0.0), (1, 12.0), (2, 20.0)])
 def test_arm_detections_equal_the_host_library(build, seed, warp):
     import apriltag
     images = [scene(320, 240, [3, 7, 11], seed=seed, warp=warp), scene(200, 150, [42], tag_px=60, seed=seed)]
-    run = armcost.run_driver(images, DetectorConfig(family="tag36h11", quad_decimate=2, bits_corrected=1))
+    run = run_driver(images, DetectorConfig(family="tag36h11", quad_decimate=2, bits_corrected=1))
     assert run.status == "ok"
     host = apriltag.apriltag("tag36h11", maxhamming=1, decimate=2, threads=1)
     for image, arm in zip(images, run.detections):
@@ -94,8 +99,8 @@ def test_counts_identical_across_runs(build):
     images = [scene(240, 180, [5, 9], seed=3, warp=8.0)]
     for nthreads in (1, 3):
         config = DetectorConfig(family="tag36h11", quad_decimate=2, nthreads=nthreads, bits_corrected=1)
-        a = armcost.run_driver(images, config)
-        b = armcost.run_driver(images, config)
+        a = run_driver(images, config)
+        b = run_driver(images, config)
         assert a.setup.per_vcpu == b.setup.per_vcpu
         assert [s.per_vcpu for s in a.frames] == [s.per_vcpu for s in b.frames]
         assert [s.phases for s in a.frames] == [s.phases for s in b.frames]
@@ -105,7 +110,7 @@ def test_counts_identical_across_runs(build):
         assert sum(map(len, a.frames[0].phases)) >= 4
         # the plugin's two counting modes (inline add, per-thread callback) agree exactly, and
         # the memory cap (an argument of a different length) does not move the counts
-        c = armcost.run_driver(images, config, per_vcpu=True, memory_mb=1000.125)
+        c = run_driver(images, config, per_vcpu=True, memory_mb=1000.125)
         assert [s.per_vcpu for s in c.frames] == [s.per_vcpu for s in a.frames]
         assert [s.phases for s in c.frames] == [s.phases for s in a.frames]
 
@@ -124,7 +129,7 @@ def test_counts_grow_with_size_and_fall_with_decimation(build, width, seed):
     counts = {}
     for dec in (1.0, 2.0):
         # the first frame of a run also sets the detector up (workerpool, buffers): a warm-up
-        run = armcost.run_driver([small, *sizes], DetectorConfig(family="tag36h11", quad_decimate=dec,
+        run = run_driver([small, *sizes], DetectorConfig(family="tag36h11", quad_decimate=dec,
                                                                  bits_corrected=0))
         counts[dec] = [s.total for s in run.frames[1:]]
     for dec, c in counts.items():
@@ -138,7 +143,7 @@ def test_counts_grow_with_size_and_fall_with_decimation(build, width, seed):
 
 def test_threads_split_is_measured_and_matches_a_real_threaded_run(build):
     image = scene(320, 240, [2, 4, 6], seed=5)
-    records = {n: armcost.frame_costs([image], DetectorConfig(family="tag36h11", nthreads=n, bits_corrected=1))[0]
+    records = {n: frame_costs([image], DetectorConfig(family="tag36h11", nthreads=n, bits_corrected=1))[0]
                for n in (1, 2, 4)}
     assert len(records[1]["instructions_per_thread"]) == 1
     assert len(records[4]["instructions_per_thread"]) == 5
@@ -149,30 +154,30 @@ def test_threads_split_is_measured_and_matches_a_real_threaded_run(build):
     for n in (1, 2, 4):
         r = records[n]
         assert sum(r["instructions_per_thread"]) == r["instructions_total"]
-        assert r["emulated_fps"] == pytest.approx(1.35e9 * armcost.DEFAULT_IPC / r["instructions_critical"])
+        assert r["emulated_fps"] == pytest.approx(1.35e9 * DEFAULT_IPC / r["instructions_critical"])
     # the library's own pthread pool: same total work within 3% (locking adds a little)
-    real = armcost.run_driver([image], DetectorConfig(family="tag36h11", nthreads=4, bits_corrected=1), threads="real")
+    real = run_driver([image], DetectorConfig(family="tag36h11", nthreads=4, bits_corrected=1), threads="real")
     assert len(real.frames[0].per_vcpu) == 5      # main thread + 4 workers
     assert real.frames[0].total == pytest.approx(records[4]["instructions_total"], rel=0.03)
 
 
 def test_subset_family_text_keeps_original_ids(build):
     image = scene(320, 240, [3, 7, 11], seed=6)
-    run = armcost.run_driver([image], DetectorConfig(family="tag36h11[7,11]", bits_corrected=1))
+    run = run_driver([image], DetectorConfig(family="tag36h11[7,11]", bits_corrected=1))
     assert sorted(d["id"] for d in run.detections[0]) == [7, 11]
     assert run.family_name.startswith("tag36h11")
 
 
 def test_thesis_subset_fits_and_full_family_does_not(build):
     # the 4-code subset on the thesis's recursive array, one frame; decode table 432 KB (thesis sec. 3.3)
-    image = armcost.recursive_array_image()
-    rec = armcost.frame_costs([image], armcost.THESIS_CONFIG.replace(nthreads=4))[0]
+    image = recursive_array_image()
+    rec = frame_costs([image], THESIS_CONFIG.replace(nthreads=4))[0]
     assert rec["detected_ids"] == [0, 1]
     assert rec["decode_table_mb"] * 1024 == pytest.approx(432.2, abs=0.1)
     assert 0.4 < rec["peak_rss_mb"] < 16
     assert rec["emulated_fps"] > 0 and rec["fits_budget"] == (rec["emulated_fps"] >= 48)
     # the full 42,211-code family at 2 bits: reported, not run, not crashed
-    full = armcost.frame_costs([image], armcost.THESIS_CONFIG.replace(family=armcost.THESIS_FULL_FAMILY, nthreads=4))[0]
+    full = frame_costs([image], THESIS_CONFIG.replace(family=THESIS_FULL_FAMILY, nthreads=4))[0]
     assert full["fits_budget"] is False
     assert "32-bit" in full["reason"] and full["decode_table_mb"] > 4096
 
@@ -180,24 +185,24 @@ def test_thesis_subset_fits_and_full_family_does_not(build):
 def test_table_beyond_the_memory_budget_fails_cleanly(build):
     # tag36h11 at 2 bits needs a 34.9 MB table: a 16 MB camera cannot allocate it
     image = scene(160, 120, [1], tag_px=50)
-    budget = armcost.parse_budget("48hz,16mb")
+    budget = parse_budget("48hz,16mb")
     config = DetectorConfig(family="tag36h11", bits_corrected=2)
-    rec = armcost.frame_costs([image], config, budget, use_cache=False)[0]
+    rec = frame_costs([image], config, budget, use_cache=False)[0]
     assert rec["fits_budget"] is False and "could not be allocated within 16 MB" in rec["reason"]
-    ok = armcost.frame_costs([image], config, use_cache=False)[0]
+    ok = frame_costs([image], config, use_cache=False)[0]
     assert ok["fits_budget"] and 34 < ok["peak_rss_mb"] < 256 and ok["detected_ids"] == [1]
 
 
 def test_results_are_cached_by_content(build):
     image = scene(160, 120, [8], tag_px=50, seed=9)
     config = DetectorConfig(family="tag36h11", bits_corrected=0)
-    first = armcost.frame_costs([image], config)
-    files = set((armcost.cache_dir() / "results").glob("*.json"))
-    again = armcost.frame_costs([image.copy()], config)
-    assert set((armcost.cache_dir() / "results").glob("*.json")) == files
+    first = frame_costs([image], config)
+    files = set((cache_dir() / "results").glob("*.json"))
+    again = frame_costs([image.copy()], config)
+    assert set((cache_dir() / "results").glob("*.json")) == files
     assert [r["instructions_critical"] for r in again] == [r["instructions_critical"] for r in first]
     # another budget rate reuses the counts; the verdict follows the budget
-    strict = armcost.frame_costs([image], config, armcost.parse_budget("100000hz"))
+    strict = frame_costs([image], config, parse_budget("100000hz"))
     assert strict[0]["instructions_critical"] == first[0]["instructions_critical"]
     assert strict[0]["fits_budget"] is False and "below the 100000 Hz" in strict[0]["reason"]
 
@@ -206,8 +211,8 @@ def test_results_are_cached_by_content(build):
 def test_callgrind_x86_counts_agree_within_15_percent(build):
     images = [scene(240, 180, [3, 7], seed=11, warp=6.0)]
     config = DetectorConfig(family="tag36h11", bits_corrected=1)
-    arm = armcost.run_driver(images, config, threads="real").frames[0].total
-    x86 = armcost.callgrind_instructions(images, config)
+    arm = run_driver(images, config, threads="real").frames[0].total
+    x86 = callgrind_instructions(images, config)
     assert x86 == pytest.approx(arm, rel=0.15)
 
 
@@ -215,43 +220,43 @@ def test_bad_inputs_say_what_was_expected(build, tmp_path):
     good = scene(100, 80, [1], tag_px=40)
     tag36 = {"family": "tag36h11"}   # a mapping of DetectorConfig fields serves as well
     with pytest.raises(DeckmarkError, match="uint8"):
-        armcost.frame_costs([good.astype(np.float32)], tag36)
+        frame_costs([good.astype(np.float32)], tag36)
     with pytest.raises(DeckmarkError, match="grayscale"):
-        armcost.frame_costs([np.zeros((50, 60, 3), np.uint8)], tag36)
+        frame_costs([np.zeros((50, 60, 3), np.uint8)], tag36)
     bad = tmp_path / "frame.jpg"
     bad.write_bytes(b"not an image")
     with pytest.raises(DeckmarkError, match="pgm"):
-        armcost.frame_costs([bad], tag36)
+        frame_costs([bad], tag36)
     broken = tmp_path / "frame.pgm"
     broken.write_bytes(b"garbage")
     with pytest.raises(DeckmarkError, match="readable"):
-        armcost.frame_costs([broken], tag36)
+        frame_costs([broken], tag36)
     with pytest.raises(DeckmarkError, match="unknown family"):
-        armcost.frame_costs([good], {"family": "tag99h99"})
+        frame_costs([good], {"family": "tag99h99"})
     from deckmark.families.family import Family
     from deckmark.families.registry import load_family
     layout = load_family("tag36h11").layout
     huge = Family(name="huge36", layout=layout, h=1, codes=np.arange(70000, dtype=np.uint64), ids=None)
     with pytest.raises(DeckmarkError, match="at most 65535"):
-        armcost.run_driver([good], DetectorConfig(family="huge36"), family=huge)
+        run_driver([good], DetectorConfig(family="huge36"), family=huge)
     with pytest.raises(DeckmarkError, match="the same family"):
-        armcost.run_driver([good], DetectorConfig(family="tag36h11"), family=huge)
+        run_driver([good], DetectorConfig(family="tag36h11"), family=huge)
     with pytest.raises(DeckmarkError, match="too small for quad_decimate"):
-        armcost.run_driver([good[:12]], DetectorConfig(family="tag36h11", quad_decimate=4))
+        run_driver([good[:12]], DetectorConfig(family="tag36h11", quad_decimate=4))
     with pytest.raises(DeckmarkError, match="timeout_s|longer than"):
-        armcost.run_driver([good], DetectorConfig(family="tag36h11"), timeout_s=0.001)
+        run_driver([good], DetectorConfig(family="tag36h11"), timeout_s=0.001)
 
 
 def test_missing_tools_say_what_to_install(monkeypatch):
     monkeypatch.setenv("PATH", "/nonexistent")
     with pytest.raises(MissingToolError, match="apt-get install qemu-user gcc-arm-linux-gnueabihf"):
-        armcost.build()
+        toolchain.build()
 
 
 def test_cli_runs_and_reports_bad_input_in_one_line(build, tmp_path):
     from deckmark.cli import main
     path = tmp_path / "f.pgm"
-    armcost.write_pgm(path, scene(160, 120, [4], tag_px=50))
+    write_pgm(path, scene(160, 120, [4], tag_px=50))
     assert main(["armcost", str(path), "--family", "tag36h11", "--decimate", "2", "--threads", "1",
                  "--threads", "2", "--bits-corrected", "1", "--budget", "48hz,256mb",
                  "--csv", str(tmp_path / "out.csv")]) == 0
@@ -269,8 +274,8 @@ def test_generated_family_is_built_at_run_time(build):
         fam = load_family("tagCustom24h13")
     except DeckmarkError as exc:
         pytest.skip(f"tagCustom24h13 not available: {exc}")
-    image = armcost.recursive_array_image(fam, width_px=320, height_px=240, outer_px=230)
-    run = armcost.run_driver([image], DetectorConfig(family=fam.name, bits_corrected=2), family=fam)
+    image = recursive_array_image(fam, width_px=320, height_px=240, outer_px=230)
+    run = run_driver([image], DetectorConfig(family=fam.name, bits_corrected=2), family=fam)
     # two levels: the outer tag and the one filling its 1-cell hole (1/7 of its width)
     assert sorted(d["id"] for d in run.detections[0]) == [int(i) for i in fam.ids[:2]]
 
@@ -303,7 +308,7 @@ def test_arm_driver_runs_the_host_configuration_field_for_field(build, changes):
     base, host = host_detect(default, image), host_detect(config, image)
     # the setting changes what the host detector does (else this test could not fail)
     assert ([d.id for d in host], host.nquads) != ([d.id for d in base], base.nquads)
-    arm = armcost.run_driver([image], config)
+    arm = run_driver([image], config)
     assert arm.nquads == [host.nquads]
     got = sorted(arm.detections[0], key=lambda d: d["id"])
     want = sorted(host.detections, key=lambda d: d.id)
@@ -314,7 +319,7 @@ def test_arm_driver_runs_the_host_configuration_field_for_field(build, changes):
         assert np.abs(g["corners"] - LIBAPRILTAG_PIXEL_OFFSET - w.corners_px).max() < 1e-3
         assert np.abs(np.array(g["center"]) - LIBAPRILTAG_PIXEL_OFFSET - w.center_px).max() < 1e-3
     # and the cost records follow: another cache entry, with the host's ids
-    rec = armcost.frame_costs([image], config)[0]
+    rec = frame_costs([image], config)[0]
     assert rec["detected_ids"] == sorted(d.id for d in want)
     assert rec["config_id"] == config.config_id and rec["min_white_black_diff"] == config.min_white_black_diff
 
@@ -322,18 +327,18 @@ def test_arm_driver_runs_the_host_configuration_field_for_field(build, changes):
 def test_what_the_arm_build_cannot_run_is_refused_or_flagged(build):
     image = two_contrast_scene(seed=1)
     with pytest.raises(DeckmarkError) as err:
-        armcost.frame_costs([image], DetectorConfig(detector="aruco", family="DICT_APRILTAG_36h11"))
+        frame_costs([image], DetectorConfig(detector="aruco", family="DICT_APRILTAG_36h11"))
     assert err.value.field == "detector" and "libapriltag" in err.value.message
     plain = DetectorConfig(family="tag36h11", bits_corrected=1)
     edges = plain.replace(corner_refinement="edges")
-    a = armcost.frame_costs([image], plain)[0]
-    b = armcost.frame_costs([image], edges)[0]
+    a = frame_costs([image], plain)[0]
+    b = frame_costs([image], edges)[0]
     # the refinement is host Python: the count is the detector's alone, and says so
     assert b["instructions_critical"] == a["instructions_critical"]
     assert a["not_counted"] == "" and a["reason"] == ""
     assert "corner_refinement 'edges'" in b["not_counted"] and b["not_counted"] in b["reason"]
     assert b["fits_budget"] == a["fits_budget"] and b["config_id"] != a["config_id"]
-    s_plain, s_edges = armcost.summarize([a, b])
+    s_plain, s_edges = summarize([a, b])
     assert s_edges["corner_refinement"] == "edges" and s_edges["not_counted"] == b["not_counted"]
     assert s_plain["not_counted"] == ""
 
@@ -342,7 +347,7 @@ def test_cli_takes_a_config_file_and_quad_threshold_options(build, tmp_path, cap
     from deckmark.cli import main
     import pandas as pd
     path = tmp_path / "f.pgm"
-    armcost.write_pgm(path, two_contrast_scene(seed=2))
+    write_pgm(path, two_contrast_scene(seed=2))
     cfg = tmp_path / "detector.yaml"
     cfg.write_text("family: tag36h11\nbits_corrected: 1\nmin_white_black_diff: 60\n")
     assert main(["armcost", str(path), "--config", str(cfg), "--csv", str(tmp_path / "a.csv")]) == 0

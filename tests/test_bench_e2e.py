@@ -202,11 +202,11 @@ def test_dask_local_cluster_of_processes_gives_the_same_results(tiny_run, tmp_pa
 
 
 def test_emulated_cost_of_a_sampled_frame(tiny_run, tmp_path):
-    from deckmark.bench.armcost import model as armcost
+    from deckmark.bench.armcost.toolchain import find_tools
     from deckmark.errors import MissingToolError
 
     try:
-        armcost.find_tools()
+        find_tools()
     except MissingToolError as exc:
         pytest.skip(f"ARM cross tools not installed (scripts/setup.d/30-armcost.sh installs them): {exc}")
     out, _ = tiny_run

@@ -170,7 +170,7 @@ def test_checker_finds_a_circle_hidden_in_a_function(tmp_path):
     ("families/codes.py", "from deckmark.render import scene\n", "comes after it"),
     ("deckmark/store.py", "import deckmark.families.codes\n", "the spine imports no area"),
     ("bench/detect/apriltag.py", "from ..sweep import run\n", "below the sweep engine"),
-    ("bench/detect/apriltag.py", "from deckmark.bench.armcost import model\n", "may not import"),
+    ("bench/detect/apriltag.py", "from deckmark.bench.armcost import cost\n", "may not import"),
     ("bench/sweep.py", "from .detect.apriltag import X\n", "not a detector's module"),
     ("reports/html.py", "from deckmark.bench.speed import detect_speed\n", "not part of the package"),
 ])
@@ -178,7 +178,7 @@ def test_checker_refuses_an_import_against_the_order(tmp_path, src, text, why):
     files = {f: "" for f in ("deckmark/__init__.py", "deckmark/store.py", "families/__init__.py",
                              "families/codes.py", "render/__init__.py", "render/scene.py", "bench/__init__.py",
                              "bench/sweep.py", "bench/detect/__init__.py", "bench/detect/apriltag.py",
-                             "bench/armcost/__init__.py", "bench/armcost/model.py", "bench/speed/detect_speed.py",
+                             "bench/armcost/__init__.py", "bench/armcost/cost.py", "bench/speed/detect_speed.py",
                              "reports/__init__.py", "reports/html.py")}
     files[src] = text
     graph = import_graph(_tree(tmp_path, files), PACKAGES)

@@ -23,7 +23,11 @@ from deckmark.errors import DeckmarkError
 from deckmark.store import check_output_file
 
 from ..detect.config import CORNER_REFINEMENTS, PARAMETER_HELP, DetectorConfig
-from . import model as armcost
+from .budget import A33_CLOCK_HZ, A33_CORES, DEFAULT_BUDGET, DEFAULT_IPC, Budget, calibrate_ipc, parse_budget
+from .cost import frame_costs, summarize
+from .driver import as_config
+from .thesis import THESIS_CONFIG, thesis_anchors
+from .toolchain import APRILTAG_VERSION, CORTEX_A7_FLAGS, build
 
 
 class _DefaultRun(click.Group):
@@ -35,13 +39,13 @@ class _DefaultRun(click.Group):
         return super().parse_args(ctx, args)
 
 
-def _budget(budget: str | None, clock: str | None, cores: int | None, ipc: float | None) -> armcost.Budget:
-    b = armcost.parse_budget(budget) if budget else armcost.DEFAULT_BUDGET
+def _budget(budget: str | None, clock: str | None, cores: int | None, ipc: float | None) -> Budget:
+    b = parse_budget(budget) if budget else DEFAULT_BUDGET
     if clock:
         if not clock.strip().lower().endswith(("mhz", "ghz")):
             raise DeckmarkError(f"{clock!r}; expected a clock like 1.35ghz or 1350mhz", source="--clock",
                                 field="clock")
-        b = armcost.parse_budget(clock, base=b, source="--clock")
+        b = parse_budget(clock, base=b, source="--clock")
     for option, name, value in (("--cores", "cores", cores), ("--ipc", "ipc", ipc)):
         if value is not None:
             try:
@@ -86,7 +90,7 @@ def _configs(config_path: str | None, family: str | None, decimate: tuple, threa
     for d in decimates:
         for t in threads:
             config = DetectorConfig.from_dict({**base, "quad_decimate": d, "nthreads": t}, source=source)
-            configs.append(armcost.as_config(config, source=source))
+            configs.append(as_config(config, source=source))
     return configs
 
 
@@ -161,8 +165,8 @@ def _print_summary(summary: list[dict]) -> None:
     _echo_table(head, rows)
 
 
-def _model_line(budget: armcost.Budget) -> str:
-    return (f"model: AprilTag {armcost.APRILTAG_VERSION} built with {' '.join(armcost.CORTEX_A7_FLAGS)}; "
+def _model_line(budget: Budget) -> str:
+    return (f"model: AprilTag {APRILTAG_VERSION} built with {' '.join(CORTEX_A7_FLAGS)}; "
             f"time = critical-path instructions / (IPC {budget.ipc:g} x {budget.clock_hz / 1e9:g} GHz), "
             f"{budget.cores} cores; budget {budget.rate_hz:g} Hz, {budget.memory_mb:g} MB")
 
@@ -176,9 +180,9 @@ def _default(name: str, shown=None) -> str:
 
 _BUDGET_HELP = ("Frame budget, comma-separated items with units: rate in hz, memory in mb (MiB; also kb, gb), "
                 "and optionally clock (mhz, ghz), cores, ipc (default: the thesis camera, 48hz,256mb).")
-_CLOCK_HELP = f"Core clock with its unit, e.g. 1.35ghz or 1350mhz (default: the A33's {armcost.A33_CLOCK_HZ / 1e9:g} GHz)."
-_CORES_HELP = f"Cores the detector threads may run on at once (default: the A33's {armcost.A33_CORES})."
-_IPC_HELP = (f"Instructions per cycle of one core (default {armcost.DEFAULT_IPC:g}, nominal; measure it with "
+_CLOCK_HELP = f"Core clock with its unit, e.g. 1.35ghz or 1350mhz (default: the A33's {A33_CLOCK_HZ / 1e9:g} GHz)."
+_CORES_HELP = f"Cores the detector threads may run on at once (default: the A33's {A33_CORES})."
+_IPC_HELP = (f"Instructions per cycle of one core (default {DEFAULT_IPC:g}, nominal; measure it with "
              f"'deckmark armcost calibrate').")
 
 _common = [
@@ -239,12 +243,12 @@ def run_cmd(images, config_path, family, decimate, threads, budget, clock, cores
     b = _budget(budget, clock, cores, ipc)
     records = []
     for config in _configs(config_path, family, decimate, threads, _settings(**settings)):
-        records += armcost.frame_costs(list(images), config, b)
+        records += frame_costs(list(images), config, b)
     click.echo(_model_line(b))
     _print_records(records)
     click.echo("")
     click.echo("per configuration (every frame must fit):")
-    _print_summary(armcost.summarize(records))
+    _print_summary(summarize(records))
     if csv_path:
         import pandas as pd
         from deckmark.store import atomic_path
@@ -263,10 +267,10 @@ def run_cmd(images, config_path, family, decimate, threads, budget, clock, cores
 def thesis_cmd(config_path, budget, clock, cores, ipc) -> None:
     """The thesis configuration (4-code tagCustom48h12 array, 640x480, 2 bits) next to its 48 Hz."""
     b = _budget(budget, clock, cores, ipc)
-    config = armcost.THESIS_CONFIG
+    config = THESIS_CONFIG
     if config_path:
         config = DetectorConfig.from_dict({**config.to_dict(), **_read_config_file(config_path)}, source=config_path)
-    records = armcost.thesis_anchors(b, config=armcost.as_config(config, source=config_path or "thesis"))
+    records = thesis_anchors(b, config=as_config(config, source=config_path or "thesis"))
     click.echo(_model_line(b))
     click.echo("thesis (Nicholson 2022, sec. 3.3): 48 Hz at 640x480 on the A33, 4 of 42,211 codes, 432 KB")
     _print_records(records, [("thesis_Hz", "thesis_hz", "g"), ("implied_IPC", "implied_ipc", ".2f")])
@@ -288,12 +292,12 @@ def calibrate_cmd(images, config_path, family, decimate, threads, budget, clock,
     if len(configs) != 1:
         raise DeckmarkError("calibrate takes one configuration; give --decimate and --threads once",
                             source="calibrate", field="decimate")
-    records = armcost.frame_costs(list(images), configs[0], b)
+    records = frame_costs(list(images), configs[0], b)
     crit = [r["instructions_critical"] for r in records if r["instructions_critical"]]
     if not crit:
         raise DeckmarkError(records[0]["reason"] or "nothing counted", source="calibrate", field="family")
     mean = sum(crit) / len(crit)
-    ipc_value = armcost.calibrate_ipc(mean, measured_hz, b.clock_hz)
+    ipc_value = calibrate_ipc(mean, measured_hz, b.clock_hz)
     click.echo(f"mean critical path {mean / 1e6:.3f} M instructions per frame over {len(crit)} frames; "
                f"measured {measured_hz:g} Hz at {b.clock_hz / 1e9:g} GHz")
     if records[0]["not_counted"]:
@@ -304,5 +308,5 @@ def calibrate_cmd(images, config_path, family, decimate, threads, budget, clock,
 @cli.command("build")
 def build_cmd() -> None:
     """Fetch AprilTag C and build the ARM drivers, host driver and plugin into .cache/armcost/."""
-    b = armcost.build(quiet=False)
+    b = build(quiet=False)
     click.echo(f"armcost build {b.id}: {b.dir}")

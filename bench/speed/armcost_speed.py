@@ -24,7 +24,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from deckmark.bench.armcost import model as armcost
+from deckmark.bench.armcost.driver import MARKERS, driver_args, parse_plugin, run_driver, write_family_text, write_pgm
+from deckmark.bench.armcost.thesis import THESIS_CONFIG, recursive_array_image
+from deckmark.bench.armcost.toolchain import CORTEX_A7_FLAGS, GENERIC_ARMHF_FLAGS, build
+from deckmark.bench.detect.config import THESIS_FAMILY
 
 
 def _times(cmd: list[str]) -> tuple[float, float]:
@@ -44,21 +47,21 @@ def main(argv: list[str] | None = None) -> int:
                     help="N: copies of the frame in the long run, per-frame time = difference / N (default 10)")
     ap.add_argument("--repeats", type=int, default=5, help="runs of each variant; medians over them (default 5)")
     args = ap.parse_args(argv)
-    b = armcost.build(quiet=False)
-    config = armcost.THESIS_CONFIG      # the bench's DetectorConfig: decimate 2, 1 thread, 2 bits
+    b = build(quiet=False)
+    config = THESIS_CONFIG      # the bench's DetectorConfig: decimate 2, 1 thread, 2 bits
     with tempfile.TemporaryDirectory(prefix="armcost-speed-") as tmp:
         tmpdir = Path(tmp)
         frame = tmpdir / "frame.pgm"
-        armcost.write_pgm(frame, armcost.recursive_array_image())
+        write_pgm(frame, recursive_array_image())
         from deckmark.families.registry import load_family
         fam_file = tmpdir / "family.txt"
-        armcost.write_family_text(load_family(armcost.THESIS_FAMILY), fam_file)
+        write_family_text(load_family(THESIS_FAMILY), fam_file)
         counts = tmpdir / "counts.txt"
         markers = b.markers[b.driver_tasks.name]
-        marks = [f"{m}={markers[m]:#x}" for m in armcost._MARKERS]
+        marks = [f"{m}={markers[m]:#x}" for m in MARKERS]
         plugin = ",".join([str(b.plugin), f"out={counts}", "per_vcpu=0", *marks])
         plugin_vcpu = ",".join([str(b.plugin), f"out={counts}.vcpu", "per_vcpu=1", *marks])
-        tail = [*armcost.driver_args(config), "-F", str(fam_file)]
+        tail = [*driver_args(config), "-F", str(fam_file)]
         variants = {
             "native x86-64": [str(b.host_driver), *tail],
             "qemu-arm": [b.qemu_arm, str(b.driver_tasks), *tail],
@@ -73,13 +76,13 @@ def main(argv: list[str] | None = None) -> int:
                 many = _times(cmd + [str(frame)] * (1 + args.frames))
                 per_frame[name].append((many[0] - one[0]) / args.frames)
                 per_frame_cpu[name].append((many[1] - one[1]) / args.frames)
-        instructions = armcost._parse_plugin(counts.read_text())[1].total
-    image = armcost.recursive_array_image()
-    generic = armcost.run_driver([image], config, flags=armcost.GENERIC_ARMHF_FLAGS)
-    tuned = armcost.run_driver([image], config)
+        instructions = parse_plugin(counts.read_text())[1].total
+    image = recursive_array_image()
+    generic = run_driver([image], config, flags=GENERIC_ARMHF_FLAGS)
+    tuned = run_driver([image], config)
     med = {k: statistics.median(v) for k, v in per_frame.items()}
     cpu = {k: statistics.median(v) for k, v in per_frame_cpu.items()}
-    print(f"one 640x480 frame, {armcost.THESIS_FAMILY}, decimate 2, 1 thread, bits corrected 2; "
+    print(f"one 640x480 frame, {THESIS_FAMILY}, decimate 2, 1 thread, bits corrected 2; "
           f"{instructions / 1e6:.1f} M ARM instructions; {args.repeats} repeats of {args.frames} frames")
     print(f"  {'':<20s} {'wall':>9s} {'CPU':>9s}  ms/frame, medians")
     for name in med:
@@ -89,8 +92,8 @@ def main(argv: list[str] | None = None) -> int:
               f"plain qemu-arm / native {stat['qemu-arm'] / stat['native x86-64']:5.1f}x; "
               f"plugin over plain qemu {(stat['qemu-arm + plugin'] / stat['qemu-arm'] - 1) * 100:+5.1f}% "
               f"(target < 10%); per-thread mode {(stat['  (per-thread mode)'] / stat['qemu-arm'] - 1) * 100:+5.1f}%")
-    print(f"instructions for the same frame: {' '.join(armcost.CORTEX_A7_FLAGS)}: "
-          f"{tuned.frames[0].total / 1e6:.2f} M; Debian generic {' '.join(armcost.GENERIC_ARMHF_FLAGS)}: "
+    print(f"instructions for the same frame: {' '.join(CORTEX_A7_FLAGS)}: "
+          f"{tuned.frames[0].total / 1e6:.2f} M; Debian generic {' '.join(GENERIC_ARMHF_FLAGS)}: "
           f"{generic.frames[0].total / 1e6:.2f} M ({(generic.frames[0].total / tuned.frames[0].total - 1) * 100:+.1f}%)")
     return 0
 
