@@ -89,6 +89,17 @@ def test_the_command_line_offers_every_registered_detector():
     assert tuple(option.type.choices) == tuple(registry.DETECTORS)
 
 
+@pytest.mark.parametrize("name", list(registry.DETECTORS))
+def test_every_registered_class_has_the_interface(name):
+    import inspect
+
+    cls = registry.DETECTORS[name]
+    for attribute in ("from_config", "detect", "close", "__enter__", "__exit__"):
+        assert callable(getattr(cls, attribute, None)), (name, attribute)
+    keywords = inspect.signature(cls.from_config).parameters
+    assert {"board", "camera"} <= set(keywords), name  # the registry passes both to every detector
+
+
 @pytest.mark.parametrize("name", ["apriltag", "aruco"])
 def test_every_builtin_detector_takes_the_registry_arguments(name):
     family = "tag36h11" if name == "apriltag" else "DICT_4X4_50"

@@ -132,11 +132,28 @@ class FrameDetections:
 
 
 class Detector(Protocol):
+    """What the registry, the sweep engine and ``deckmark detect`` expect of a detector class.
+
+    ``from_config(config, *, board=None, camera=None)`` builds it (every detector is given
+    both; ``board`` is a ChArUco board's array spec, ``camera`` the ``CameraModel`` for
+    ``corner_refinement="edges"``); ``detect`` takes an 8-bit grayscale image (check it with
+    :func:`as_image_u8`) and returns a :class:`FrameDetections`; ``close`` frees what it holds,
+    and the detector is a context manager that closes on exit. A class may also define
+    ``check_config(config)``, run when a scenario's plan is built, before any rendering.
+    """
+
     config: DetectorConfig
+
+    @classmethod
+    def from_config(cls, config: DetectorConfig, *, board: Any = None, camera: Any = None) -> "Detector": ...
 
     def detect(self, image: np.ndarray) -> FrameDetections: ...
 
     def close(self) -> None: ...
+
+    def __enter__(self) -> "Detector": ...
+
+    def __exit__(self, *exc: Any) -> None: ...
 
 
 def as_image_u8(image: Any, *, source: str = "image", min_side_px: int = 8) -> np.ndarray:
