@@ -6,6 +6,7 @@ the whole file runs in well under a minute on two cores.
 """
 
 import shutil
+import tempfile
 
 import cv2
 import numpy as np
@@ -113,6 +114,26 @@ def test_counts_identical_across_runs(build):
         c = run_driver(images, config, per_vcpu=True, memory_mb=1000.125)
         assert [s.per_vcpu for s in c.frames] == [s.per_vcpu for s in a.frames]
         assert [s.phases for s in c.frames] == [s.phases for s in a.frames]
+
+
+def test_counts_do_not_depend_on_the_callers_environment_or_folders(build, monkeypatch, tmp_path):
+    # The guest's glibc allocates for LD_LIBRARY_PATH when it starts, which moved every later
+    # heap block and with them the count (importing cv2 sets it: 903 instructions more on the
+    # thesis frame); before the driver ran in an environment of its own, each value below gave
+    # another count (up to 1,200 of 8.1 M instructions, and heap peaks hundreds of bytes apart).
+    images = [scene(240, 180, [5, 9], seed=4)]
+    config = DetectorConfig(family="tag36h11", quad_decimate=2, bits_corrected=1)
+    a = run_driver(images, config)
+    deep = tmp_path / ("a-much-longer-folder-name" * 4)
+    deep.mkdir()
+    monkeypatch.setenv("TMPDIR", str(deep))
+    monkeypatch.setattr(tempfile, "tempdir", None)  # tempfile reads TMPDIR again
+    for value in ("/nowhere/xxxx", "/nowhere/" + "x" * 333):
+        monkeypatch.setenv("LD_LIBRARY_PATH", value)
+        b = run_driver(images, config)
+        assert tempfile.gettempdir() == str(deep)
+        assert (a.setup.total, [f.total for f in a.frames], a.heap_peak_bytes) == \
+            (b.setup.total, [f.total for f in b.frames], b.heap_peak_bytes), value
 
 
 @settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])

@@ -32,7 +32,7 @@ from .toolchain import APRILTAG_VERSION, build, cache_dir
 # decode_table_bytes (families.theory) holds on the target.
 
 #: Bumped whenever the driver, plugin or model changes what a cached result means.
-CODE_VERSION = "armcost-2"
+CODE_VERSION = "armcost-3"  # 3: counts no longer depend on the caller's environment
 
 
 def _image_key(image: np.ndarray) -> str:

@@ -197,17 +197,28 @@ def write_family_text(family, path: Path) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
+# The driver's static glibc reads its environment when it starts (LD_LIBRARY_PATH among
+# others) and allocates for it, which moves every later heap block: the detector's own
+# allocations, the alignment its memcpy and memset run at, and so the count and the heap's
+# high-water mark. Importing cv2 puts LD_LIBRARY_PATH in the caller's environment, which
+# changed the thesis frame's count by 903 of 30.5 M instructions. So the driver runs with an
+# empty environment, from the folder of its inputs, under fixed relative names: the count is
+# the same whatever the caller's environment and wherever the checkout and its cache are.
+GUEST_ENV: dict[str, str] = {}
+DRIVER_NAME = "armcost_driver"
+
+
 def _write_inputs(tmpdir: Path, loaded: Sequence[tuple[np.ndarray, str]], family) -> tuple[list[str], list[str]]:
-    """The images as PGM files and the driver's family option (a built-in by name, else a text file)."""
-    paths = []
+    """The images as PGM files and the driver's family option (a built-in by name, else a text
+    file), named relative to ``tmpdir``, where the driver runs."""
+    names = []
     for k, (image, _) in enumerate(loaded):
-        p = tmpdir / f"frame{k:05d}.pgm"
-        write_pgm(p, image)
-        paths.append(str(p))
+        names.append(f"frame{k:05d}.pgm")
+        write_pgm(tmpdir / names[-1], image)
     if family.name in libapriltag.BUILTIN_NAMES:
-        return paths, ["-f", family.name]
+        return names, ["-f", family.name]
     write_family_text(family, tmpdir / "family.txt")
-    return paths, ["-F", str(tmpdir / "family.txt")]
+    return names, ["-F", "family.txt"]
 
 
 def family_key(family) -> str:
@@ -363,10 +374,11 @@ def run_driver(images: Sequence[Any], config: DetectorConfig | dict, *, family: 
             arg = ",".join([f"{b.plugin}", f"out={counts_path}", f"per_vcpu={int(threads == 'real' if per_vcpu is None else per_vcpu)}"]
                            + [f"{m}={markers[m]:#x}" for m in MARKERS])
             cmd += ["-plugin", arg, "-d", "plugin"]
-        cmd += [str(driver), *driver_args(config), "-m", repr(float(memory_mb)), *fam_args, *paths]
+        (tmpdir / DRIVER_NAME).symlink_to(driver)
+        cmd += [DRIVER_NAME, *driver_args(config), "-m", repr(float(memory_mb)), *fam_args, *paths]
         t0 = time.perf_counter()
         try:
-            res = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+            res = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=tmpdir, env=GUEST_ENV)
         except subprocess.TimeoutExpired:
             raise DeckmarkError(f"the emulated run took longer than {timeout:.0f} s and was stopped; use fewer or "
                                 f"smaller images, or a larger timeout", source="armcost", field="timeout_s") from None
@@ -408,7 +420,7 @@ def callgrind_instructions(images: Sequence[Any], config: DetectorConfig | dict,
         out = tmpdir / "callgrind.out"
         cmd = [valgrind, "--tool=callgrind", "--toggle-collect=apriltag_detector_detect",
                f"--callgrind-out-file={out}", str(b.host_driver), *driver_args(config), *fam_args, *paths]
-        res = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
+        res = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s, cwd=tmpdir)
         if res.returncode != 0:
             raise DeckmarkError(f"callgrind run failed: {res.stderr.strip()[-300:]}", source="callgrind")
         m = re.search(r"^summary:\s*(\d+)", out.read_text(), re.M)
