@@ -1,9 +1,4 @@
-"""The thesis anchors: its detector configuration on its own array, next to its 48 Hz.
-
-The thesis's camera, a JeVois A33, ran AprilTag on its own quad-core Cortex-A7 at 1.35 GHz and
-reached 48 Hz at 640x480 with 4 tagCustom48h12 codes at 2 bits corrected (Nicholson 2022,
-section 3.3).
-"""
+"""The thesis anchors: its detector configuration on its own array, next to its 48 Hz."""
 
 from __future__ import annotations
 
