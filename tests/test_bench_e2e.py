@@ -163,7 +163,10 @@ def test_killed_run_resumes_to_the_same_results(tmp_path):
             os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == -signal.SIGKILL
     assert not (out / "results.parquet").exists()
-    frames_done = {p: p.stat().st_mtime_ns for p in (out / "frames").glob("*.png")}
+    # a frame is finished once its truth JSON is written (last, see render.output); the kill
+    # may land between its PNG and its JSON, and such a frame is rightly rendered again
+    frames_done = {p: p.stat().st_mtime_ns for p in (out / "frames").glob("*.png")
+                   if p.with_suffix(".json").is_file()}
     parts_done = {p: (p / "results.parquet").stat().st_mtime_ns
                   for p in (out / "parts").glob("*") if not p.name.startswith(".")}
     total_frames = 3 * 2 + 2
