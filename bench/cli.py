@@ -1,4 +1,4 @@
-"""``deckmark bench SCENARIO.yaml [-o OUT] [--frames N] [--scheduler ADDR]``."""
+"""``deckmark bench SCENARIO.yaml [-o OUT] [--frames N] [--scheduler ADDR] [--plan [--json]]``."""
 
 from __future__ import annotations
 
@@ -12,7 +12,11 @@ import click
 @click.option("-o", "--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Output folder (default out/<scenario name>).")
 @click.option("--frames", type=int, default=None,
-              help="Frames with the marker per layout, a count (default: the scenario's).")
+              help="Frames with the marker per layout, a count (default: the scenario's). Sampled stratified, "
+                   "never truncated: N frames over a grid of G points take the whole grid N // G times and the "
+                   "N mod G left at distinct points chosen from the seed so that every value of every grid axis "
+                   "gets as many frames as the others of its axis, within one (a multiple of G repeats each "
+                   "point N / G times, as before).")
 @click.option("--negatives", type=int, default=None,
               help="Frames without a marker, a count; 0 for none (default: the scenario's).")
 @click.option("--spp", type=int, default=None,
@@ -24,21 +28,39 @@ import click
 @click.option("--frames-dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Folder whose frames/ caches the rendered frames (default OUT); runs may share one.")
 @click.option("--no-progress", is_flag=True, help="No progress bars.")
+@click.option("--plan", "show_plan", is_flag=True,
+              help="Print the plan and write nothing: frames per layout and per bin (every grid value, every range "
+                   "bin, negatives too), the expected 95 % interval width per bin and the bins too small for a "
+                   "verdict, and the wall time on this machine from a few calibration renders and detector runs "
+                   "timed now (in a temporary folder). Honours --frames, --negatives, --spp and --workers.")
+@click.option("--json", "as_json", is_flag=True, help="With --plan: print the plan as JSON.")
 def cli(scenario: Path, out_dir: Path | None, frames: int | None, negatives: int | None, spp: int | None,
-        scheduler: str | None, workers: int | None, frames_dir: Path | None, no_progress: bool) -> None:
+        scheduler: str | None, workers: int | None, frames_dir: Path | None, no_progress: bool, show_plan: bool,
+        as_json: bool) -> None:
     """Render, detect and score a scenario; write tidy results.
 
     Writes OUT/results.parquet, frames.parquet, poses.parquet, summary.csv,
     recall_vs_range.csv, hamming_tradeoff.csv, pose_by_wave.csv, run.json and scenario.json,
     and prints the summary. An
     interrupted run, rerun with the same arguments, does only what is missing.
+
+    With --plan nothing is rendered into OUT and nothing is written: it prints what the
+    run would do and how long it would take here.
     """
+    from deckmark.errors import DeckmarkError
     from deckmark.scenario import load_scenario
+
+    if as_json and not show_plan:
+        raise DeckmarkError("--json prints the plan; expected it together with --plan", source="--json")
+    sc = load_scenario(scenario)
+    if show_plan:
+        _print_plan(sc, frames=frames, negatives=negatives, spp=spp, workers=workers, scheduler=scheduler,
+                    as_json=as_json)
+        return
 
     from .results import format_summary
     from .sweep import run_scenario
 
-    sc = load_scenario(scenario)
     out = out_dir if out_dir is not None else Path("out") / sc.name
     result = run_scenario(sc, out, frames=frames, negatives=negatives, scheduler=scheduler, spp=spp,
                           frames_dir=frames_dir, progress=not no_progress, workers=workers)
@@ -51,3 +73,22 @@ def cli(scenario: Path, out_dir: Path | None, frames: int | None, negatives: int
     if unavailable:
         click.echo(f"warning: no emulated A33 cost: {unavailable[0]}", err=True)
     click.echo(f"results: {out / 'results.parquet'}\nsummary: {out / 'summary.csv'}")
+
+
+def _print_plan(sc, *, frames: int | None, negatives: int | None, spp: int | None, workers: int | None,
+                scheduler: str | None, as_json: bool) -> None:
+    import json
+
+    from .plan import format_plan, plan_report, plan_to_dict
+
+    if frames is not None or negatives is not None:
+        sc = sc.with_frames(frames, negatives)
+    report = plan_report(sc, spp=spp, workers=workers)
+    if as_json:
+        click.echo(json.dumps(plan_to_dict(report), indent=1))
+    else:
+        click.echo(format_plan(report))
+    if scheduler:
+        # a remote cluster's workers are not known here: the figure is for this machine
+        click.echo("note: the wall time is for the local cluster on this machine, not for --scheduler "
+                   f"{scheduler}", err=True)

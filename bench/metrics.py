@@ -25,6 +25,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 import pandas as pd
 
+from deckmark import stats
 from deckmark.frames import pose_error
 
 FLIP_ROT_DEG = 30.0  # schema: a pose more than 30 degrees off is the mirror (ambiguous) solution
@@ -226,10 +227,12 @@ def recall_vs_range(frames: pd.DataFrame, edges_m: Sequence[float] | None = None
     """Array recall per configuration and range bin, over the positive frames.
 
     Columns: scenario, layout, config_id, range_lo_m, range_hi_m, range_max_seen_m (the
-    largest range of a frame in the bin), frames, recall.
+    largest range of a frame in the bin), frames, detected, recall and its 95 %
+    Clopper-Pearson ``recall_lo``, ``recall_hi``.
     """
     pos = frames[~frames["is_negative"].astype(bool)]
-    cols = GROUP + ["range_lo_m", "range_hi_m", "range_max_seen_m", "frames", "recall"]
+    cols = GROUP + ["range_lo_m", "range_hi_m", "range_max_seen_m", "frames", "detected", "recall",
+                    "recall_lo", "recall_hi"]
     if pos.empty:
         return pd.DataFrame(columns=cols)
     idx, edges = range_bins(pos["range_m"].to_numpy(), edges_m)
@@ -239,8 +242,9 @@ def recall_vs_range(frames: pd.DataFrame, edges_m: Sequence[float] | None = None
     for key, g in pos.groupby(GROUP + ["_bin"], sort=True):
         b = int(key[-1])
         rows.append((*key[:-1], float(edges[b, 0]), float(edges[b, 1]), float(g["range_m"].max()),
-                     int(len(g)), float(g["array_detected"].astype(bool).mean())))
-    return pd.DataFrame(rows, columns=cols)
+                     int(len(g)), int(g["array_detected"].astype(bool).sum())))
+    out = pd.DataFrame(rows, columns=cols[:-3])
+    return stats.with_rate_interval(out, "detected", "frames", "recall")[cols]
 
 
 def max_reliable_range(recall_bins: pd.DataFrame, threshold: float = 0.95) -> float:
@@ -252,6 +256,23 @@ def max_reliable_range(recall_bins: pd.DataFrame, threshold: float = 0.95) -> fl
 def _quantile(values: pd.Series, q: float) -> float:
     v = values.dropna()
     return float(v.quantile(q)) if not v.empty else math.nan
+
+
+def _quantiles(values: pd.Series, name: str, unit: str, qs=(("median", 0.5), ("p95", 0.95))) -> dict[str, float]:
+    """``{name}_{q}{unit}`` and its bootstrap ``_lo``/``_hi`` (frames resampled) for each quantile."""
+    out = {}
+    for (label, _), iv in zip(qs, stats.bootstrap_quantiles(pd.to_numeric(values, errors="coerce"), [q for _, q in qs])):
+        out[f"{name}_{label}{unit}"], out[f"{name}_{label}{unit}_lo"], out[f"{name}_{label}{unit}_hi"] = iv.value, iv.lo, iv.hi
+    return out
+
+
+def _rate(k: float, n: float, name: str, scale: float = 1.0) -> dict[str, float]:
+    """``name = scale k / n`` with its Clopper-Pearson ``name_lo``, ``name_hi`` (NaN when n = 0)."""
+    if not n or not np.isfinite(n):
+        return {name: math.nan, f"{name}_lo": math.nan, f"{name}_hi": math.nan}
+    k = min(float(k), float(n))
+    lo, hi = stats.clopper_pearson(k, n)
+    return {name: scale * k / n, f"{name}_lo": scale * lo, f"{name}_hi": scale * hi}
 
 
 def summarize(frames: pd.DataFrame, poses: pd.DataFrame, *, edges_m: Sequence[float] | None = None,
@@ -278,32 +299,41 @@ def summarize(frames: pd.DataFrame, poses: pd.DataFrame, *, edges_m: Sequence[fl
         row["frames"] = int(len(g))
         row["positive_frames"] = int(len(pos))
         row["negative_frames"] = int(len(neg))
-        row["recall"] = float(pos["array_detected"].astype(bool).mean()) if not pos.empty else math.nan
+        row.update(_rate(pos["array_detected"].astype(bool).sum(), len(pos), "recall"))
         b = bins[(bins["scenario"] == key[0]) & (bins["layout"] == key[1]) & (bins["config_id"] == key[2])]
         row["max_reliable_range_m"] = max_reliable_range(b, recall_threshold)
+        # its interval: each bin's frames resampled, the limit read again (stats.resample_bin_counts)
+        boot = stats.resample_bin_counts(b["detected"], b["frames"]) / np.maximum(b["frames"].to_numpy(float), 1)
+        seen = b["range_max_seen_m"].to_numpy(float)
+        limits = np.where(boot >= recall_threshold, seen, -np.inf).max(axis=1) if len(b) else np.array([np.nan])
+        limits = np.where(np.isfinite(limits), limits, np.nan)
+        finite = limits[np.isfinite(limits)]
+        lo_hi = np.quantile(finite, [0.025, 0.975]) if len(finite) >= len(limits) / 2 and len(finite) else (math.nan,) * 2
+        row["max_reliable_range_m_lo"], row["max_reliable_range_m_hi"] = float(lo_hi[0]), float(lo_hi[1])
         det = pos[pos["array_detected"].astype(bool)]
         row["min_range_m"] = float(det["range_m"].min()) if not det.empty else math.nan
         p = method_poses[(method_poses["scenario"] == key[0]) & (method_poses["config_id"] == key[2])
                          & method_poses["frame_id"].isin(pos["frame_id"])]
         ok = p[p["pose_ok"].astype(bool)]
-        row["pose_ok_fraction"] = float(len(ok) / len(pos)) if len(pos) else math.nan
-        row["trans_err_median_m"] = _quantile(ok["trans_err_m"], 0.5)
-        row["trans_err_p95_m"] = _quantile(ok["trans_err_m"], 0.95)
-        row["rot_err_median_deg"] = _quantile(ok["rot_err_deg"], 0.5)
-        row["rot_err_p95_deg"] = _quantile(ok["rot_err_deg"], 0.95)
-        row["flip_fraction"] = float(ok["flip"].astype(bool).mean()) if not ok.empty else math.nan
-        if neg.empty:
-            row["false_positives_per_frame"] = math.nan
-            row["false_positives_per_mquad"] = math.nan
-        else:
-            fp, quads = float(neg["false_positives"].sum()), float(neg["quads_found"].clip(lower=0).sum())
-            row["false_positives_per_frame"] = fp / len(neg)
-            row["false_positives_per_mquad"] = 1e6 * fp / quads if quads > 0 else math.nan
+        row.update(_rate(len(ok), len(pos), "pose_ok_fraction"))
+        row["poses"] = int(len(ok))
+        row.update(_quantiles(ok["trans_err_m"], "trans_err", "_m"))
+        row.update(_quantiles(ok["rot_err_deg"], "rot_err", "_deg"))
+        row.update(_rate(ok["flip"].astype(bool).sum(), len(ok), "flip_fraction"))
+        fp = float(neg["false_positives"].sum()) if not neg.empty else math.nan
+        quads = float(neg["quads_found"].clip(lower=0).sum()) if not neg.empty else math.nan
+        row["false_positives"] = fp
+        row["quads_on_negatives"] = quads
+        row["false_positives_per_frame"] = fp / len(neg) if len(neg) else math.nan
+        row.update(_rate((neg["false_positives"] > 0).sum(), len(neg), "false_positive_frame_fraction"))
+        row.update(_rate(fp, quads, "false_positives_per_mquad", scale=1e6))
         row["wrong_id_per_frame"] = float(pos["wrong_ids"].mean()) if not pos.empty else math.nan
         row["host_time_median_s"] = _quantile(g["host_time_s"], 0.5)
         emulated = g[g["emulated"].astype(bool)] if "emulated" in g else g[g["emulated_time_s"].notna()]
         row["emulated_frames"] = int(len(emulated))
-        row["emulated_fps_median"] = _quantile(emulated["emulated_fps"], 0.5)
+        row.update(_quantiles(emulated["emulated_fps"], "emulated_fps", "", (("median", 0.5), ("p05", 0.05))))
+        row["emulated_fps_worst"] = float(emulated["emulated_fps"].min()) if not emulated.empty else math.nan
+        row.update(_rate(emulated["fits_budget"].fillna(False).astype(bool).sum(), len(emulated), "fits_budget_fraction"))
         row["fits_budget"] = bool(emulated["fits_budget"].fillna(False).astype(bool).all()) if not emulated.empty else pd.NA
         rows.append(row)
     out = pd.DataFrame(rows)
@@ -336,14 +366,14 @@ def hamming_tradeoff(frames: pd.DataFrame, theory: Any = None) -> pd.DataFrame:
         row["false_positives"] = fp
         row["quads_on_negatives"] = quads
         row["false_positives_per_frame"] = fp / len(neg) if len(neg) else math.nan
-        row["false_positive_rate_per_quad"] = fp / quads if quads and quads > 0 else math.nan
+        row.update(_rate(fp, quads, "false_positive_rate_per_quad"))
         row["positive_frames"] = int(len(pos))
         row["wrong_ids_per_positive_frame"] = float(pos["wrong_ids"].mean()) if len(pos) else math.nan
         spray = pos["spray_density_m3"].fillna(0) > 0
         shadow = pos["shadow_fraction"].fillna(0) > 0
         for name, mask in (("clear", ~spray & ~shadow), ("spray", spray), ("shadow", shadow)):
             sel = pos[mask]
-            row[f"recall_{name}"] = float(sel["array_detected"].astype(bool).mean()) if len(sel) else math.nan
+            row.update(_rate(sel["array_detected"].astype(bool).sum(), len(sel), f"recall_{name}"))
             row[f"frames_{name}"] = int(len(sel))
         if theory is not None:
             row.update(theory(key[3], int(key[4])))
@@ -386,8 +416,7 @@ def pose_by_wave(frames: pd.DataFrame, poses: pd.DataFrame, reference: Sequence[
             v = ok[col].dropna()
             row[f"{name}_mean{unit}"] = float(v.mean()) if len(v) else math.nan
             row[f"{name}_sd{unit}"] = float(v.std(ddof=1)) if len(v) > 1 else math.nan
-            row[f"{name}_median{unit}"] = _quantile(v, 0.5)
-            row[f"{name}_p95{unit}"] = _quantile(v, 0.95)
+            row.update(_quantiles(v, name, unit))
         rows.append(row)
     out = pd.DataFrame(rows)
     if reference:

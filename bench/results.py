@@ -184,10 +184,16 @@ def format_summary(summary: pd.DataFrame) -> str:
     """The summary as a plain text table for the terminal (a few key columns)."""
     if summary.empty:
         return "(no configurations scored)"
-    cols = [c for c in ("layout", "family", "bits_corrected", "quad_decimate", "frames", "recall",
-                        "max_reliable_range_m", "min_range_m", "trans_err_median_m", "rot_err_median_deg",
-                        "false_positives_per_frame", "emulated_fps_median", "fits_budget") if c in summary]
+    cols = [c for c in ("layout", "family", "bits_corrected", "quad_decimate", "positive_frames", "recall",
+                        "max_reliable_range_m", "min_range_m", "trans_err_p95_m", "rot_err_p95_deg",
+                        "false_positives_per_mquad", "emulated_frames", "emulated_fps_median", "fits_budget")
+            if c in summary]
     view = summary[cols].copy()
+    # a figure with its 95 % interval, as summary.csv holds it (*_lo, *_hi)
+    for c in cols:
+        if f"{c}_lo" in summary and f"{c}_hi" in summary:
+            view[c] = [f"{v:.3g} [{lo:.3g}, {hi:.3g}]" if pd.notna(v) else "-"
+                       for v, lo, hi in zip(summary[c], summary[f"{c}_lo"], summary[f"{c}_hi"])]
 
     def fmt(v: Any) -> str:
         if v is None or v is pd.NA or (isinstance(v, float) and math.isnan(v)):

@@ -8,6 +8,14 @@ validating every one of them before anything is rendered or written.
 Frame ``i`` of every layout gets the same grid point, random draws and seed, so layouts are
 compared on identical conditions; only the marker differs. Negative frames (no marker) are
 rendered once and scored by every configuration of every layout.
+
+Sampling the grid (:func:`grid_design`): ``n`` frames over a grid of ``G`` points take the
+whole grid ``n // G`` times, each point's frames next to each other in the grid's order
+(for ``n`` a multiple of ``G`` this is frame ``i`` at point ``floor(i * G / n)``, the design
+of earlier versions, so their cached frames stay valid); the ``n % G`` frames left over go to
+distinct points chosen so that every value of every axis gets as many frames as any other
+of its axis, within one (:func:`balanced_points`). A smaller ``--frames`` therefore still
+spans every axis: 5 frames over 5 cameras x 5 ranges hold each camera and each range once.
 """
 
 from __future__ import annotations
@@ -17,7 +25,7 @@ import itertools
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -90,15 +98,136 @@ def frame_seed(scenario_seed: int, stream: int, index: int) -> int:
     return int(np.random.SeedSequence([int(scenario_seed) & 0xFFFFFFFF, stream, index]).generate_state(1)[0] >> 1)
 
 
+# Streams of the scenario's seed that choose the leftover grid points (positives, negatives):
+# apart from the per-frame streams 0-2, so the design never shares a draw with a frame.
+_DESIGN_STREAM = 8
+
+
+def balanced_points(sizes: Sequence[int], count: int, rng: np.random.Generator) -> np.ndarray:
+    """``count`` distinct points of a grid, every axis's values used as evenly as possible.
+
+    Parameters
+    ----------
+    sizes : sequence of int
+        Number of values of each axis (each at least 1); the grid has ``prod(sizes)`` points.
+    count : int
+        Points wanted, ``0 <= count <= prod(sizes)``.
+    rng : numpy.random.Generator
+        Chooses the axis order of the construction and which values of each axis get the
+        extra point when ``count`` is not a multiple of the axis's size.
+
+    Returns
+    -------
+    ndarray of int, shape (count, len(sizes))
+        Value indices, one row per point. Rows are distinct; along each axis every value is
+        used ``floor(count / size)`` or ``ceil(count / size)`` times, so every value is used
+        once ``count >= size``; the values used one time more are spread evenly over the
+        axis (a stratified draw with a random offset, as in a Latin hypercube).
+
+    Notes
+    -----
+    The grid is walked in an order in which, for every axis, each aligned run of ``size``
+    consecutive steps visits each of its values once; the first ``count`` steps are taken.
+    Axis ``a_s`` (in construction order, ``H_s`` the product of the first ``s`` sizes and
+    ``L_s = lcm(H_(s-1), size_s)``) has value ``(j_s + j_s // L_s) mod size_s`` at step ``j``,
+    with ``j_s = j mod H_s``. Over one run of ``L_s`` steps the pair (earlier axes, axis
+    ``a_s``) takes ``L_s`` distinct values (Chinese remainder theorem), and the shift
+    ``j_s // L_s`` moves each later run onto pairs not yet visited, so the walk visits every
+    point once. The values are then relabelled per axis, which keeps both properties.
+    """
+    sizes = [int(m) for m in sizes]
+    if any(m < 1 for m in sizes):
+        raise ValueError(f"expected every axis to hold at least one value, got sizes {sizes}")
+    total = math.prod(sizes)
+    if not 0 <= count <= total:
+        raise ValueError(f"expected 0 <= count <= {total} grid points, got {count}")
+    k = len(sizes)
+    points = np.zeros((count, k), dtype=np.int64)
+    if count == 0 or k == 0:
+        return points
+    j = np.arange(count, dtype=np.int64)
+    before = 1  # H_(s-1): points of the axes already placed
+    for axis in rng.permutation(k):
+        m = sizes[axis]
+        run = math.lcm(before, m)
+        js = j % (before * m)
+        points[:, axis] = (js + js // run) % m
+        before *= m
+    for axis, m in enumerate(sizes):
+        # relabel: the values that hold one point more than the others go to evenly spaced
+        # value indices, the rest at random
+        used = np.bincount(points[:, axis], minlength=m)
+        extra = np.flatnonzero(used > used.min()) if used.max() > used.min() else np.zeros(0, dtype=np.int64)
+        label = np.empty(m, dtype=np.int64)
+        if extra.size:
+            spread = np.floor((np.arange(extra.size) + rng.uniform()) * m / extra.size).astype(np.int64)
+            label[extra] = rng.permutation(spread)
+            rest_labels = np.setdiff1d(np.arange(m), spread)
+        else:
+            rest_labels = np.arange(m)
+        rest = np.setdiff1d(np.arange(m), extra)
+        label[rest] = rng.permutation(rest_labels)
+        points[:, axis] = label[points[:, axis]]
+    return points
+
+
+def grid_design(sizes: Sequence[int], n: int, seed: int, stream: int) -> np.ndarray:
+    """The grid point of each of ``n`` frames, as flat indices in the grid's (product) order.
+
+    Parameters
+    ----------
+    sizes : sequence of int
+        Number of values of each grid axis, in the order written (the last varies fastest).
+    n : int
+        Frames.
+    seed : int
+        The scenario's seed; with ``stream`` it chooses the leftover points.
+    stream : int
+        0 for the positive frames, 1 for the negatives.
+
+    Returns
+    -------
+    ndarray of int, shape (n,)
+        Non-decreasing: the grid ``n // G`` times (``G = prod(sizes)``) and ``n % G`` distinct
+        points from :func:`balanced_points`, each point's frames together. For ``n`` a
+        multiple of ``G``, frame ``i`` is at point ``floor(i * G / n)``.
+    """
+    G = math.prod(int(m) for m in sizes)
+    full, left = divmod(int(n), G)
+    per_point = np.full(G, full, dtype=np.int64)
+    if left:
+        rng = np.random.default_rng(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, _DESIGN_STREAM + stream, 0]))
+        extra = balanced_points(sizes, left, rng)
+        per_point[np.ravel_multi_index(tuple(extra.T), tuple(int(m) for m in sizes))] += 1
+    return np.repeat(np.arange(G, dtype=np.int64), per_point)
+
+
 def sweep_overrides(sweep: Sweep, n: int, seed: int, stream: int) -> list[dict[str, Any]]:
-    """``n`` override dicts over a sweep: grid point ``floor(i * G / n)`` plus random draws and a seed."""
+    """``n`` override dicts over a sweep: a grid point (:func:`grid_design`), random draws and a seed.
+
+    Parameters
+    ----------
+    sweep : Sweep
+    n : int
+        Frames.
+    seed : int
+        The scenario's seed.
+    stream : int
+        0 for the positive frames, 1 for the negatives: frame ``i``'s seed is
+        :func:`frame_seed` ``(seed, stream, i)``, and its random draws come from that seed.
+
+    Returns
+    -------
+    list of dict
+        Dotted overrides, one per frame: the grid axes' values, the random parameters and ``seed``.
+    """
     points = _grid_points(sweep.grid)
-    G = len(points)
+    design = grid_design([len(v) for v in sweep.grid.values()], n, seed, stream)
     out = []
     for i in range(n):
         frame_rng_seed = frame_seed(seed, stream, i)
         rng = np.random.default_rng(frame_rng_seed)
-        values = dict(points[(i * G) // n])
+        values = dict(points[design[i]])
         for name in sorted(sweep.random):
             values[name] = _draw(sweep.random[name], rng)
         values["seed"] = frame_rng_seed

@@ -9,6 +9,11 @@ Three tables, one observation type each, units in the column names:
 - ``poses.parquet``: one row per (frame, detector configuration, pose method).
 
 ``summary.csv`` holds one row per detector configuration (and layout), see ``SUMMARY``.
+In it and in ``recall_vs_range.csv``, ``hamming_tradeoff.csv`` and ``pose_by_wave.csv`` every
+rate ``X`` has its exact 95 % interval ``X_lo``, ``X_hi`` (Clopper-Pearson) and every range,
+percentile and pose error its 95 % bootstrap interval over frames (``deckmark.stats``), next
+to the count it rests on (``frames``, ``positive_frames``, ``poses``, ``quads_on_negatives``,
+``emulated_frames``).
 Every table carries the keys ``scenario``, ``frame_id`` and ``config_id`` so they join.
 """
 
@@ -50,6 +55,8 @@ CONFIG = {
     "refine_edges": ("bool", "AprilTag refine_edges"),
     "decode_sharpening": ("float64", "AprilTag decode_sharpening"),
     "nthreads": ("int64", "detector threads"),
+    "corner_refinement": ("string", "'none' (the detector's own corners) or 'edges' (deckmark's sub-pixel edge refit)"),
+    "aruco_params": ("string", "OpenCV DetectorParameters set (JSON; ArUco gets CORNER_REFINE_SUBPIX unless told); '' for AprilTag"),
 }
 
 RESULTS = {
@@ -81,6 +88,10 @@ FRAMES = {
     "emulated_fps": ("float64", "1 / emulated_time_s, Hz"),
     "peak_rss_mb": ("float64", "peak resident memory of the emulated detector, MB"),
     "fits_budget": ("bool", "emulated rate and memory within the budget"),
+    "emulated_cores": ("float64", "A33 cores the emulated threads were scheduled on (NaN if not emulated)"),
+    "emulated_clock_hz": ("float64", "A33 core clock the emulated time assumes, Hz"),
+    "emulated_ipc": ("float64", "instructions per cycle the emulated time assumes"),
+    "emulated_ipc_source": ("string", "where that IPC comes from (nominal, or set by the scenario's budget)"),
 }
 
 POSES = {

@@ -41,8 +41,8 @@ from . import metrics, results
 from .scenario_run import Plan, build_plan
 
 # part ids change with it: bump when scoring changes (2: edge refinement given the camera,
-# the ARM cost run with the full detector configuration)
-BENCH_VERSION = "bench/2"
+# the ARM cost run with the full detector configuration; 3: the A33 model's settings per frame)
+BENCH_VERSION = "bench/3"
 
 _render_lock = threading.Lock()
 _local = threading.local()
@@ -213,6 +213,7 @@ def _config_columns(config: Any) -> dict[str, Any]:
     from .schema import CONFIG
 
     d = config.to_dict()
+    d["aruco_params"] = json.dumps(d["aruco_params"], sort_keys=True) if d["aruco_params"] else ""
     return {name: d[name] for name in CONFIG}
 
 
@@ -235,6 +236,13 @@ def _armcost_records(task: PartTask, images: list[np.ndarray]) -> list[dict] | s
         return frame_costs(images, task.config, budget, timeout_s=task.armcost.get("timeout_s"))
     except MissingToolError as exc:
         return f"armcost unavailable: {exc}"
+
+
+def _ipc_source(armcost: dict) -> str:
+    """Where the emulated IPC comes from: the scenario's budget, or the model's nominal value."""
+    if "ipc" in str(armcost.get("budget", "")).lower():
+        return "set by the scenario's armcost.budget"
+    return "nominal: no A33 measurement built in (deckmark armcost calibrate fits one)"
 
 
 def score_part(task: PartTask, *records: Any) -> dict[str, Any]:
@@ -288,12 +296,15 @@ def score_part(task: PartTask, *records: Any) -> dict[str, Any]:
                     "peak_rss_mb": cost["peak_rss_mb"], "fits_budget": bool(cost["fits_budget"]),
                     "instructions_critical_path": (math.nan if cost["instructions_critical"] is None
                                                    else float(cost["instructions_critical"])),
-                    "armcost_reason": cost["reason"], "emulated": True}
+                    "armcost_reason": cost["reason"], "emulated": True,
+                    "emulated_cores": float(cost["cores"]), "emulated_clock_hz": float(cost["clock_hz"]),
+                    "emulated_ipc": float(cost["ipc"]), "emulated_ipc_source": _ipc_source(task.armcost)}
         else:
             reason = not_costed if task.armcost_frames[k] else ""
             emul = {"emulated_time_s": math.nan, "emulated_fps": math.nan, "peak_rss_mb": math.nan,
                     "fits_budget": pd.NA, "instructions_critical_path": math.nan, "armcost_reason": reason,
-                    "emulated": False}
+                    "emulated": False, "emulated_cores": math.nan, "emulated_clock_hz": math.nan,
+                    "emulated_ipc": math.nan, "emulated_ipc_source": ""}
         frame_rows.append({**base, **_conditions(truth), **_motion(truth), **config_cols,
                            "is_negative": task.negatives[k],
                            "frame_index": task.frame_indices[k],
@@ -367,11 +378,29 @@ class RunOutput:
     frames_rendered: int
 
 
-def _armcost_sample(n_positive: int, k: int) -> set[int]:
-    """Evenly spaced positives to emulate (positions within a layout's frames)."""
-    if k <= 0 or n_positive <= 0:
+def _armcost_sample(ranges_m: list[float], k: int) -> set[int]:
+    """``k`` positives to emulate (positions within a layout's frames), spanning its ranges.
+
+    The frames are grouped by range (to a millimetre) and taken in turn from each group, the
+    nearest first and evenly spaced within a group, so that a frame rate over the sample
+    covers the near frames (large in the image, many quads) and the far ones alike.
+    """
+    n = len(ranges_m)
+    if k <= 0 or n <= 0:
         return set()
-    return {int(round(x)) for x in np.linspace(0, n_positive - 1, min(k, n_positive))}
+    groups: dict[float, list[int]] = {}
+    for i, r in enumerate(ranges_m):
+        groups.setdefault(round(float(r), 3), []).append(i)
+    ordered = [groups[r] for r in sorted(groups)]
+    # the frames dealt to the groups in turn, nearest first, then evenly spaced within each
+    quota = [0] * len(ordered)
+    left = min(k, n)
+    while left:
+        for j, g in enumerate(ordered):
+            if left and quota[j] < len(g):
+                quota[j] += 1
+                left -= 1
+    return {g[int(round(x))] for g, q in zip(ordered, quota) if q for x in np.linspace(0, len(g) - 1, q)}
 
 
 def _array_spec_of(scene: Any) -> str | None:
@@ -394,8 +423,8 @@ def part_tasks(plan: Plan, out_dir: Path) -> list[tuple[PartTask, list[int]]]:
     tasks = []
     for c, dc, cid in zip(plan.configs, plan.detector_configs, plan.config_ids):
         indices = plan.frames_of(c.layout)
-        n_pos = sum(1 for i in indices if not plan.frames[i].is_negative)
-        sample = _armcost_sample(n_pos, sc.armcost.frames_per_config) if sc.armcost.enabled else set()
+        ranges = [float(plan.scenes[i].pose.range_m) for i in indices if not plan.frames[i].is_negative]
+        sample = _armcost_sample(ranges, sc.armcost.frames_per_config) if sc.armcost.enabled else set()
         for start in range(0, len(indices), sc.part_frames):
             chunk = indices[start:start + sc.part_frames]
             frames = [plan.frames[i] for i in chunk]

@@ -37,16 +37,21 @@ Structure (every field but ``name``, ``scene`` and ``layouts`` has a default)::
       random: {quad_sigma: {uniform: [0, 1.5]}}   # a random sample of configurations, seeded
       samples: 1                       # random configurations per grid point
     pose_methods: [largest_tag, joint]  # also joint_tracked; [] scores detection only
-    armcost: {enabled: false, frames_per_config: 2, budget: "48hz,256mb", timeout_s: 300}
+    armcost: {enabled: false, frames_per_config: 10, budget: "48hz,256mb", timeout_s: 300}  # emulated frames per
+                                       # configuration, dealt over the ranges: a rate needs 10 (deckmark.stats.MIN_FRAMES)
     summary: {range_bins_m: null, recall_threshold: 0.95}
     part_frames: 8                     # frames per result part (the unit of resumption;
                                        # joint_tracked follows the frames within a part)
     reference: {}                      # free-form values to compare with (e.g. a thesis table)
 
-Frame ``i`` of ``n`` over a grid of ``G`` points takes grid point ``floor(i * G / n)``, so a
-smaller ``--frames`` thins the grid evenly and a larger one repeats each point with fresh
-random draws and seeds. Paths in overrides (``*.json``, ``*.yaml``) resolve against the
-scenario file's folder.
+``n`` frames over a grid of ``G`` points sample it stratified, never truncated: the whole
+grid ``n // G`` times (for ``n`` a multiple of ``G``, frame ``i`` takes grid point
+``floor(i * G / n)``), and the ``n % G`` frames left over at distinct points chosen from the
+seed so that every value of every axis gets as many frames as the others of its axis, within
+one. So a smaller ``--frames`` still spans every axis (5 frames over 5 cameras x 5 ranges
+hold every camera and every range once) and a larger one repeats points with fresh random
+draws and seeds (``deckmark.bench.scenario_run.grid_design``). Paths in overrides
+(``*.json``, ``*.yaml``) resolve against the scenario file's folder.
 """
 
 from __future__ import annotations
@@ -215,7 +220,7 @@ class Detectors(_Strict):
 
 class ArmCost(_Strict):
     enabled: bool = False
-    frames_per_config: int = Field(default=2, ge=0)
+    frames_per_config: int = Field(default=10, ge=0)
     budget: str = "48hz,256mb"
     timeout_s: float = Field(default=300.0, gt=0)
 
@@ -299,7 +304,11 @@ class Scenario(_Strict):
         return self.frames if self.frames is not None else self.sweep.grid_points * self.sweep.samples
 
     def with_frames(self, frames: int | None = None, negatives: int | None = None) -> "Scenario":
-        """The scenario resized (``--frames`` positive frames per layout, ``--negatives``)."""
+        """The scenario resized (``--frames`` positive frames per layout, ``--negatives``).
+
+        The frames sample the grid stratified, as the module's docstring says: a count that is
+        not a multiple of the grid still spans every value of every axis it can.
+        """
         data = self.model_dump(mode="python")
         if frames is not None:
             if isinstance(frames, bool) or not isinstance(frames, int) or frames < 1:

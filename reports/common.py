@@ -56,3 +56,46 @@ def fill_meta(report: Report, data: BenchData) -> None:
     for text in data.missing:
         report.note_missing(text)
     report.footer = measure.__doc__.split("\n\n", 1)[1].strip()
+
+
+def detector_settings(frames: pd.DataFrame) -> str:
+    """One sentence per detector: the settings it ran at, as every comparing report states them."""
+    if frames.empty or "detector" not in frames.columns:
+        return "Detector settings: not recorded."
+    parts = []
+    shown = [c for c in ("family", "bits_corrected", "quad_decimate", "quad_sigma", "refine_edges",
+                         "decode_sharpening", "nthreads", "corner_refinement") if c in frames.columns]
+    for detector, g in frames.groupby("detector", sort=True):
+        settings = []
+        for c in shown:
+            if detector != "apriltag" and c in ("bits_corrected", "quad_decimate", "quad_sigma", "refine_edges",
+                                                "decode_sharpening"):
+                continue  # libapriltag's settings: an OpenCV detector does not read them
+            values = sorted({_text(v) for v in g[c].dropna()})
+            settings.append(f"{c}={'/'.join(values)}")
+        if detector in ("aruco", "charuco"):
+            params = sorted({str(v) for v in g.get("aruco_params", pd.Series(dtype=str)).dropna() if str(v)})
+            settings.append(f"OpenCV DetectorParameters {' / '.join(params)}" if params else
+                            "OpenCV DetectorParameters not recorded (runs before sub-pixel refinement was the default)")
+        parts.append(f"{detector}: {', '.join(settings)}")
+    return ("Detector settings compared (each detector at the project's best-practice defaults unless the scenario "
+            "set them: libapriltag as the thesis ran it, OpenCV ArUco with CORNER_REFINE_SUBPIX): "
+            + "; ".join(parts) + ".")
+
+
+def frame_rate_basis(frames: pd.DataFrame) -> str:
+    """What the emulated rates assume: threads, cores, clock and IPC, and where the IPC comes from."""
+    emulated = frames[pd.to_numeric(frames.get("emulated_fps"), errors="coerce").notna()] if "emulated_fps" in frames else frames.iloc[:0]
+    if emulated.empty:
+        return "No frame was emulated on the A33 model."
+
+    def values(col: str, fmt=_text) -> str:
+        if col not in emulated.columns:
+            return "not recorded"
+        vals = sorted({fmt(v) for v in emulated[col].dropna()})
+        return "/".join(vals) if vals else "not recorded"
+
+    clock = values("emulated_clock_hz", lambda v: f"{float(v) / 1e9:.3g} GHz")
+    return (f"Emulated JeVois A33 rates: {len(emulated)} frames; detector threads {values('nthreads')}, "
+            f"cores {values('emulated_cores')}, clock {clock}, IPC {values('emulated_ipc')} "
+            f"({values('emulated_ipc_source')}); time = critical-path Cortex-A7 instructions / (IPC x clock).")

@@ -198,9 +198,13 @@ class Report:
         text_cols = {c for c in shown if not pd.api.types.is_numeric_dtype(frame[c]) or pd.api.types.is_bool_dtype(frame[c])}
         head = "".join(f"<th class='{'text' if c in text_cols else ''}'>{esc(str(c))}</th>" for c in shown)
         rows = []
-        for _, row in frame.iterrows():
-            flag = bool(row[t.flag_column]) if t.flag_column and not pd.isna(row[t.flag_column]) else False
-            cells = "".join(f"<td class='{'text' if c in text_cols else ''}'>{esc(format_value(row[c], t.digits.get(c, 3)))}</td>"
+        # cells read column by column: a row Series would turn an integer column into floats
+        # wherever the row also holds floats (1000 shown as 1e+03)
+        columns = {c: list(frame[c].array) for c in shown}
+        flags = list(frame[t.flag_column].array) if t.flag_column else [False] * len(frame)
+        for i in range(len(frame)):
+            flag = bool(flags[i]) if not pd.isna(flags[i]) else False
+            cells = "".join(f"<td class='{'text' if c in text_cols else ''}'>{esc(format_value(columns[c][i], t.digits.get(c, 3)))}</td>"
                             for c in shown)
             rows.append(f"<tr class='{'flag' if flag else ''}'>{cells}</tr>")
         link = f" (CSV: <a href='{esc(csv_name)}'>{esc(csv_name)}</a>)" if csv_name else ""

@@ -6,6 +6,14 @@ Candidates are the (layout, detector configuration) pairs in the bench data. A c
 Qualifying candidates rank by their 95th-percentile position error inside the envelope
 (lower first), then false detections per million quads, then frame rate; the others follow,
 ranked by how many envelope bins they cover, then the same keys.
+
+The pick is compared with the runner-up (the next layout) on the figure that ranks them: the
+envelope recall when only the pick qualifies on recall, the frame rate when only it meets the
+budget, the 95th-percentile position error when both qualify. It is *decided* when the two
+95 % intervals do not overlap and every envelope bin holds at least 10 frames; otherwise the
+answer says "not decided" and how many frames would decide it (``reports.verdict``).
+Layouts are compared on the same frames (the bench renders frame i of every layout under the
+same conditions) at the printed size each layout's array spec gives.
 """
 
 from __future__ import annotations
@@ -13,8 +21,10 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from . import measure, style
-from .common import fill_meta, provenance
+from deckmark import stats
+
+from . import measure, style, verdict
+from .common import detector_settings, fill_meta, frame_rate_basis, provenance
 from .html import Report
 from .load import BenchData
 
@@ -28,15 +38,17 @@ def layout_table(data: BenchData, *, range_min_m: float, range_max_m: float, bud
     table = cand.merge(extent, on=measure.CANDIDATE, how="left")
     pos = data.positives
     inside = pos[measure.in_span(pos["range_m"], range_min_m, range_max_m)]
-    env_recall = inside.groupby(measure.CANDIDATE)["array_detected"].agg(envelope_frames="size", envelope_recall="mean")
-    table = table.merge(env_recall.reset_index(), on=measure.CANDIDATE, how="left")
+    env_recall = inside.groupby(measure.CANDIDATE)["array_detected"].agg(envelope_frames="size",
+                                                                         envelope_detected="sum").reset_index()
+    env_recall = stats.with_rate_interval(env_recall, "envelope_detected", "envelope_frames", "envelope_recall")
+    table = table.merge(env_recall, on=measure.CANDIDATE, how="left")
     method = measure.pick_pose_method(data.poses)
     facts = {"pose_method": method}
     if method is not None:
         joined = measure.poses_with_conditions(data.poses, frames, method)
         joined = joined[measure.in_span(joined["range_m"], range_min_m, range_max_m)]
-        stats = measure.pose_error_stats(joined, measure.CANDIDATE)
-        table = table.merge(stats, on=measure.CANDIDATE, how="left")
+        pose_stats = measure.pose_error_stats(joined, measure.CANDIDATE)
+        table = table.merge(pose_stats, on=measure.CANDIDATE, how="left")
     else:
         for c in ("poses", "trans_err_median_m", "trans_err_p95_m", "rot_err_median_deg", "rot_err_p95_deg"):
             table[c] = np.nan
@@ -49,8 +61,14 @@ def layout_table(data: BenchData, *, range_min_m: float, range_max_m: float, bud
     table["covers_envelope"] = (table["envelope_bins"].fillna(0) > 0) & (
         table["envelope_bins_reliable"] == table["envelope_bins"])
     table["within_budget"] = table["emulated_fps_median"] >= budget_hz
+    table["budget_state"] = [
+        "not costed" if not (n > 0) else measure.bin_state(lo, hi, budget_hz)
+        for n, lo, hi in zip(table["emulated_frames"].fillna(0), table["emulated_fps_median_lo"],
+                             table["emulated_fps_median_hi"])]
     ignore_budget = not facts["emulated"]
-    table["qualifies"] = table["covers_envelope"] & (table["within_budget"] | ignore_budget)
+    # a layout the ARM model cannot cost is "not costed", never "does not fit": its verdict is open
+    table["qualifies"] = table["covers_envelope"] & (table["within_budget"] | ignore_budget
+                                                     | (table["budget_state"] == "not costed"))
     order = table.assign(
         _q=~table["qualifies"], _cov=-table["envelope_bins_reliable"].fillna(0), _b=~table["within_budget"],
         _e=table["trans_err_p95_m"].fillna(np.inf), _fp=table["fp_per_mquad"].fillna(np.inf),
@@ -61,17 +79,48 @@ def layout_table(data: BenchData, *, range_min_m: float, range_max_m: float, bud
     return table, facts
 
 
+ENVELOPE_RECALL = verdict.Figure("envelope recall", "envelope_recall", "envelope_frames", True, 100.0, " %", rate=True)
+POSITION_ERROR = verdict.Figure("95th-percentile position error", "trans_err_p95_m", "poses", False, 100.0, " cm")
+FRAME_RATE = verdict.Figure("median emulated A33 rate", "emulated_fps_median", "emulated_frames", True, 1.0, " Hz")
+
+
 def _reason(row: pd.Series, lo: float, hi: float, budget_hz: float, min_recall: float, facts: dict) -> str:
     err = row["trans_err_p95_m"]
-    err_text = (f"a 95th-percentile position error of {100 * err:.1f} cm there ({facts['pose_method']} pose)"
-                if pd.notna(err) else "no pose error measured")
+    err_text = (f"a 95th-percentile position error of {100 * err:.1f} cm there "
+                f"[{100 * row['trans_err_p95_m_lo']:.1f}, {100 * row['trans_err_p95_m_hi']:.1f}] "
+                f"({facts['pose_method']} pose, n = {int(row['poses'])})" if pd.notna(err) else "no pose error measured")
     fps = row["emulated_fps_median"]
-    fps_text = (f"a median emulated A33 rate of {fps:.0f} Hz (budget {budget_hz:g} Hz)" if pd.notna(fps)
-                else "no emulated frame rate in the data")
+    fps_text = (f"a median emulated A33 rate of {fps:.0f} Hz [{row['emulated_fps_median_lo']:.0f}, "
+                f"{row['emulated_fps_median_hi']:.0f}] (n = {int(row['emulated_frames'])}; budget {budget_hz:g} Hz)"
+                if pd.notna(fps) else "not costed on the emulated A33")
     n = int(row["envelope_bins"])
     bins = "the one range bin" if n == 1 else f"all {n} range bins"
+    worst = (f"; its weakest bin: {stats.interval_text(row['envelope_worst_recall'], row['envelope_worst_recall_lo'], row['envelope_worst_recall_hi'], scale=100, unit=' %')}"
+             if pd.notna(row.get("envelope_worst_recall")) else "")
     return (f"it detects the array in at least {100 * min_recall:.0f} % of frames in {bins} the data holds "
-            f"from {lo:g} to {hi:g} m, with {err_text} and {fps_text}.")
+            f"from {lo:g} to {hi:g} m{worst}, with {err_text} and {fps_text}.")
+
+
+def pick_decision(best: pd.Series, runner_up: pd.Series | None, facts: dict) -> verdict.Decision | None:
+    """The pick against the runner-up, on the figure that ranks them (see the module's text)."""
+    if runner_up is None:
+        return None
+    if best["qualifies"] and runner_up["qualifies"]:
+        figure = POSITION_ERROR
+    elif best["covers_envelope"] and not runner_up["covers_envelope"]:
+        figure = ENVELOPE_RECALL
+    elif facts["emulated"] and best["within_budget"] and not runner_up["within_budget"] \
+            and runner_up["budget_state"] != "not costed":
+        figure = FRAME_RATE
+    else:
+        figure = ENVELOPE_RECALL
+    fewest = (int(best.get("envelope_fewest_frames", 0) or 0), int(runner_up.get("envelope_fewest_frames", 0) or 0))
+    decision = verdict.decide(best, runner_up, figure, best_name=best["label"], runner_name=runner_up["label"],
+                              fewest_frames=fewest)
+    if decision.decided and facts["emulated"] and best["budget_state"] == "not costed":
+        return verdict.Decision(False, f"not decided: {best['label']} is not costed on the emulated A33, so whether "
+                                       f"it meets the budget is not known ({decision.sentence})", decision.margin)
+    return decision
 
 
 def build_layout_report(data: BenchData, *, range_min_m: float = 1.0, range_max_m: float = 5.0,
@@ -114,11 +163,23 @@ def build_layout_report(data: BenchData, *, range_min_m: float = 1.0, range_max_
     table["layout_rank"] = np.arange(1, len(table) + 1)
     best = table.iloc[0]
     budget_words = f"≥ {budget_hz:g} Hz" if facts["emulated"] else "any budget (no emulated cost)"
+    runner_up = table.iloc[1] if len(table) > 1 else None
+    decision = pick_decision(best, runner_up, facts)
+    thin = table[table["envelope_fewest_frames"].fillna(0) < stats.MIN_FRAMES]
+    if len(thin):
+        report.note_missing(f"at least {stats.MIN_FRAMES} frames in every envelope range bin: "
+                            + ", ".join(f"{r['label']} has {int(r['envelope_fewest_frames'])}" for _, r in thin.iterrows())
+                            + " in its thinnest bin, so no verdict rests on those bins (deckmark bench --plan sizes a run)")
     if best["qualifies"]:
-        second = table.iloc[1]["label"] if len(table) > 1 else None
-        tail = f" Next: {second}." if second is not None else ""
-        report.answer(f"Recommended for {lo:g}–{hi:g} m at {budget_words}: {best['label']} — "
-                      f"{_reason(best, lo, hi, budget_hz, min_recall, facts)}{tail}")
+        if decision is None:
+            head, tail, ok = "Recommended", "", True
+        elif decision.decided:
+            head, tail, ok = "Recommended", f" Over the runner-up, {decision.sentence}.", True
+        else:
+            head, tail, ok = "Not decided", f" Over the runner-up, {decision.sentence}.", False
+        lead = f"{best['label']} leads" if not ok else best["label"]
+        report.answer(f"{head} for {lo:g}–{hi:g} m at {budget_words}: {lead} — "
+                      f"{_reason(best, lo, hi, budget_hz, min_recall, facts)}{tail}", ok=ok)
     else:
         why = []
         if not best["covers_envelope"]:
@@ -130,10 +191,21 @@ def build_layout_report(data: BenchData, *, range_min_m: float = 1.0, range_max_
                       + " and ".join(why) + ".", ok=False)
 
     prov = provenance(data)
-    columns = ["rank", "label", "layout", "array_name", "detector", "family", "qualifies", "envelope_frames", "envelope_recall",
-                  "max_reliable_range_m", "min_reliable_range_m", "max_detected_range_m", "min_detected_range_m",
-                  "trans_err_median_m", "trans_err_p95_m", "rot_err_median_deg", "rot_err_p95_deg",
-                  "negative_frames", "fp_per_frame", "fp_per_mquad", "emulated_fps_median", "config_id"]
+    report.paragraph(detector_settings(data.frames))
+    if facts["emulated"]:
+        report.paragraph(frame_rate_basis(data.frames))
+    columns = ["rank", "label", "layout", "array_name", "detector", "family", "qualifies", "budget_state",
+               "envelope_frames", "envelope_recall", "envelope_recall_lo", "envelope_recall_hi",
+               "envelope_fewest_frames", "envelope_worst_recall", "envelope_worst_recall_lo", "envelope_worst_recall_hi",
+               "max_reliable_range_m", "max_reliable_range_m_lo", "max_reliable_range_m_hi",
+               "min_reliable_range_m", "max_detected_range_m", "min_detected_range_m",
+               "poses", "trans_err_median_m", "trans_err_median_m_lo", "trans_err_median_m_hi",
+               "trans_err_p95_m", "trans_err_p95_m_lo", "trans_err_p95_m_hi",
+               "rot_err_median_deg", "rot_err_p95_deg", "rot_err_p95_deg_lo", "rot_err_p95_deg_hi",
+               "negative_frames", "fp_per_frame", "quads", "fp_per_mquad", "fp_per_mquad_lo", "fp_per_mquad_hi",
+               "emulated_frames", "emulated_fps_median", "emulated_fps_median_lo", "emulated_fps_median_hi",
+               "emulated_fps_p05", "emulated_fps_worst", "config_id"]
+    columns = [c for c in columns if c in table.columns]
     show = table[["layout_rank", *columns]]
     report.section("Ranking", "Candidates that qualify (recall in every envelope range bin and within the budget) "
                    "come first, by 95th-percentile position error in the envelope. One row per layout: its "
@@ -143,7 +215,11 @@ def build_layout_report(data: BenchData, *, range_min_m: float = 1.0, range_max_
                  f"which at least one tag of the array was detected with the right id. Reliable range: range bins "
                  f"with recall ≥ {100 * min_recall:g} %; detected range: any detection. Pose errors "
                  f"({facts['pose_method']} method) over frames from {lo:g} to {hi:g} m. False positives: "
-                 f"detections on frames rendered without the marker. Frame rate: median emulated JeVois A33 rate. "
+                 f"detections on frames rendered without the marker. Frame rate: median emulated JeVois A33 rate; "
+                 f"budget_state: meets / fails when its whole interval is above / below {budget_hz:g} Hz, open "
+                 f"otherwise, not costed when the ARM model cannot cost the detector. *_lo, *_hi: 95 % intervals "
+                 f"(rates: Clopper-Pearson; ranges, errors and frame rates: bootstrap over frames, "
+                 f"{stats.N_RESAMPLES} resamples); n: envelope_frames, poses, negative_frames / quads, emulated_frames. "
                  f"Measured on {prov}.", digits={"emulated_fps_median": 3})
     if len(full) > len(table):
         report.table("all_configurations", full[columns], "Every layout and detector configuration, ranked by the "
@@ -159,15 +235,22 @@ def build_layout_report(data: BenchData, *, range_min_m: float = 1.0, range_max_
         for i, label in enumerate(table["label"]):
             c = curve[curve["label"] == label].sort_values("range_bin_m")
             ax.plot(c["range_bin_m"], c["recall"], marker="o", color=style.colour(i), label=label)
+            ax.fill_between(c["range_bin_m"], c["recall_lo"], c["recall_hi"], color=style.colour(i), alpha=0.12)
+        n_per_bin = curve.groupby("range_bin_m")["frames"].min()
+        for r, n in n_per_bin.items():
+            ax.annotate(f"n={n}", (r, -0.02), fontsize=6, ha="center", va="bottom", color="grey")
         ax.set_xlabel("range, camera to array centre (m)")
         ax.set_ylabel("recall (fraction of frames)")
         ax.set_ylim(-0.03, 1.03)
         ax.legend(loc="lower left", fontsize=7)
         report.figure("recall_vs_range", fig,
                       f"Array recall per range bin for each layout (its best-ranked configuration): frames in which at least one tag was detected "
-                      f"with the right id, over frames with the marker in that bin. Measured on {prov}.")
-    report.table("recall_vs_range", curve[["label", "range_bin_m", "frames", "detected", "recall", "config_id"]],
-                 "The points of the plot above.", collapsed=True)
+                      f"with the right id, over frames with the marker in that bin; bands: 95 % Clopper-Pearson "
+                      f"intervals; n: the fewest frames of a layout in the bin. Measured on {prov}.")
+    report.table("recall_vs_range", curve[["label", "range_bin_m", "frames", "detected", "recall", "recall_lo",
+                                           "recall_hi", "few_frames", "config_id"]],
+                 f"The points of the plot above; few_frames: fewer than {stats.MIN_FRAMES} frames in the bin.",
+                 collapsed=True)
 
     report.section("Pose error against range")
     if facts["pose_method"] is None:
@@ -175,17 +258,19 @@ def build_layout_report(data: BenchData, *, range_min_m: float = 1.0, range_max_
     else:
         joined = measure.poses_with_conditions(data.poses, data.frames, facts["pose_method"])
         joined["range_bin_m"] = measure.range_bins(joined["range_m"])
-        stats = measure.pose_error_stats(joined, [*measure.CANDIDATE, "range_bin_m"])
-        stats = stats.merge(table[["config_id", "label"]], on=measure.CANDIDATE)
+        pose_stats = measure.pose_error_stats(joined, [*measure.CANDIDATE, "range_bin_m"])
+        pose_stats = pose_stats.merge(table[["config_id", "label"]], on=measure.CANDIDATE)
         with style.figure(1, 2, size=(9.6, 3.6)) as (fig, axes):
             for i, label in enumerate(table["label"]):
-                s = stats[stats["label"] == label].sort_values("range_bin_m")
+                s = pose_stats[pose_stats["label"] == label].sort_values("range_bin_m")
                 for ax, col, scale in ((axes[0, 0], "trans_err", 100.0), (axes[0, 1], "rot_err", 1.0)):
                     unit = "_m" if col == "trans_err" else "_deg"
                     ax.plot(s["range_bin_m"], scale * s[f"{col}_median{unit}"], marker="o", color=style.colour(i),
                             label=f"{label} median")
-                    ax.plot(s["range_bin_m"], scale * s[f"{col}_p95{unit}"], ls="--", color=style.colour(i),
-                            label=f"{label} 95th pct")
+                    p95 = scale * s[f"{col}_p95{unit}"]
+                    ax.errorbar(s["range_bin_m"], p95, yerr=[(p95 - scale * s[f"{col}_p95{unit}_lo"]).clip(lower=0),
+                                                             (scale * s[f"{col}_p95{unit}_hi"] - p95).clip(lower=0)],
+                                ls="--", color=style.colour(i), capsize=2, label=f"{label} 95th pct")
             axes[0, 0].set_ylabel("position error (cm)")
             axes[0, 1].set_ylabel("rotation error (degrees)")
             for ax in axes[0]:
@@ -194,11 +279,13 @@ def build_layout_report(data: BenchData, *, range_min_m: float = 1.0, range_max_
             axes[0, 1].legend(fontsize=6.5, ncol=1)
             report.figure("pose_error_vs_range", fig,
                           f"Error of the estimated camera-to-array pose ({facts['pose_method']} method) against the "
-                          f"rendered ground truth, per range bin: median (solid) and 95th percentile (dashed) of the "
-                          f"frames where a pose was produced. Measured on {prov}.")
+                          f"rendered ground truth, per range bin: median (solid) and 95th percentile (dashed, with its "
+                          f"95 % bootstrap interval) of the frames where a pose was produced. Measured on {prov}.")
         report.table("pose_error_vs_range",
-                     stats[["label", "range_bin_m", "poses", "trans_err_median_m", "trans_err_p95_m",
-                            "rot_err_median_deg", "rot_err_p95_deg", "flip_fraction", "config_id"]],
+                     pose_stats[["label", "range_bin_m", "poses", "trans_err_median_m", "trans_err_median_m_lo",
+                                 "trans_err_median_m_hi", "trans_err_p95_m", "trans_err_p95_m_lo", "trans_err_p95_m_hi",
+                                 "rot_err_median_deg", "rot_err_p95_deg", "rot_err_p95_deg_lo", "rot_err_p95_deg_hi",
+                                 "flip_fraction", "flip_fraction_lo", "flip_fraction_hi", "config_id"]],
                      "The points of the plot above; flip_fraction: share of poses that are the mirror solution.", collapsed=True)
 
     report.section("Frame rate and false positives")
@@ -206,19 +293,28 @@ def build_layout_report(data: BenchData, *, range_min_m: float = 1.0, range_max_
         with style.figure(size=(6.4, 0.5 + 0.4 * len(table))) as (fig, ax):
             ax = ax[0, 0]
             y = np.arange(len(table))
-            ax.barh(y, table["emulated_fps_median"], color=[style.colour(i) for i in range(len(table))])
+            med = table["emulated_fps_median"]
+            ax.barh(y, med, color=[style.colour(i) for i in range(len(table))],
+                    xerr=[(med - table["emulated_fps_median_lo"]).clip(lower=0).fillna(0),
+                          (table["emulated_fps_median_hi"] - med).clip(lower=0).fillna(0)], capsize=3)
+            ax.plot(table["emulated_fps_worst"], y, "k|", ms=12, label="worst frame")
             ax.axvline(budget_hz, color="#D55E00", ls="--", label=f"budget {budget_hz:g} Hz")
             ax.set_yticks(y, table["label"])
             ax.invert_yaxis()
             ax.set_xlabel("median emulated JeVois A33 frame rate (Hz)")
             ax.legend(loc="lower right")
             report.figure("frame_rate", fig,
-                          f"Median over frames of 1 / emulated A33 detection time (emulated_fps) per candidate. "
+                          f"Median over frames of 1 / emulated A33 detection time (emulated_fps) per candidate, "
+                          f"with its 95 % bootstrap interval and the worst frame. {frame_rate_basis(data.frames)} "
                           f"Measured on {prov}.")
     else:
         report.paragraph("No emulated A33 cost in the data, so no frame rate is shown.")
-    report.table("false_positives", table[["label", "negative_frames", "false_positives", "quads", "fp_per_frame",
-                                           "fp_per_mquad", "config_id"]],
-                 f"Detections on frames rendered without the marker, per frame and per million candidate quads "
-                 f"that the detector examined. Measured on {prov}.")
+    fp_cols = ["label", "negative_frames", "false_positives", "fp_per_frame", "fp_frames", "fp_frame_fraction",
+               "fp_frame_fraction_lo", "fp_frame_fraction_hi", "quads", "fp_per_mquad", "fp_per_mquad_lo",
+               "fp_per_mquad_hi", "config_id"]
+    report.table("false_positives", table[[c for c in fp_cols if c in table.columns]],
+                 f"Detections on frames rendered without the marker: per frame, the share of frames with any "
+                 f"(fp_frame_fraction) and per million candidate quads that the detector examined, with 95 % "
+                 f"Clopper-Pearson intervals (a zero count still has an upper bound: 0 of n quads says under "
+                 f"about 3.7 / n). Measured on {prov}.")
     return report

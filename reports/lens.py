@@ -3,8 +3,13 @@
 The decoding threshold is measured from the bench's tag observations: fully visible tags
 (``visible_fraction >= 0.99``) of frames with the marker, binned by ``px_per_bit`` in
 ``BIN_PX`` steps; the threshold is the lower edge of the lowest bin from which on every bin
-detects at least ``min_recall`` of its tags. Its spread is the 5th-95th percentile of the same
-estimate over ``BOOTSTRAP`` resamples of the observations (fixed seed).
+detects at least ``min_recall`` of its tags. Its 95 % interval is the 2.5th-97.5th percentile
+of the same estimate over ``stats.N_RESAMPLES`` bootstrap resamples of the *frames* (a frame's
+tags are resampled together: they share its blur, noise and exposure; fixed seed).
+
+The camera pick is conservative: a camera covers the envelope when its maximum range at the
+interval's high end of the threshold (the most pixels per bit the data allow) reaches the far
+end; the range at the point estimate is shown beside it.
 
 Range follows from the pinhole at the image centre, the marker straight on:
 ``max range = f_px * cell_m / threshold_px_per_bit``, with ``cell_m`` the cell of the
@@ -21,6 +26,7 @@ from dataclasses import replace
 import numpy as np
 import pandas as pd
 
+from deckmark import stats
 from deckmark.camera import PRESETS, CameraModel
 
 from . import measure, style
@@ -29,7 +35,6 @@ from .html import Report
 from .load import BenchData
 
 BIN_PX = 0.5
-BOOTSTRAP = 200
 RULE_OF_THUMB_PX_PER_BIT = 5.0   # the common rule of thumb for reliable decoding, px per bit
 
 
@@ -93,8 +98,9 @@ def _threshold_from_counts(lo_edges: np.ndarray, tags: np.ndarray, detected: np.
 
 
 def measure_threshold(obs: pd.DataFrame, min_recall: float, *, bin_px: float = BIN_PX,
-                      resamples: int = BOOTSTRAP, seed: int = 0) -> dict:
-    """The px/bit threshold, its bootstrap spread (5th and 95th percentile of resampled estimates) and
+                      resamples: int = stats.N_RESAMPLES, seed: int = stats.BOOTSTRAP_SEED) -> dict:
+    """The px/bit threshold, its 95 % bootstrap interval (``threshold_px_per_bit_lo``/``_hi``:
+    frames resampled, each with all its tags, when ``obs`` has a ``frame_id``; else tags) and
     ``bracket_low_px_per_bit``: the top of the highest unreliable bin below it (the true threshold
     lies between the two; NaN when no bin below it was observed)."""
     bins = detection_by_px_per_bit(obs, bin_px)
@@ -109,17 +115,28 @@ def measure_threshold(obs: pd.DataFrame, min_recall: float, *, bin_px: float = B
         det = obs["detected"].to_numpy(bool)
         nb = int(index.max()) + 1
         lo_edges = (np.arange(nb) + np.floor(obs["px_per_bit"].min() / bin_px)) * bin_px
+        # per frame, its tags' counts per bin: a resample of frames sums their rows
+        units = (obs["scenario"].astype(str) + "/" + obs["frame_id"].astype(str)).to_numpy() \
+            if {"scenario", "frame_id"} <= set(obs.columns) else np.arange(len(obs)).astype(str)
+        _, unit = np.unique(units, return_inverse=True)
+        n_units = int(unit.max()) + 1
+        tags_of = np.zeros((n_units, nb))
+        hits_of = np.zeros((n_units, nb))
+        np.add.at(tags_of, (unit, index), 1.0)
+        np.add.at(hits_of, (unit, index), det.astype(float))
         rng = np.random.default_rng(seed)
         boot = np.empty(resamples)
         for r in range(resamples):
-            pick = rng.integers(0, len(obs), len(obs))
-            tags = np.bincount(index[pick], minlength=nb)
-            hits = np.bincount(index[pick], weights=det[pick], minlength=nb)
-            boot[r] = _threshold_from_counts(lo_edges, tags, hits, min_recall)
+            weight = np.bincount(rng.integers(0, n_units, n_units), minlength=n_units).astype(float)
+            boot[r] = _threshold_from_counts(lo_edges, weight @ tags_of, weight @ hits_of, min_recall)
     finite = boot[np.isfinite(boot)]
-    return {"threshold_px_per_bit": value, "bracket_low_px_per_bit": bracket_lo, "observations": int(len(obs)),
-            "p05_px_per_bit": float(np.percentile(finite, 5)) if finite.size else float("nan"),
-            "p95_px_per_bit": float(np.percentile(finite, 95)) if finite.size else float("nan"),
+    alpha = 1.0 - stats.CONFIDENCE
+    defined = finite.size >= boot.size / 2 and finite.size > 0
+    return {"threshold_px_per_bit": value,
+            "threshold_px_per_bit_lo": float(np.quantile(finite, alpha / 2)) if defined else float("nan"),
+            "threshold_px_per_bit_hi": float(np.quantile(finite, 1 - alpha / 2)) if defined else float("nan"),
+            "bracket_low_px_per_bit": bracket_lo, "observations": int(len(obs)),
+            "frames": int(len(np.unique(units))) if len(obs) else 0, "resamples": int(boot.size),
             "bootstrap_defined_fraction": float(finite.size / boot.size) if boot.size else float("nan"),
             "bins": bins}
 
@@ -204,13 +221,15 @@ def candidate_cameras(extra: list[CameraModel] | None = None, in_data: list[Came
     return list(cams.values())
 
 
-def _pose_by_camera_figure(report: Report, stats: pd.DataFrame, method: str, prov: str) -> None:
+def _pose_by_camera_figure(report: Report, pose_stats: pd.DataFrame, method: str, prov: str) -> None:
     with style.figure() as (fig, ax):
         ax = ax[0, 0]
-        for i, (cam, s) in enumerate(stats.groupby("camera")):
+        for i, (cam, s) in enumerate(pose_stats.groupby("camera")):
             s = s.sort_values("range_bin_m")
-            ax.plot(s["range_bin_m"], 100 * s["trans_err_p95_m"], marker="o", color=style.colour(i),
-                    label=f"{cam} 95th pct")
+            p95 = 100 * s["trans_err_p95_m"]
+            ax.errorbar(s["range_bin_m"], p95, yerr=[(p95 - 100 * s["trans_err_p95_m_lo"]).clip(lower=0),
+                                                     (100 * s["trans_err_p95_m_hi"] - p95).clip(lower=0)],
+                        marker="o", capsize=2, color=style.colour(i), label=f"{cam} 95th pct")
             ax.plot(s["range_bin_m"], 100 * s["trans_err_median_m"], ls="--", color=style.colour(i),
                     label=f"{cam} median")
         ax.set_xlabel("range (m)")
@@ -218,7 +237,7 @@ def _pose_by_camera_figure(report: Report, stats: pd.DataFrame, method: str, pro
         ax.legend()
         report.figure("pose_error_by_camera", fig,
                       f"Translation error of the {method} pose per camera (lens) and range bin, over frames with a "
-                      f"pose. Measured on {prov}.")
+                      f"pose; bars: 95 % bootstrap intervals of the 95th percentile. Measured on {prov}.")
 
 
 def build_lens_report(data: BenchData, *, cell_m: float = 0.6096 / 10, marker_width_m: float = 0.6096,
@@ -236,11 +255,16 @@ def build_lens_report(data: BenchData, *, cell_m: float = 0.6096 / 10, marker_wi
         report.note_missing("results.parquet: the px/bit threshold cannot be measured")
     elif obs.empty:
         report.note_missing("fully visible tags in frames with the marker: the px/bit threshold cannot be measured")
+    nan = float("nan")
     thr = measure_threshold(obs, min_recall) if not obs.empty else {
-        "threshold_px_per_bit": float("nan"), "bracket_low_px_per_bit": float("nan"), "observations": 0, "p05_px_per_bit": float("nan"),
-        "p95_px_per_bit": float("nan"), "bootstrap_defined_fraction": float("nan"), "bins": pd.DataFrame()}
+        "threshold_px_per_bit": nan, "threshold_px_per_bit_lo": nan, "threshold_px_per_bit_hi": nan,
+        "bracket_low_px_per_bit": nan, "observations": 0, "frames": 0, "resamples": 0,
+        "bootstrap_defined_fraction": nan, "bins": pd.DataFrame()}
     T = thr["threshold_px_per_bit"]
+    T_lo, T_hi = thr["threshold_px_per_bit_lo"], thr["threshold_px_per_bit_hi"]
     measured = math.isfinite(T)
+    # the conservative end: the most px/bit the data allow, so the shortest reach
+    T_safe = max(T, T_hi) if math.isfinite(T_hi) else T
     if not obs.empty and not measured:
         report.note_missing(f"a px/bit bin range where at least {100 * min_recall:g} % of tags decode: "
                             "the top bins are not reliable, so no threshold is defined")
@@ -251,14 +275,14 @@ def build_lens_report(data: BenchData, *, cell_m: float = 0.6096 / 10, marker_wi
         hx, hy, folds = view_half_angles(cam)
         r_lo = min_range_m(cam, marker_width_m)
         r_hi = float(max_range_m(cam.fx, cell_m, T)) if measured else float("nan")
+        r_safe = float(max_range_m(cam.fx, cell_m, T_safe)) if measured else float("nan")
         r_hi_thumb = float(max_range_m(cam.fx, cell_m, RULE_OF_THUMB_PX_PER_BIT))
-        spread = (float(max_range_m(cam.fx, cell_m, thr["p95_px_per_bit"])),
-                  float(max_range_m(cam.fx, cell_m, thr["p05_px_per_bit"])))
-        covers = (r_lo <= range_min_m) and (r_hi >= range_max_m) if measured else None
+        spread = (float(max_range_m(cam.fx, cell_m, T_hi)), float(max_range_m(cam.fx, cell_m, T_lo)))
+        covers = (r_lo <= range_min_m) and (r_safe >= range_max_m) if measured else None
         rows.append(dict(camera=cam.name, width_px=cam.width_px, height_px=cam.height_px, fx_px=cam.fx,
                          distorted=cam.has_distortion, fov_h_deg=math.degrees(2 * hx), fov_v_deg=math.degrees(2 * hy), model_folds=folds,
-                         min_range_m=r_lo, max_range_m=r_hi, max_range_low_m=spread[0], max_range_high_m=spread[1],
-                         max_range_5px_m=r_hi_thumb, covers_envelope=covers))
+                         min_range_m=r_lo, max_range_m=r_hi, max_range_m_lo=spread[0], max_range_m_hi=spread[1],
+                         max_range_conservative_m=r_safe, max_range_5px_m=r_hi_thumb, covers_envelope=covers))
     table = pd.DataFrame(rows)
 
     if measured:
@@ -269,17 +293,27 @@ def build_lens_report(data: BenchData, *, cell_m: float = 0.6096 / 10, marker_wi
             bracket = f"the data puts it between {lo_b:g} and {T:g}, with no tags observed in between"
         else:
             bracket = f"to the {BIN_PX:g} px/bit bin"
-        bracket += f", bootstrap spread {thr['p05_px_per_bit']:g}–{thr['p95_px_per_bit']:g}"
+        bracket += (f", 95 % interval {T_lo:g}–{T_hi:g} over {thr['resamples']} bootstrap resamples of "
+                    f"{thr['frames']} frames ({thr['observations']} tags)")
         good = table[table["covers_envelope"] == True]  # noqa: E712 (None where not measured)
+        few = thr["frames"] < stats.MIN_FRAMES or not math.isfinite(T_hi)
         if len(good):
-            pick = good.sort_values(["width_px", "max_range_m"], ascending=[True, False]).iloc[0]
+            pick = good.sort_values(["width_px", "max_range_conservative_m"], ascending=[True, False]).iloc[0]
+            caveat = (f" Not decided: the threshold rests on {thr['frames']} frames" +
+                      ("" if math.isfinite(T_hi) else " and its interval is undefined") + "." if few else "")
             report.answer(f"Tags decode reliably from {T:g} px/bit ({bracket}; rule of thumb 5): {pick['camera']} covers {range_min_m:g}–"
                           f"{range_max_m:g} m (it sees the marker whole from {pick['min_range_m']:.2f} m and decodes it "
-                          f"to {pick['max_range_m']:.1f} m), the lowest resolution of the "
-                          f"{len(good)} of {len(table)} candidates that do (ties: the longest reach).")
+                          f"to {pick['max_range_conservative_m']:.1f} m at the interval's conservative end, "
+                          f"{T_safe:g} px/bit; {pick['max_range_m']:.1f} m at the point estimate), the lowest resolution "
+                          f"of the {len(good)} of {len(table)} candidates that do (ties: the longest reach).{caveat}",
+                          ok=not few)
         else:
+            near = table[(table["min_range_m"] <= range_min_m) & (table["max_range_m"] >= range_max_m)]
+            also = (f" At the point estimate {len(near)} would ({', '.join(near['camera'])}): not decided."
+                    if len(near) else "")
             report.answer(f"Tags decode reliably from {T:g} px/bit ({bracket}; rule of thumb 5), and none of the {len(table)} candidate cameras "
-                          f"covers {range_min_m:g}–{range_max_m:g} m with this marker.", ok=False)
+                          f"covers {range_min_m:g}–{range_max_m:g} m with this marker at the threshold's conservative end "
+                          f"({T_safe:g} px/bit).{also}", ok=False)
     else:
         report.answer("No measured decoding threshold in this data; the table below uses the 5 px/bit rule of thumb "
                       "only.", ok=False)
@@ -289,14 +323,15 @@ def build_lens_report(data: BenchData, *, cell_m: float = 0.6096 / 10, marker_wi
     if not bins.empty:
         with style.figure() as (fig, ax):
             ax = ax[0, 0]
+            bins = stats.with_rate_interval(bins, "detected", "tags", "rate")
             centres = (bins["bin_lo_px"] + bins["bin_hi_px"]) / 2
-            ax.plot(centres, bins["rate"], marker="o", label="measured")
+            ax.errorbar(centres, bins["rate"], yerr=[bins["rate"] - bins["rate_lo"], bins["rate_hi"] - bins["rate"]],
+                        marker="o", capsize=2, label="measured (95 % Clopper-Pearson)")
             ax.axhline(min_recall, color="grey", ls="--", lw=1, label=f"{100 * min_recall:g} % decoded")
             if measured:
                 ax.axvline(T, color="#D55E00", label=f"threshold {T:g} px/bit")
-                if math.isfinite(thr["p05_px_per_bit"]):
-                    ax.axvspan(thr["p05_px_per_bit"], thr["p95_px_per_bit"], color="#D55E00", alpha=0.12,
-                               label="bootstrap 5–95 %")
+                if math.isfinite(T_lo):
+                    ax.axvspan(T_lo, T_hi, color="#D55E00", alpha=0.12, label="95 % interval (bootstrap)")
             ax.axvline(RULE_OF_THUMB_PX_PER_BIT, color="black", ls=":", label="5 px/bit rule of thumb")
             ax.set_xlabel("cell side in the image (pixels per bit)")
             ax.set_ylabel("tags decoded (fraction)")
@@ -306,7 +341,8 @@ def build_lens_report(data: BenchData, *, cell_m: float = 0.6096 / 10, marker_wi
                           f"Fraction of fully visible tags decoded with the right id, per {BIN_PX:g} px/bit bin "
                           f"(px/bit from the true corners), {thr['observations']} tag observations"
                           f"{' of ' + array_name if array_name else ''}. Threshold: lowest bin from which every bin "
-                          f"decodes ≥ {100 * min_recall:g} %; spread over {BOOTSTRAP} bootstrap resamples. "
+                          f"decodes ≥ {100 * min_recall:g} %; its 95 % interval over {thr['resamples']} bootstrap "
+                          f"resamples of {thr['frames']} frames. "
                           f"Measured on {prov}.")
         report.table("threshold_bins", bins, "The points of the plot above.", collapsed=True)
     report.table("threshold", pd.DataFrame([{k: v for k, v in thr.items() if k != "bins"}]),
@@ -324,9 +360,8 @@ def build_lens_report(data: BenchData, *, cell_m: float = 0.6096 / 10, marker_wi
                                    "image width at a 125-degree pinhole view (pixels)")):
             if measured:
                 ax.plot(x, max_range_m(fx, cell_m, T), label=f"measured {T:g} px/bit")
-                if math.isfinite(thr["p05_px_per_bit"]):
-                    ax.fill_between(x, max_range_m(fx, cell_m, thr["p95_px_per_bit"]),
-                                    max_range_m(fx, cell_m, thr["p05_px_per_bit"]), alpha=0.15)
+                if math.isfinite(T_lo):
+                    ax.fill_between(x, max_range_m(fx, cell_m, T_hi), max_range_m(fx, cell_m, T_lo), alpha=0.15)
             ax.plot(x, max_range_m(fx, cell_m, RULE_OF_THUMB_PX_PER_BIT), ls=":", color="black", label="5 px/bit")
             ax.axhline(range_max_m, color="#D55E00", ls="--", lw=1, label=f"envelope {range_max_m:g} m")
             ax.set_xlabel(xlabel, fontsize=8)
@@ -334,7 +369,7 @@ def build_lens_report(data: BenchData, *, cell_m: float = 0.6096 / 10, marker_wi
         axes[0, 0].legend(loc="upper left")
         report.figure("max_range", fig,
                       f"Maximum decoding range = focal length (px) x largest cell ({100 * cell_m:.2f} cm) / threshold, "
-                      f"straight on at the image centre; threshold measured as above (band: bootstrap spread). "
+                      f"straight on at the image centre; threshold measured as above (band: its 95 % interval). "
                       f"Threshold measured on {prov}.")
 
     with style.figure() as (fig, ax):
@@ -360,24 +395,24 @@ def build_lens_report(data: BenchData, *, cell_m: float = 0.6096 / 10, marker_wi
     else:
         joined = measure.poses_with_conditions(data.poses, data.frames, method)
         joined["range_bin_m"] = measure.range_bins(joined["range_m"])
-        stats = measure.pose_error_stats(joined, ["camera", "range_bin_m"])
-        stats["distorted"] = stats["camera"].map(lambda c: PRESETS[c].has_distortion if c in PRESETS else None)
-        if stats["camera"].nunique() < 2:
+        pose_stats = measure.pose_error_stats(joined, ["camera", "range_bin_m"])
+        pose_stats["distorted"] = pose_stats["camera"].map(lambda c: PRESETS[c].has_distortion if c in PRESETS else None)
+        if pose_stats["camera"].nunique() < 2:
             report.note_missing("bench runs with more than one camera/lens: the effect of distortion on pose error "
                                 "needs a distorted and an undistorted lens; this data has only "
-                                f"{', '.join(map(str, stats['camera'].unique())) or 'none'}")
-        if stats.empty:
+                                f"{', '.join(map(str, pose_stats['camera'].unique())) or 'none'}")
+        if pose_stats.empty:
             report.paragraph("No pose was produced on frames with the marker, so there is no pose error to show.")
         else:
-            _pose_by_camera_figure(report, stats, method, prov)
-        report.table("pose_error_by_camera", stats, "The points of the plot above; distorted: the camera model has "
+            _pose_by_camera_figure(report, pose_stats, method, prov)
+        report.table("pose_error_by_camera", pose_stats, "The points of the plot above; distorted: the camera model has "
                      "non-zero distortion coefficients (presets only).", collapsed=True)
 
     report.section("Candidate cameras")
     report.table("cameras", table,
                  f"Field of view from the lens model (distortion included) at the image edge middles (model_folds: the polynomial turns back before the edge, so the view shown ends at the turn and is a lower bound); min range: the "
                  f"{100 * marker_width_m:.1f} cm marker just fills the vertical view; max range from the measured "
-                 f"threshold (low/high: its bootstrap spread) and from 5 px/bit; covers: min range ≤ {range_min_m:g} m "
-                 f"and max range ≥ {range_max_m:g} m. The threshold was measured on {prov}; a camera with other blur "
+                 f"threshold (max_range_m_lo/_hi: at the ends of its 95 % interval; conservative: at its high end) and "
+                 f"from 5 px/bit; covers: min range ≤ {range_min_m:g} m and conservative max range ≥ {range_max_m:g} m. The threshold was measured on {prov}; a camera with other blur "
                  f"or noise may need another.", flag_column=None)
     return report

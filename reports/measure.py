@@ -15,7 +15,14 @@ captions):
   95th percentile (linear interpolation), over frames with the marker;
 - false-positive rate: false detections per frame *without* the marker, and per million
   candidate quads (``quads_found``) of those frames;
-- emulated frame rate: median of ``emulated_fps`` over the frames that were emulated.
+- emulated frame rate: median of ``emulated_fps`` over the frames that were emulated, with
+  its 5th percentile and worst frame, and the median of detected and not-detected frames
+  apart.
+
+Every rate carries its n and its exact (Clopper-Pearson) 95 % interval as ``*_lo``/``*_hi``;
+every range, percentile and pose error a percentile-bootstrap 95 % interval over frames
+(``deckmark.stats``: seeded, 1000 resamples). A bin with fewer than 10 frames is flagged
+``few_frames``: no verdict rests on it.
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from deckmark import stats
 from deckmark.bench import schema
 
 # A candidate is one detector configuration of one layout: the bench's config ids are per
@@ -103,16 +111,47 @@ def candidates(frames: pd.DataFrame) -> pd.DataFrame:
 
 
 def recall_by_range(frames: pd.DataFrame, by: list[str] = CANDIDATE) -> pd.DataFrame:
-    """Recall per range bin: ``by`` + ``range_bin_m``, ``frames``, ``detected``, ``recall``."""
+    """Recall per range bin: ``by`` + ``range_bin_m``, ``frames``, ``detected``, ``recall``,
+    ``recall_lo``, ``recall_hi`` (Clopper-Pearson) and ``few_frames`` (fewer than
+    ``stats.MIN_FRAMES``)."""
     pos = frames[~frames["is_negative"].astype(bool)].copy()
     if pos.empty:
-        return pd.DataFrame(columns=[*by, "range_bin_m", "frames", "detected", "recall"])
+        return pd.DataFrame(columns=[*by, "range_bin_m", "frames", "detected", "recall", "recall_lo", "recall_hi",
+                                     "few_frames"])
     pos["range_bin_m"] = range_bins(pos["range_m"])
     grouped = pos.groupby([*by, "range_bin_m"], observed=True, dropna=False)["array_detected"]
     out = grouped.agg(frames="size", detected="sum").reset_index()
     out["detected"] = out["detected"].astype(int)
-    out["recall"] = out["detected"] / out["frames"]
+    out = stats.with_rate_interval(out, "detected", "frames", "recall")
+    out["few_frames"] = out["frames"] < stats.MIN_FRAMES
     return out
+
+
+def bin_state(lo: float, hi: float, min_recall: float) -> str:
+    """``"meets"`` when a bin's whole recall interval is at or above ``min_recall``,
+    ``"fails"`` when it is wholly below, ``"open"`` when the interval straddles it."""
+    if np.isfinite(lo) and lo >= min_recall:
+        return "meets"
+    if np.isfinite(hi) and hi < min_recall:
+        return "fails"
+    return "open"
+
+
+def _reliable_limits(centres: np.ndarray, ok: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Largest and smallest bin centre with ``ok`` along the last axis (NaN where none)."""
+    big = np.where(ok, centres, -np.inf).max(axis=-1)
+    small = np.where(ok, centres, np.inf).min(axis=-1)
+    return np.where(np.isfinite(big), big, np.nan), np.where(np.isfinite(small), small, np.nan)
+
+
+def _interval(values: np.ndarray) -> tuple[float, float]:
+    """The bootstrap percentile interval of resampled estimates (NaN when half are undefined)."""
+    finite = values[np.isfinite(values)]
+    if len(finite) < len(values) / 2:
+        return np.nan, np.nan
+    alpha = 1.0 - stats.CONFIDENCE
+    lo, hi = np.quantile(finite, [alpha / 2.0, 1.0 - alpha / 2.0])
+    return float(lo), float(hi)
 
 
 def range_extent(frames: pd.DataFrame, min_recall: float, by: list[str] = CANDIDATE,
@@ -126,20 +165,36 @@ def range_extent(frames: pd.DataFrame, min_recall: float, by: list[str] = CANDID
         c = curve
         for col, val in zip(by, key):
             c = c[c[col] == val]
-        reliable = c[c["recall"] >= min_recall]["range_bin_m"]
+        c = c.sort_values("range_bin_m")
+        centres = c["range_bin_m"].to_numpy(float)
+        reliable_hi, reliable_lo = _reliable_limits(centres, c["recall"].to_numpy(float) >= min_recall)
+        # the limits' intervals: each bin's frames resampled (stratified by bin), limits re-read
+        boot = stats.resample_bin_counts(c["detected"], c["frames"])
+        boot_hi, boot_lo = _reliable_limits(centres, boot / c["frames"].to_numpy(float) >= min_recall)
         detected = group[group["array_detected"].astype(bool)]["range_m"]
+        n_det = int(group["array_detected"].astype(bool).sum())
+        rec_lo, rec_hi = stats.clopper_pearson(n_det, len(group))
         row = dict(zip(by, key))
-        row.update(frames_with_marker=len(group), recall=float(group["array_detected"].mean()),
-                   max_reliable_range_m=float(reliable.max()) if len(reliable) else np.nan,
-                   min_reliable_range_m=float(reliable.min()) if len(reliable) else np.nan,
+        row.update(frames_with_marker=len(group), recall=n_det / len(group), recall_lo=rec_lo, recall_hi=rec_hi,
+                   max_reliable_range_m=float(reliable_hi), min_reliable_range_m=float(reliable_lo),
                    max_detected_range_m=float(detected.max()) if len(detected) else np.nan,
-                   min_detected_range_m=float(detected.min()) if len(detected) else np.nan)
+                   min_detected_range_m=float(detected.min()) if len(detected) else np.nan,
+                   range_bins=len(c), fewest_frames_in_a_bin=int(c["frames"].min()) if len(c) else 0)
+        row["max_reliable_range_m_lo"], row["max_reliable_range_m_hi"] = _interval(boot_hi)
+        row["min_reliable_range_m_lo"], row["min_reliable_range_m_hi"] = _interval(boot_lo)
         if envelope is not None:
             lo, hi = envelope
             inside = c[in_span(c["range_bin_m"], lo, hi)]
+            states = [bin_state(a, b, min_recall) for a, b in zip(inside["recall_lo"], inside["recall_hi"])]
             row["envelope_bins"] = len(inside)
             row["envelope_bins_reliable"] = int((inside["recall"] >= min_recall).sum())
-            row["envelope_worst_recall"] = float(inside["recall"].min()) if len(inside) else np.nan
+            row["envelope_bins_meeting"] = states.count("meets")
+            row["envelope_bins_failing"] = states.count("fails")
+            row["envelope_fewest_frames"] = int(inside["frames"].min()) if len(inside) else 0
+            worst = inside.sort_values(["recall", "frames"]).head(1)
+            row["envelope_worst_recall"] = float(worst["recall"].iloc[0]) if len(worst) else np.nan
+            row["envelope_worst_recall_lo"] = float(worst["recall_lo"].iloc[0]) if len(worst) else np.nan
+            row["envelope_worst_recall_hi"] = float(worst["recall_hi"].iloc[0]) if len(worst) else np.nan
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -164,59 +219,97 @@ def poses_with_conditions(poses: pd.DataFrame, frames: pd.DataFrame, method: str
     return joined
 
 
-def _p95(x: pd.Series) -> float:
-    x = pd.to_numeric(x, errors="coerce").dropna()
-    return float(np.percentile(x, 95)) if len(x) else np.nan
+POSE_STATS = [(f"{err}_{name}_{unit}", f"{err}_{unit}", q) for err, unit in (("trans_err", "m"), ("rot_err", "deg"))
+              for name, q in (("median", 0.5), ("p95", 0.95))]
 
 
 def pose_error_stats(joined: pd.DataFrame, by: list[str]) -> pd.DataFrame:
-    """Median and 95th percentile pose errors of ``pose_ok`` rows, per group."""
+    """Median and 95th percentile pose errors of ``pose_ok`` rows, per group, each with its
+    bootstrap interval (``*_lo``, ``*_hi``; one pose row per frame, so frames are resampled);
+    ``flip_fraction`` with its Clopper-Pearson interval."""
     ok = joined[joined["pose_ok"].astype(bool)]
-    cols = [*by, "poses", "trans_err_median_m", "trans_err_p95_m", "rot_err_median_deg", "rot_err_p95_deg",
-            "flip_fraction"]
+    cols = [*by, "poses"] + [c for name, _, _ in POSE_STATS for c in (name, f"{name}_lo", f"{name}_hi")] + [
+        "flip_fraction", "flip_fraction_lo", "flip_fraction_hi"]
     if ok.empty:
         return pd.DataFrame(columns=cols)
-    g = ok.groupby(by, observed=True, dropna=False)
-    out = pd.DataFrame({
-        "poses": g.size(),
-        "trans_err_median_m": g["trans_err_m"].median(),
-        "trans_err_p95_m": g["trans_err_m"].agg(_p95),
-        "rot_err_median_deg": g["rot_err_deg"].median(),
-        "rot_err_p95_deg": g["rot_err_deg"].agg(_p95),
-        "flip_fraction": g["flip"].mean(),
-    }).reset_index()
+    rows = []
+    for key, g in ok.groupby(by, observed=True, dropna=False):
+        row = dict(zip(by, key if isinstance(key, tuple) else (key,)))
+        row["poses"] = len(g)
+        for column in ("trans_err", "rot_err"):
+            unit = "m" if column == "trans_err" else "deg"
+            median, p95 = stats.bootstrap_quantiles(pd.to_numeric(g[f"{column}_{unit}"], errors="coerce"), [0.5, 0.95])
+            for name, iv in (("median", median), ("p95", p95)):
+                row[f"{column}_{name}_{unit}"], row[f"{column}_{name}_{unit}_lo"] = iv.value, iv.lo
+                row[f"{column}_{name}_{unit}_hi"] = iv.hi
+        row["flips"] = int(g["flip"].astype(bool).sum())
+        rows.append(row)
+    out = stats.with_rate_interval(pd.DataFrame(rows), "flips", "poses", "flip_fraction")
     return out[cols]
 
 
 def false_positive_rates(frames: pd.DataFrame, by: list[str] = CANDIDATE) -> pd.DataFrame:
-    """False detections on frames without the marker, per group (empty when there are none)."""
+    """False detections on frames without the marker, per group (empty when there are none).
+
+    ``fp_frame_fraction``: share of negative frames with at least one false detection;
+    ``fp_per_mquad``: false detections per million candidate quads (a quad yields at most one
+    detection, so it is a binomial rate over quads); both with Clopper-Pearson intervals; a
+    zero count gives the upper bound only. ``fp_per_frame`` is the mean count per frame.
+    """
     neg = frames[frames["is_negative"].astype(bool)]
-    cols = [*by, "negative_frames", "false_positives", "fp_per_frame", "quads", "fp_per_mquad"]
+    cols = [*by, "negative_frames", "false_positives", "fp_per_frame", "fp_frames", "fp_frame_fraction",
+            "fp_frame_fraction_lo", "fp_frame_fraction_hi", "quads", "fp_per_mquad", "fp_per_mquad_lo", "fp_per_mquad_hi"]
     if neg.empty:
         return pd.DataFrame(columns=cols)
+    neg = neg.assign(_hit=neg["false_positives"] > 0, _quads=neg["quads_found"].clip(lower=0))
     g = neg.groupby(by, observed=True, dropna=False)
     out = pd.DataFrame({"negative_frames": g.size(), "false_positives": g["false_positives"].sum(),
-                        "quads": g["quads_found"].sum()}).reset_index()
+                        "fp_frames": g["_hit"].sum(), "quads": g["_quads"].sum()}).reset_index()
     out["fp_per_frame"] = out["false_positives"] / out["negative_frames"]
-    out["fp_per_mquad"] = np.where(out["quads"] > 0, out["false_positives"] / out["quads"].where(out["quads"] > 0) * 1e6, np.nan)
+    out = stats.with_rate_interval(out, "fp_frames", "negative_frames", "fp_frame_fraction")
+    out = stats.with_rate_interval(out, "false_positives", "quads", "fp_per_mquad", scale=1e6)
     return out[cols]
 
 
+# what every emulated rate is conditional on: the JeVois A33 model's settings, one column each
+TARGET_COLUMNS = ("emulated_threads", "emulated_cores", "emulated_clock_hz", "emulated_ipc", "emulated_ipc_source")
+
+
 def frame_rates(frames: pd.DataFrame, by: list[str] = CANDIDATE) -> pd.DataFrame:
-    """Median emulated A33 frame rate and host time per group, how many frames were emulated, and
-    the fraction of those (not of all frames: the others carry no budget verdict) within the budget."""
-    g = frames.groupby(by, observed=True, dropna=False)
-    fps = pd.to_numeric(frames["emulated_fps"], errors="coerce")
-    was_emulated = np.isfinite(fps)
-    emulated = frames.assign(_fps=fps.where(was_emulated),
-                             _fits=frames["fits_budget"].astype(float).where(was_emulated))
-    ge = emulated.groupby(by, observed=True, dropna=False)
-    out = pd.DataFrame({
-        "emulated_frames": ge["_fps"].count(),
-        "emulated_fps_median": ge["_fps"].median(),
-        "host_time_median_s": g["host_time_s"].median(),
-        "fits_budget_fraction": ge["_fits"].mean(),
-    }).reset_index()
+    """Emulated A33 frame rate and host time per group.
+
+    ``emulated_frames`` were emulated; ``emulated_fps_median`` (bootstrap interval),
+    ``emulated_fps_p05`` (5th percentile: 19 frames in 20 are at least this fast) and
+    ``emulated_fps_worst`` over them, and the median of frames where the array was detected and
+    where it was not, apart (a frame without a detection skips the decode and pose work);
+    ``fits_budget_fraction`` of the emulated frames (not of all: the others carry no budget
+    verdict), Clopper-Pearson; and the target settings the rates assume (``TARGET_COLUMNS``,
+    where the data holds them).
+    """
+    rows = []
+    targets = [c for c in TARGET_COLUMNS if c in frames.columns]
+    for key, g in frames.groupby(by, observed=True, dropna=False):
+        row = dict(zip(by, key if isinstance(key, tuple) else (key,)))
+        fps = pd.to_numeric(g["emulated_fps"], errors="coerce")
+        emulated = g[np.isfinite(fps)]
+        e_fps = fps[np.isfinite(fps)].to_numpy(float)
+        median, p05 = stats.bootstrap_quantiles(e_fps, [0.5, 0.05])
+        row.update(emulated_frames=len(emulated), emulated_fps_median=median.value,
+                   emulated_fps_median_lo=median.lo, emulated_fps_median_hi=median.hi,
+                   emulated_fps_p05=p05.value, emulated_fps_worst=float(e_fps.min()) if len(e_fps) else np.nan,
+                   host_time_median_s=float(pd.to_numeric(g["host_time_s"], errors="coerce").median()))
+        if {"array_detected", "is_negative"} <= set(emulated.columns):
+            detected = emulated["array_detected"].astype(bool) & ~emulated["is_negative"].astype(bool)
+            for name, part in (("detected", emulated[detected]), ("not_detected", emulated[~detected])):
+                row[f"emulated_frames_{name}"] = len(part)
+                row[f"emulated_fps_median_{name}"] = float(part["emulated_fps"].median()) if len(part) else np.nan
+        row["fits_budget_frames"] = int(emulated["fits_budget"].fillna(False).astype(bool).sum())
+        for c in targets:
+            values = sorted({str(v) for v in emulated[c].dropna()})
+            row[c] = ", ".join(values) if values else ""
+        rows.append(row)
+    out = pd.DataFrame(rows)
+    out = stats.with_rate_interval(out, "fits_budget_frames", "emulated_frames", "fits_budget_fraction")
     return out
 
 

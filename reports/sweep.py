@@ -6,6 +6,11 @@ with the highest recall; ties go to the lower 95th-percentile position error, th
 fewer false detections per million quads, then the higher frame rate. The effect of each parameter alone is read from configurations that
 differ from the recommended one in that parameter only; where the sweep holds none, from
 the mean over all configurations at each value of the parameter (the caption says which).
+
+The pick is compared with the runner-up on recall (Clopper-Pearson intervals) or, when their
+recalls are equal, on the 95th-percentile position error (bootstrap intervals); it is
+"not decided" while those intervals overlap (``reports.verdict``). A configuration the ARM
+model cannot cost is "not costed", never outside the budget.
 """
 
 from __future__ import annotations
@@ -13,8 +18,10 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from . import measure, style
-from .common import fill_meta, provenance
+from deckmark import stats
+
+from . import measure, style, verdict
+from .common import detector_settings, fill_meta, frame_rate_basis, provenance
 from .html import Report
 from .load import BenchData
 
@@ -22,12 +29,11 @@ from .load import BenchData
 def sweep_table(data: BenchData, *, budget_hz: float, range_min_m: float | None = None,
                 range_max_m: float | None = None) -> tuple[pd.DataFrame, dict]:
     """One row per configuration with recall, pose error, frame rate, Pareto flags and rank."""
-    frames = data.frames
-    if range_min_m is not None or range_max_m is not None:
-        frames = frames[frames["is_negative"] | measure.in_span(frames["range_m"], range_min_m, range_max_m)]
+    frames = frames_used(data, range_min_m, range_max_m)
     table = measure.candidates(frames)
     pos = frames[~frames["is_negative"]]
-    rec = pos.groupby(measure.CANDIDATE)["array_detected"].agg(frames_with_marker="size", recall="mean").reset_index()
+    rec = pos.groupby(measure.CANDIDATE)["array_detected"].agg(frames_with_marker="size", detected="sum").reset_index()
+    rec = stats.with_rate_interval(rec, "detected", "frames_with_marker", "recall")
     table = table.merge(rec, on=measure.CANDIDATE, how="left")
     method = measure.pick_pose_method(data.poses)
     if method is not None:
@@ -39,7 +45,11 @@ def sweep_table(data: BenchData, *, budget_hz: float, range_min_m: float | None 
     table = table.merge(measure.frame_rates(frames), on=measure.CANDIDATE, how="left")
     table = table.merge(measure.false_positive_rates(frames), on=measure.CANDIDATE, how="left")
     emulated = bool(table["emulated_frames"].fillna(0).gt(0).any())
-    table["within_budget"] = (table["emulated_fps_median"] >= budget_hz) if emulated else True
+    costed = table["emulated_frames"].fillna(0) > 0
+    table["budget_state"] = [("not costed" if not c else measure.bin_state(lo, hi, budget_hz)) for c, lo, hi in
+                             zip(costed, table["emulated_fps_median_lo"], table["emulated_fps_median_hi"])]
+    # not costed is not "outside the budget": such a configuration stays in the running, flagged
+    table["within_budget"] = ((table["emulated_fps_median"] >= budget_hz) | ~costed) if emulated else True
     table["pareto_recall"] = measure.pareto_front(table, ["recall", "emulated_fps_median"])
     table["pareto_pose"] = measure.pareto_front(table, ["emulated_fps_median"], ["trans_err_p95_m"])
     order = table.assign(_b=~table["within_budget"], _r=-table["recall"].fillna(-1),
@@ -49,6 +59,18 @@ def sweep_table(data: BenchData, *, budget_hz: float, range_min_m: float | None 
     table = table.reset_index(drop=True)
     table.insert(0, "rank", np.arange(1, len(table) + 1))
     return table, {"pose_method": method, "emulated": emulated}
+
+
+RECALL = verdict.Figure("recall", "recall", "frames_with_marker", True, 100.0, " %", rate=True)
+POSITION_ERROR = verdict.Figure("95th-percentile position error", "trans_err_p95_m", "poses", False, 100.0, " cm")
+
+
+def frames_used(data: BenchData, range_min_m: float | None, range_max_m: float | None) -> pd.DataFrame:
+    """The frames the sweep table is made of: negatives, and positives within the span."""
+    frames = data.frames
+    if range_min_m is None and range_max_m is None:
+        return frames
+    return frames[frames["is_negative"] | measure.in_span(frames["range_m"], range_min_m, range_max_m)]
 
 
 def _varying(table: pd.DataFrame) -> list[str]:
@@ -69,7 +91,8 @@ def parameter_effects(table: pd.DataFrame, baseline: pd.Series) -> dict[str, tup
             mode, rows = "alone", alone
         else:
             mode, rows = "mean", same_layout
-        effect = rows.groupby(p).agg(configurations=("config_id", "size"), recall=("recall", "mean"),
+        effect = rows.groupby(p).agg(configurations=("config_id", "size"), frames_with_marker=("frames_with_marker", "sum"),
+                                     recall=("recall", "mean"),
                                      trans_err_p95_m=("trans_err_p95_m", "mean"),
                                      emulated_fps_median=("emulated_fps_median", "mean")).reset_index()
         effect.insert(0, "parameter", p)
@@ -106,12 +129,24 @@ def build_sweep_report(data: BenchData, *, budget_hz: float = 48.0, range_min_m:
     varying = _varying(table) or measure.CONFIG_PARAMS
     best_text = measure.describe_config(best, varying)
     err = best["trans_err_p95_m"]
-    err_text = f", 95th-percentile position error {100 * err:.1f} cm" if pd.notna(err) else ""
-    fps_text = f" at {best['emulated_fps_median']:.0f} Hz emulated" if pd.notna(best["emulated_fps_median"]) else ""
+    err_text = (f", 95th-percentile position error {stats.interval_text(err, best['trans_err_p95_m_lo'], best['trans_err_p95_m_hi'], int(best['poses']), scale=100, unit=' cm')}"
+                if pd.notna(err) else "")
+    fps_text = (f" at {stats.interval_text(best['emulated_fps_median'], best['emulated_fps_median_lo'], best['emulated_fps_median_hi'], int(best['emulated_frames']), unit=' Hz')} emulated"
+                if pd.notna(best["emulated_fps_median"]) else "")
+    runner_up = table.iloc[1] if len(table) > 1 else None
+    decision = None
+    if runner_up is not None:
+        figure = RECALL if best["recall"] != runner_up["recall"] else POSITION_ERROR
+        decision = verdict.decide(best, runner_up, figure, best_name=measure.describe_config(best, varying),
+                                  runner_name=measure.describe_config(runner_up, varying))
+    versus = f" Over the runner-up, {decision.sentence}." if decision is not None else ""
+    decided = decision is None or decision.decided
     if bool(best["within_budget"]) and facts["emulated"]:
-        report.answer(f"Recommended configuration: {best_text} ({best['layout']}) — the highest "
-                      f"recall ({100 * best['recall']:.1f} % over {span}{err_text}) of the "
-                      f"{int(table['within_budget'].sum())} configurations that meet {budget_hz:g} Hz{fps_text}.")
+        costed = "" if best["budget_state"] != "not costed" else " (not costed on the A33: its rate is not known)"
+        report.answer(f"{'Recommended' if decided else 'Not decided; leading'} configuration: {best_text} "
+                      f"({best['layout']}){costed} — the highest recall ({stats.interval_text(best['recall'], best['recall_lo'], best['recall_hi'], int(best['frames_with_marker']), scale=100, unit=' %')} "
+                      f"over {span}{err_text}) of the {int(table['within_budget'].sum())} configurations that meet "
+                      f"{budget_hz:g} Hz{fps_text}.{versus}", ok=decided and not costed)
     elif facts["emulated"]:
         fastest = table.loc[table["emulated_fps_median"].idxmax()]
         report.answer(f"No configuration meets {budget_hz:g} Hz; the fastest is "
@@ -120,7 +155,10 @@ def build_sweep_report(data: BenchData, *, budget_hz: float = 48.0, range_min_m:
                       f"({100 * best['recall']:.1f} %{fps_text}).", ok=False)
     else:
         report.answer(f"Highest recall (budget not applied, no emulated cost): {best_text} "
-                      f"({best['layout']}), recall {100 * best['recall']:.1f} %{err_text}.", ok=False)
+                      f"({best['layout']}), recall {100 * best['recall']:.1f} %{err_text}.{versus}", ok=False)
+    report.paragraph(detector_settings(frames_used(data, range_min_m, range_max_m)))
+    if facts["emulated"]:
+        report.paragraph(frame_rate_basis(data.frames))
 
     report.section("Recall and pose error against frame rate")
     if facts["emulated"]:
@@ -148,12 +186,18 @@ def build_sweep_report(data: BenchData, *, budget_hz: float = 48.0, range_min_m:
                                          f"Frames: {span}. Measured on {prov}.")
     else:
         report.paragraph("Without emulated cost there is no frame-rate axis; the table below ranks by recall.")
-    cols = ["rank", "label", "layout", *measure.CONFIG_PARAMS, "frames_with_marker", "recall", "trans_err_median_m",
-            "trans_err_p95_m", "rot_err_p95_deg", "emulated_fps_median", "host_time_median_s", "fp_per_mquad",
+    cols = ["rank", "label", "layout", *measure.CONFIG_PARAMS, "frames_with_marker", "recall", "recall_lo", "recall_hi",
+            "poses", "trans_err_median_m", "trans_err_p95_m", "trans_err_p95_m_lo", "trans_err_p95_m_hi",
+            "rot_err_p95_deg", "rot_err_p95_deg_lo", "rot_err_p95_deg_hi", "emulated_frames", "emulated_fps_median",
+            "emulated_fps_median_lo", "emulated_fps_median_hi", "emulated_fps_p05", "emulated_fps_worst",
+            "host_time_median_s", "quads", "fp_per_mquad", "fp_per_mquad_lo", "fp_per_mquad_hi", "budget_state",
             "within_budget", "pareto_recall", "pareto_pose", "config_id"]
-    report.table("configurations", table[cols],
+    report.table("configurations", table[[c for c in cols if c in table.columns]],
                  f"One row per configuration, ranked: within the budget first, then by recall, then by 95th-percentile "
-                 f"position error, then false detections per million quads, then frame rate. Measured on {prov}.")
+                 f"position error, then false detections per million quads, then frame rate. *_lo, *_hi: 95 % "
+                 f"intervals (rates Clopper-Pearson; errors and frame rates bootstrap over frames, "
+                 f"{stats.N_RESAMPLES} resamples); n: frames_with_marker, poses, emulated_frames, quads. "
+                 f"Measured on {prov}.")
 
     report.section("Effect of each parameter")
     effects = parameter_effects(table, best)

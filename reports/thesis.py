@@ -20,10 +20,11 @@ import math
 import numpy as np
 import pandas as pd
 
+from deckmark import stats
 from deckmark.bench.metrics import base_family
 
 from . import measure, style
-from .common import fill_meta, provenance
+from .common import fill_meta, frame_rate_basis, provenance
 from .html import Report
 from .load import BenchData
 
@@ -89,19 +90,35 @@ def measured_false_positives(data: BenchData) -> pd.DataFrame:
         return pd.DataFrame()
     rows = []
     for (family, k), g in neg.groupby(["family", "bits_corrected"]):
-        quads, fps = int(g["quads_found"].sum()), int(g["false_positives"].sum())
+        quads, fps = int(g["quads_found"].clip(lower=0).sum()), int(g["false_positives"].sum())
+        lo, hi = stats.clopper_pearson(min(fps, quads), quads) if quads else (np.nan, np.nan)
         row = {"family": family, "detector": ", ".join(sorted(map(str, g["detector"].unique()))),
                "bits_corrected": int(k), "negative_frames": len(g), "quads": quads, "false_positives": fps,
                "measured_pct_per_quad": 100.0 * fps / quads if quads else np.nan,
-               "ncodes": np.nan, "theory_pct": np.nan, "theory_4_rotations_pct": np.nan}
+               "measured_pct_per_quad_lo": 100.0 * lo, "measured_pct_per_quad_hi": 100.0 * hi,
+               "ncodes": np.nan, "theory_pct": np.nan, "theory_4_rotations_pct": np.nan, "theory_vs_measured": ""}
         try:
             fam = load_family(str(family))
             row.update(ncodes=fam.ncodes, theory_pct=100.0 * false_positive_rate(fam.nbits, fam.ncodes, int(k)),
                        theory_4_rotations_pct=100.0 * false_positive_rate(fam.nbits, fam.ncodes, int(k), rotations=4))
+            row["theory_vs_measured"] = theory_against_interval(row["theory_4_rotations_pct"],
+                                                                row["measured_pct_per_quad_lo"],
+                                                                row["measured_pct_per_quad_hi"])
         except DeckmarkError:
             pass  # an OpenCV dictionary or a family file not at hand: no theory for it
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def theory_against_interval(theory: float, lo: float, hi: float) -> str:
+    """Whether a theoretical rate lies inside a measured 95 % interval, or which side of it."""
+    if not all(np.isfinite([theory, lo, hi])):
+        return ""
+    if theory < lo:
+        return "measured above theory"
+    if theory > hi:
+        return "measured below theory"
+    return "agrees (theory inside the interval)"
 
 
 def _agrees(computed: float, printed: float, sig: int) -> float:
@@ -160,28 +177,73 @@ def accuracy_within(data: BenchData, frames: pd.DataFrame) -> pd.DataFrame:
     if data.poses is None or pos.empty:
         return pd.DataFrame()
     joined = measure.poses_with_conditions(data.poses, pos, None)
+    frames_n = len(pos.drop_duplicates(["scenario", "frame_id", "config_id"]))
+    detected = int(pos["array_detected"].astype(bool).sum())
+    rec_lo, rec_hi = stats.clopper_pearson(detected, len(pos))
     rows = []
     for method, g in joined.groupby("pose_method"):
         ok = g[g["pose_ok"]]
-        row = {"pose_method": method, "frames": len(pos.drop_duplicates(["scenario", "frame_id", "config_id"])),
-               "recall": float(pos["array_detected"].mean()), "poses": len(ok),
-               "trans_err_median_m": ok["trans_err_m"].median(),
-               "trans_err_p95_m": float(np.percentile(ok["trans_err_m"], 95)) if len(ok) else np.nan,
-               "trans_err_max_m": ok["trans_err_m"].max(),
-               "rot_err_median_deg": ok["rot_err_deg"].median(),
-               "rot_err_p95_deg": float(np.percentile(ok["rot_err_deg"], 95)) if len(ok) else np.nan,
-               "rot_err_max_deg": ok["rot_err_deg"].max()}
+        row = {"pose_method": method, "frames": frames_n, "recall": detected / len(pos), "recall_lo": rec_lo,
+               "recall_hi": rec_hi, "poses": len(ok)}
+        for err, unit in (("trans_err", "m"), ("rot_err", "deg")):
+            median, p95 = stats.bootstrap_quantiles(ok[f"{err}_{unit}"], [0.5, 0.95])
+            row[f"{err}_median_{unit}"] = median.value
+            row.update({f"{err}_p95_{unit}": p95.value, f"{err}_p95_{unit}_lo": p95.lo, f"{err}_p95_{unit}_hi": p95.hi})
+            row[f"{err}_max_{unit}"] = ok[f"{err}_{unit}"].max()
         row["within_thesis_bound_p95"] = bool(row["trans_err_p95_m"] < THESIS_TRANS_ERR_M
                                               and row["rot_err_p95_deg"] < THESIS_ROT_ERR_DEG)
+        # decided only when the whole interval lies on one side of both bounds
+        if row["trans_err_p95_m_hi"] < THESIS_TRANS_ERR_M and row["rot_err_p95_deg_hi"] < THESIS_ROT_ERR_DEG \
+                and len(ok) >= stats.MIN_FRAMES:
+            row["bound_verdict"] = "within (decided)"
+        elif (row["trans_err_p95_m_lo"] > THESIS_TRANS_ERR_M or row["rot_err_p95_deg_lo"] > THESIS_ROT_ERR_DEG) \
+                and len(ok) >= stats.MIN_FRAMES:
+            row["bound_verdict"] = "not within (decided)"
+        else:
+            row["bound_verdict"] = "not decided"
         row["within_thesis_bound_max"] = bool(row["trans_err_max_m"] < THESIS_TRANS_ERR_M
                                               and row["rot_err_max_deg"] < THESIS_ROT_ERR_DEG)
         rows.append(row)
     return pd.DataFrame(rows)
 
 
-def _pose_figure(report: Report, stats: pd.DataFrame, prov: str) -> None:
+def rate_verdict(frames: pd.DataFrame) -> tuple[bool | None, str]:
+    """The 48 Hz claim against the emulated rates of ``frames``: at the IPC the data was costed
+    at (nominal unless the scenario set one), and at the IPC the thesis's 48 Hz implies for the
+    same frames (the rate scales with the IPC: time = instructions / (IPC x clock)).
+
+    Returns (verdict, sentence): True / False when decided (the median's bootstrap interval
+    wholly above / below 48 Hz on at least ``stats.MIN_FRAMES`` frames), None when not decided.
+    """
+    fps = pd.to_numeric(frames["emulated_fps"], errors="coerce")
+    emulated = frames[np.isfinite(fps)]
+    e_fps = fps[np.isfinite(fps)].to_numpy(float)
+    median, p05 = stats.bootstrap_quantiles(e_fps, [0.5, 0.05])
+    detected = emulated["array_detected"].astype(bool) & ~emulated["is_negative"].astype(bool)
+    det_med = float(emulated.loc[detected, "emulated_fps"].median()) if detected.any() else np.nan
+    ipcs = sorted({float(v) for v in emulated.get("emulated_ipc", pd.Series(dtype=float)).dropna()})
+    ipc = ipcs[0] if len(ipcs) == 1 else np.nan
+    state = measure.bin_state(median.lo, median.hi, THESIS_RATE_HZ)
+    verdict = {"meets": True, "fails": False}.get(state) if len(e_fps) >= stats.MIN_FRAMES else None
+    words = {True: "≥ 48 Hz (decided)", False: "< 48 Hz (decided)", None: "against 48 Hz: not decided"}[verdict]
+    sizes = sorted({f"{w}x{h}" for w, h in emulated[["width_px", "height_px"]].drop_duplicates().itertuples(index=False)})
+    size_note = "" if sizes == ["640x480"] else f" at {', '.join(sizes)}, not the thesis's 640x480"
+    text = (f"emulated A33 rate {stats.interval_text(median.value, median.lo, median.hi, len(e_fps), unit=' Hz')} "
+            f"(median over frames{size_note}; 5th percentile {p05.value:.0f} Hz, worst {np.min(e_fps):.0f} Hz; "
+            f"frames with the array detected {det_med:.0f} Hz, {int(detected.sum())} of them) {words}")
+    if len(e_fps) < stats.MIN_FRAMES:
+        text += f" — {len(e_fps)} emulated frames, fewer than {stats.MIN_FRAMES}"
+    if np.isfinite(ipc) and np.isfinite(det_med):
+        implied = ipc * THESIS_RATE_HZ / det_med
+        text += (f"; the verdict uses IPC {ipc:g} ({', '.join(sorted(set(emulated['emulated_ipc_source'].dropna())))}); "
+                 f"the thesis's 48 Hz on the detected frames implies an IPC of {implied:.2f}, at which the "
+                 f"5th-percentile frame would run at {p05.value * implied / ipc:.0f} Hz")
+    return verdict, text
+
+
+def _pose_figure(report: Report, pose_stats: pd.DataFrame, prov: str) -> None:
     with style.figure(1, 2, size=(9.6, 3.4)) as (fig, axes):
-        for i, (m, s) in enumerate(stats.groupby("pose_method")):
+        for i, (m, s) in enumerate(pose_stats.groupby("pose_method")):
             s = s.sort_values("range_bin_m")
             axes[0, 0].plot(s["range_bin_m"], 100 * s["trans_err_p95_m"], marker="o", color=style.colour(i),
                             label=f"{m} 95th pct")
@@ -217,13 +279,16 @@ def build_thesis_report(data: BenchData) -> Report:
     else:
         method = "largest_tag" if "largest_tag" in set(acc["pose_method"]) else acc["pose_method"].iloc[0]
         a = acc[acc["pose_method"] == method].iloc[0]
-        ok = bool(a["within_thesis_bound_p95"])
+        state = a["bound_verdict"]
+        ok = {"within (decided)": True, "not within (decided)": False}.get(state)
         rule = f"{method}, the thesis's largest-tag rule" + ("" if method == "largest_tag" else " not in the data")
         if a["poses"] == 0:
             verdicts.append((False, f"pose within 5 m ({rule}): no pose produced (recall {100 * a['recall']:.0f} %)"))
         else:
-            verdicts.append((ok, f"pose within 5 m ({rule}): 95th percentile {100 * a['trans_err_p95_m']:.1f} cm "
-                                 f"and {a['rot_err_p95_deg']:.1f}° {'within' if ok else 'not within'} 23 cm and 5°"))
+            verdicts.append((ok, f"pose within 5 m ({rule}): 95th percentile "
+                                 f"{stats.interval_text(a['trans_err_p95_m'], a['trans_err_p95_m_lo'], a['trans_err_p95_m_hi'], scale=100, unit=' cm')} "
+                                 f"and {stats.interval_text(a['rot_err_p95_deg'], a['rot_err_p95_deg_lo'], a['rot_err_p95_deg_hi'], unit='°')} "
+                                 f"over {int(a['poses'])} poses: {state} against 23 cm and 5°"))
         report.table("accuracy_within_5m", acc,
                      f"Frames with the marker at ranges up to {THESIS_RANGE_M:g} m (the thesis: 'less than 5 m'); "
                      f"pose error of T_cam_array against the rendered ground truth, per pose method, over frames where a pose was produced; bound "
@@ -232,9 +297,9 @@ def build_thesis_report(data: BenchData) -> Report:
         joined = measure.poses_with_conditions(data.poses, frames, None)
         joined = joined[joined["pose_ok"]]
         joined["range_bin_m"] = measure.range_bins(joined["range_m"])
-        stats = measure.pose_error_stats(joined, ["pose_method", "range_bin_m"])
-        if not stats.empty:
-            _pose_figure(report, stats, provenance(data, frames))
+        pose_stats = measure.pose_error_stats(joined, ["pose_method", "range_bin_m"])
+        if not pose_stats.empty:
+            _pose_figure(report, pose_stats, provenance(data, frames))
 
     report.section("Frame rate against 48 Hz",
                    "Thesis: the 24-inch array detected and localized at 48 Hz at 640x480 on the JeVois A33 "
@@ -248,14 +313,12 @@ def build_thesis_report(data: BenchData) -> Report:
         rates = measure.candidates(frames)[["config_id", "label"]].merge(rates, on="config_id")
         rates["thesis_rate_hz"] = THESIS_RATE_HZ
         rates["ratio_to_thesis"] = rates["emulated_fps_median"] / THESIS_RATE_HZ
-        med = float(fps.median())
-        ok = med >= THESIS_RATE_HZ
-        sizes = sorted({f"{w}x{h}" for w, h in frames[["width_px", "height_px"]].drop_duplicates().itertuples(index=False)})
-        size_note = "" if sizes == ["640x480"] else f" at {', '.join(sizes)}, not the thesis's 640x480"
-        verdicts.append((ok, f"emulated A33 rate {med:.0f} Hz (median{size_note}) {'≥' if ok else '<'} 48 Hz"))
+        verdicts.append(rate_verdict(frames))
+        report.paragraph(frame_rate_basis(frames))
         report.table("frame_rate", rates,
-                     f"Median over frames of 1 / emulated JeVois A33 detection time, {which}. Measured on "
-                     f"{provenance(data, frames)}.")
+                     f"Median over frames of 1 / emulated JeVois A33 detection time with its 95 % bootstrap interval, "
+                     f"5th percentile and worst frame, and frames with and without the array detected apart, {which}. "
+                     f"{frame_rate_basis(frames)} Measured on {provenance(data, frames)}.")
 
     report.section("Table 3.1: false-positive rate against bits corrected")
     t31, why = table_3_1()
@@ -279,9 +342,12 @@ def build_thesis_report(data: BenchData) -> Report:
             report.table("false_positives_measured", measured,
                          "False detections per candidate quad (quads_found) on frames rendered without the marker, "
                          "percent, per family as the bench ran it (a subset such as tagCustom48h12[0-3] holds fewer "
-                         "codes, so its theory is lower) and bits corrected, beside the theory for the codes it holds. "
+                         "codes, so its theory is lower) and bits corrected, beside the theory for the codes it holds; "
+                         "*_lo, *_hi: the 95 % Clopper-Pearson interval (a zero count gives only an upper bound); "
+                         "theory_vs_measured: where the 4-rotation theory lies against that interval. "
                          f"Measured on {provenance(data, data.negatives)}.",
-                         digits={"theory_pct": 6, "theory_4_rotations_pct": 6, "measured_pct_per_quad": 4})
+                         digits={"theory_pct": 6, "theory_4_rotations_pct": 6, "measured_pct_per_quad": 4,
+                                 "measured_pct_per_quad_lo": 4, "measured_pct_per_quad_hi": 4})
         with style.figure() as (fig, ax):
             ax = ax[0, 0]
             for i, (fam, g) in enumerate(t31.groupby("family")):
@@ -322,16 +388,21 @@ def build_thesis_report(data: BenchData) -> Report:
     if data.frames["sea_state"].max() >= 0:
         report.section("Detection by sea state")
         pos = data.positives
-        by = pos.groupby("sea_state")["array_detected"].agg(frames="size", recall="mean").reset_index()
-        report.table("recall_by_sea_state", by, f"Recall per WMO sea state of the rendered deck motion. Measured on {prov}.")
+        by = pos.groupby("sea_state")["array_detected"].agg(frames="size", detected="sum").reset_index()
+        by = stats.with_rate_interval(by, "detected", "frames", "recall")
+        report.table("recall_by_sea_state", by, f"Recall per WMO sea state of the rendered deck motion, with 95 % "
+                                                f"Clopper-Pearson intervals. Measured on {prov}.")
 
     checks = [v for v in verdicts if not v[1].startswith("Table 3.1") and not v[1].startswith("wave")]
     if not verdicts:
         report.answer("Nothing in this data can be compared with the thesis.", ok=False)
     else:
-        passed = sum(ok for ok, _ in checks)
+        passed = sum(ok is True for ok, _ in checks)
+        open_ = sum(ok is None for ok, _ in checks)
         head = (f"{passed} of {len(checks)} measured claims reproduced" if checks else
                 "no measured claim could be checked")
+        if open_:
+            head += f", {open_} not decided"
         report.answer(f"{head}: " + "; ".join(text for _, text in verdicts) + ".",
                       ok=bool(checks) and passed == len(checks))
     return report

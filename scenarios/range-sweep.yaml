@@ -36,4 +36,4 @@ sweep:
     pose.azimuth_deg: {uniform: [0.0, 360.0]}
     pose.elevation_deg: {uniform: [50.0, 90.0]}
 negatives: {frames: 4, scene: {marker: null}, random: {pose.range_m: {uniform: [1.0, 10.0]}}}
-armcost: {enabled: true, frames_per_config: 1}
+armcost: {enabled: true, frames_per_config: 10}

@@ -54,7 +54,7 @@ sweep:
     motion.time_s: {uniform: [0.0, 30.0]}
 part_frames: 8   # one approach (the 8 path points of one sea state) per part, in order, for joint_tracked
 pose_methods: [largest_tag, joint, joint_tracked]
-armcost: {enabled: true, frames_per_config: 2, budget: "48hz,256mb"}
+armcost: {enabled: true, frames_per_config: 10, budget: "48hz,256mb"}
 reference:
   thesis_claim: {max_range_m: 5.0, trans_err_m: 0.23, rot_err_deg: 5.0}
   # Thesis section 6.1.3: 15 landings in scaled sea states as high as six.

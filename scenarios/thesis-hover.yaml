@@ -44,7 +44,7 @@ negatives:
     pose.range_m: {uniform: [0.5, 5.0]}
     motion.time_s: {uniform: [0.0, 30.0]}
 pose_methods: [largest_tag, joint]
-armcost: {enabled: true, frames_per_config: 2, budget: "48hz,256mb"}
+armcost: {enabled: true, frames_per_config: 10, budget: "48hz,256mb"}
 reference:
   # Thesis Table 5.3 (line ~1008): mean and standard deviation of the UKF's relative deck pose
   # error over 35 s of each hover, by wave amplitude (model scale, m). These are the filtered

@@ -116,6 +116,10 @@ def make_tables(layouts: dict | None = None, configs: list[dict] | None = None,
                     array_detected=array_detected, tags_detected=tags_detected, false_positives=false_positives,
                     quads_found=quads, host_time_s=0.004, emulated_time_s=1.0 / frame_fps, emulated_fps=frame_fps,
                     peak_rss_mb=20.0, fits_budget=bool(frame_fps >= 48.0) if emulated else pd.NA,
+                    emulated_cores=4.0 if emulated else float("nan"),
+                    emulated_clock_hz=1.35e9 if emulated else float("nan"),
+                    emulated_ipc=1.0 if emulated else float("nan"),
+                    emulated_ipc_source="nominal (the fixture)" if emulated else "",
                     layout=array_name))
                 if negative:
                     continue

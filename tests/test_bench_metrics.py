@@ -104,7 +104,9 @@ def test_range_bins_distinct_and_edges():
 
 FILL = dict(height_m=1.0, view_angle_deg=0.0, tilt_deg=0.0, haze_visibility_m=math.inf, sun_elevation_deg=45.0,
             sea_state=-1, camera="cam", width_px=160, height_px=120, frame_index=0, nedges=-1, nsegments=-1,
-            peak_rss_mb=math.nan, instructions_critical_path=math.nan, armcost_reason="")
+            peak_rss_mb=math.nan, instructions_critical_path=math.nan, armcost_reason="", corner_refinement="none",
+            aruco_params="", emulated_cores=math.nan, emulated_clock_hz=math.nan, emulated_ipc=math.nan,
+            emulated_ipc_source="")
 MOTION = dict(wave_kind="none", wave_amplitude_m=0.0, motion_time_s=0.0, deck_roll_deg=0.0, deck_pitch_deg=0.0,
               deck_heave_m=0.0)
 
@@ -166,6 +168,17 @@ def test_summary_recall_ranges_and_false_positives():
     assert row["trans_err_p95_m"] == pytest.approx(np.quantile(ok, 0.95))
     assert row["emulated_fps_median"] == pytest.approx(60.0) and bool(row["fits_budget"]) is True
     assert row["positive_frames"] == 80 and row["negative_frames"] == 4
+    # every rate with its exact interval, recomputed with scipy; the bootstrap ones hold their point
+    from scipy.stats import binomtest
+
+    for col, k, n, scale in (("recall", 57, 80, 1.0), ("false_positives_per_mquad", 4, 1000, 1e6),
+                             ("false_positive_frame_fraction", 2, 4, 1.0), ("fits_budget_fraction", 84, 84, 1.0)):
+        ci = binomtest(k, n).proportion_ci(method="exact")
+        assert (row[f"{col}_lo"], row[f"{col}_hi"]) == pytest.approx((scale * ci.low, scale * ci.high)), col
+    for col in ("trans_err_median_m", "trans_err_p95_m", "max_reliable_range_m"):
+        assert row[f"{col}_lo"] <= row[col] <= row[f"{col}_hi"], col
+    # 2 m passes on 19 of 20: a resample often drops it below 0.95, so the interval reaches down to 1 m
+    assert row["max_reliable_range_m_lo"] == pytest.approx(1.0) and row["max_reliable_range_m_hi"] <= 4.0
 
 
 def test_summary_without_negatives_or_emulation():

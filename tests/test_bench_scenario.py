@@ -1,8 +1,14 @@
 """Scenario files: validation with clear errors, and the expansion into frames x configurations."""
 
+import itertools
+import math
+from collections import Counter
 from pathlib import Path
 
+import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from deckmark.errors import DeckmarkError
 from deckmark.scenario import load_scenario
@@ -82,12 +88,18 @@ def test_expansion_grid_random_seeds_and_resizing():
     assert {p.overrides["seed"] for p in neg}.isdisjoint({p.overrides["seed"] for p in a})
     # deterministic
     assert [p.overrides for p in sr.frame_plans(sc)] == [p.overrides for p in plans]
-    # --frames thins the grid evenly, or repeats it with fresh draws
-    thin = [p.overrides["pose.range_m"] for p in sr.frame_plans(sc.with_frames(3)) if p.layout == "a"]
-    assert thin == [1.0, 2.0, 3.0]
+    # --frames a multiple of the grid repeats each point, with fresh draws and seeds
+    once = [p.overrides["pose.range_m"] for p in sr.frame_plans(sc.with_frames(3)) if p.layout == "a"]
+    assert once == [1.0, 2.0, 3.0]
     more = [p for p in sr.frame_plans(sc.with_frames(9)) if p.layout == "a"]
     assert [p.overrides["pose.range_m"] for p in more] == [1.0] * 3 + [2.0] * 3 + [3.0] * 3
     assert len({p.overrides["seed"] for p in more}) == 9
+    # otherwise the grid is sampled stratified, never cut short: fewer frames than points
+    # take distinct points, more take every point and spread the rest
+    two = [p.overrides["pose.range_m"] for p in sr.frame_plans(sc.with_frames(2)) if p.layout == "a"]
+    assert len(set(two)) == 2 and two == sorted(two)
+    four = [p.overrides["pose.range_m"] for p in sr.frame_plans(sc.with_frames(4)) if p.layout == "a"]
+    assert sorted(Counter(four).values()) == [1, 1, 2] and four == sorted(four)
     assert len([p for p in sr.frame_plans(sc.with_frames(negatives=0)) if p.is_negative]) == 0
     with pytest.raises(DeckmarkError, match="--frames"):
         sc.with_frames(0)
@@ -171,3 +183,137 @@ def test_identical_configurations_are_refused_naming_both():
     with pytest.raises(DeckmarkError) as err:
         sr.build_plan(sc)
     assert err.value.field == "detectors.grid" and "configurations 0 and 2 are identical" in err.value.message
+
+
+# -- the sampling design of --frames ---------------------------------------------------------
+
+def _old_design(G, n):
+    """The design before stratification: frame i at grid point floor(i * G / n)."""
+    return [(i * G) // n for i in range(n)]
+
+
+def test_lens_sweep_five_frames_cover_every_camera_and_every_range():
+    # 5 cameras x 5 ranges, range the inner axis: five frames used to be five cameras at 1 m
+    sc = load_scenario(ROOT / "scenarios" / "lens-sweep.yaml").with_frames(5)
+    grid = sc.sweep.grid
+    for layout in sc.layouts:
+        frames = [p for p in sr.frame_plans(sc) if p.layout == layout.name]
+        assert len(frames) == 5
+        cameras = [grid["camera"].index(p.overrides["camera"]) for p in frames]
+        ranges = [p.overrides["pose.range_m"] for p in frames]
+        assert sorted(cameras) == [0, 1, 2, 3, 4]
+        assert sorted(ranges) == sorted(grid["pose.range_m"])
+    # and both layouts see the same five conditions
+    a, b = ([p.overrides for p in sr.frame_plans(sc) if p.layout == layout.name] for layout in sc.layouts)
+    assert [{k: v for k, v in x.items() if k != "marker.array"} for x in a] == \
+           [{k: v for k, v in x.items() if k != "marker.array"} for x in b]
+
+
+def test_lens_sweep_full_grid_is_unchanged():
+    # the scenario's own 25 frames: exactly the design cached results were made with
+    sc = load_scenario(ROOT / "scenarios" / "lens-sweep.yaml")
+    points = list(itertools.product(sc.sweep.grid["camera"], sc.sweep.grid["pose.range_m"]))
+    frames = [p for p in sr.frame_plans(sc) if p.layout == sc.layouts[0].name]
+    assert [(p.overrides["camera"], p.overrides["pose.range_m"]) for p in frames] == points
+    assert [p.overrides["seed"] for p in frames] == [sr.frame_seed(sc.seed, 0, i) for i in range(25)]
+
+
+shapes = st.lists(st.integers(1, 6), min_size=1, max_size=4).filter(lambda s: math.prod(s) <= 400)
+
+
+@settings(max_examples=200, deadline=None)
+@given(sizes=shapes, n=st.integers(1, 900), seed=st.integers(0, 2**40))
+def test_design_is_balanced_on_every_axis(sizes, n, seed):
+    G = math.prod(sizes)
+    design = sr.grid_design(sizes, n, seed, 0)
+    assert len(design) == n and np.all(np.diff(design) >= 0) and design.min() >= 0 and design.max() < G
+    per_point = np.bincount(design, minlength=G)
+    full, left = divmod(n, G)
+    # the whole grid n // G times, the rest on distinct points
+    assert set(per_point.tolist()) <= {full, full + 1} and int((per_point == full + 1).sum()) == left
+    coords = np.stack(np.unravel_index(design, sizes), axis=1)
+    for axis, m in enumerate(sizes):
+        counts = np.bincount(coords[:, axis], minlength=m)
+        assert counts.max() - counts.min() <= 1, (axis, counts)
+        if left >= max(sizes):
+            extra = np.bincount(np.unravel_index(np.flatnonzero(per_point > full), sizes)[axis], minlength=m)
+            assert extra.min() >= 1  # the leftover frames alone cover every value of every axis
+    assert np.array_equal(design, sr.grid_design(sizes, n, seed, 0))  # from the seed alone
+
+
+@settings(max_examples=100, deadline=None)
+@given(sizes=shapes, k=st.integers(1, 5), seed=st.integers(0, 2**31))
+def test_multiples_of_the_grid_keep_the_old_design(sizes, k, seed):
+    G = math.prod(sizes)
+    assert sr.grid_design(sizes, k * G, seed, 0).tolist() == _old_design(G, k * G)
+
+
+@settings(max_examples=100, deadline=None)
+@given(sizes=shapes, count=st.integers(0, 400), seed=st.integers(0, 2**31))
+def test_balanced_points_are_distinct_and_balanced(sizes, count, seed):
+    count = min(count, math.prod(sizes))
+    points = sr.balanced_points(sizes, count, np.random.default_rng(seed))
+    assert points.shape == (count, len(sizes))
+    assert len({tuple(p) for p in points.tolist()}) == count
+    for axis, m in enumerate(sizes):
+        counts = np.bincount(points[:, axis], minlength=m)
+        assert counts.max() - counts.min() <= 1
+        assert (counts >= 1).all() == (count >= m)
+
+
+def test_balanced_points_refuse_impossible_requests():
+    rng = np.random.default_rng(0)
+    with pytest.raises(ValueError, match="count <= 6"):
+        sr.balanced_points([2, 3], 7, rng)
+    with pytest.raises(ValueError, match="at least one value"):
+        sr.balanced_points([2, 0], 0, rng)
+
+
+def test_leftover_points_depend_on_the_seed_and_spread_a_single_axis():
+    # 4 of 12 ranges: one in each third of the axis (a stratified draw), the offset from the seed
+    picks = {tuple(sr.grid_design([12], 4, seed, 0).tolist()) for seed in range(20)}
+    assert len(picks) > 1
+    for p in picks:
+        assert [i // 3 for i in p] == [0, 1, 2, 3]
+    # positives and negatives draw their leftover points apart
+    assert any(sr.grid_design([12], 4, seed, 0).tolist() != sr.grid_design([12], 4, seed, 1).tolist()
+               for seed in range(5))
+
+
+@settings(max_examples=30, deadline=None)
+@given(sizes=st.lists(st.integers(1, 4), min_size=1, max_size=3), n=st.integers(1, 60), seed=st.integers(0, 2**31))
+def test_seeds_and_random_draws_stay_per_frame_index(sizes, n, seed):
+    from deckmark.scenario import RandomParam, Sweep
+
+    sweep = Sweep(grid={f"axis{k}.value": list(range(m)) for k, m in enumerate(sizes)},
+                  random={"sun.elevation_deg": RandomParam(uniform=(10.0, 80.0))})
+    frames = sr.sweep_overrides(sweep, n, seed, 0)
+    design = sr.grid_design(sizes, n, seed, 0)
+    for i, values in enumerate(frames):
+        assert values["seed"] == sr.frame_seed(seed, 0, i)
+        expected = float(np.random.default_rng(values["seed"]).uniform(10.0, 80.0))
+        assert values["sun.elevation_deg"] == expected
+        assert tuple(values[f"axis{k}.value"] for k in range(len(sizes))) == \
+               tuple(int(c) for c in np.unravel_index(design[i], sizes))
+
+
+def test_tiny_scenario_single_frame_is_its_cached_one_metre_frame():
+    # tests/test_bench_e2e.py resizes the tiny scenario to one frame and finds it in the cache of
+    # the full run: the leftover draw of seed 3 must keep picking frame 0's point, 1 m
+    sc = load_scenario(ROOT / "scenarios" / "tiny-test.yaml")
+    full = [p.overrides for p in sr.frame_plans(sc) if not p.is_negative]
+    one = [p.overrides for p in sr.frame_plans(sc.with_frames(1, 0))]
+    assert one == [full[0]] and one[0]["pose.range_m"] == 1.0
+
+
+def test_emulated_frames_span_the_ranges():
+    from deckmark.bench.sweep import _armcost_sample
+
+    ranges = [r for r in (1.0, 2.0, 4.0, 8.0) for _ in range(6)]
+    pick = _armcost_sample(ranges, 10)
+    assert len(pick) == 10
+    per_range = {r: sum(1 for i in pick if ranges[i] == r) for r in (1.0, 2.0, 4.0, 8.0)}
+    # dealt in turn: every range, as evenly as possible (nearest first for the remainder)
+    assert per_range == {1.0: 3, 2.0: 3, 4.0: 2, 8.0: 2}
+    assert _armcost_sample(ranges, 100) == set(range(len(ranges)))
+    assert _armcost_sample(ranges, 0) == set() and _armcost_sample([], 5) == set()

@@ -148,3 +148,37 @@ def test_opencv_failure_on_a_tiny_image_is_a_clear_error():
         with pytest.raises(DeckmarkError, match="OpenCV failed on a 9x9 image") as e:
             det.detect(np.zeros((9, 9), np.uint8))
     assert e.value.field == "image"
+
+
+def _subpixel_marker(scale: int = 8, offset=(3, 5)) -> tuple[np.ndarray, np.ndarray]:
+    """A DICT_4X4_50 marker drawn 8x finer and area-averaged: true corners off the pixel grid."""
+    d = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50)
+    side = 96 * scale
+    big = np.full((320 * scale, 320 * scale), 255, np.uint8)
+    y0, x0 = 100 * scale + offset[0], 90 * scale + offset[1]
+    big[y0:y0 + side, x0:x0 + side] = cv2.aruco.generateImageMarker(d, 17, side)
+    small = big.reshape(320, scale, 320, scale).mean(axis=(1, 3))
+    small = cv2.GaussianBlur(small, (0, 0), 0.8).astype(np.uint8)
+    # a fine pixel k covers [k*s, (k+1)*s) and its coarse centre is at (k + 0.5) / s - 0.5
+    lo_x, lo_y = x0 / scale - 0.5, y0 / scale - 0.5
+    hi_x, hi_y = (x0 + side) / scale - 0.5, (y0 + side) / scale - 0.5
+    return small, np.array([[lo_x, lo_y], [hi_x, lo_y], [hi_x, hi_y], [lo_x, hi_y]])
+
+
+def test_aruco_runs_with_subpixel_corner_refinement_unless_told_otherwise():
+    from deckmark.bench.detect.config import ARUCO_BEST_PRACTICE
+
+    default = DetectorConfig(detector="aruco", family="DICT_4X4_50")
+    assert default.aruco_params_dict == ARUCO_BEST_PRACTICE == {"cornerRefinementMethod": "CORNER_REFINE_SUBPIX"}
+    off = DetectorConfig(detector="aruco", family="DICT_4X4_50", aruco_params={"cornerRefinementMethod": "CORNER_REFINE_NONE"})
+    assert off.aruco_params_dict == {"cornerRefinementMethod": "CORNER_REFINE_NONE"} and off.config_id != default.config_id
+    # libapriltag configurations are left alone
+    assert DetectorConfig(family="tag36h11").aruco_params == ()
+    img, truth = _subpixel_marker()
+    errors = {}
+    for name, config in (("subpix", default), ("none", off)):
+        with make_detector(config) as det:
+            (found,) = det.detect(img)
+        errors[name] = float(np.sqrt(np.mean(np.sum((found.corners_px - truth) ** 2, axis=1))))
+    # the refinement is what makes ArUco corners fit for a pose: several times closer here
+    assert errors["subpix"] < 0.3 and errors["none"] > 3 * errors["subpix"], errors

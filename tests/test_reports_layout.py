@@ -13,7 +13,8 @@ from deckmark.reports.load import load_results
 
 @pytest.fixture()
 def folder(tmp_path):
-    return fx.write_folder(tmp_path / "run", fx.make_tables())
+    # 12 frames a range bin: above the 10 that a verdict needs (deckmark.stats.MIN_FRAMES)
+    return fx.write_folder(tmp_path / "run", fx.make_tables(frames_per_range=12))
 
 
 def _report(folder, tmp_path, **kw):
@@ -58,18 +59,19 @@ def test_every_plot_and_table_present_and_from_data(folder, tmp_path):
 
 def test_recommendation_follows_the_data(tmp_path):
     # 95th-percentile error ranks qualifying layouts: rec48h12 has the smallest pose_k of those in budget
-    base = fx.make_tables()
+    base = fx.make_tables(frames_per_range=40)
     f1 = fx.write_folder(tmp_path / "a", base)
     _, r1, p1, _ = _report(f1, tmp_path / "a")
     first = r1.tables["ranking"].iloc[0]
     assert first["label"] == "rec48h12"
     assert f"{100 * first['trans_err_p95_m']:.1f} cm" in p1.answer
     assert f"{first['emulated_fps_median']:.0f} Hz" in p1.answer
+    assert p1.answer.startswith("Recommended") and "decided:" in p1.answer and "not decided" not in p1.answer
 
     # make the 48h12 array too slow for the budget: the recommendation moves on, and says why
     layouts = {k: dict(v) for k, v in fx.LAYOUTS.items()}
     layouts["rec48h12"]["fps_base"] = 30.0
-    f2 = fx.write_folder(tmp_path / "b", fx.make_tables(layouts=layouts))
+    f2 = fx.write_folder(tmp_path / "b", fx.make_tables(layouts=layouts, frames_per_range=40))
     _, r2, p2, _ = _report(f2, tmp_path / "b")
     assert r2.tables["ranking"].iloc[0]["label"] == "rec24h13"
     assert "rec24h13" in p2.answer.split("—")[0]
@@ -121,5 +123,69 @@ def test_several_configurations_per_layout(tmp_path):
     # each layout's row is its best-ranked configuration
     for _, row in ranking.iterrows():
         assert row["rank"] == full[full["layout"] == row["layout"]]["rank"].min()
-    # the answer's "Next" is the second layout, not another configuration of the first
-    assert page.answer.rstrip(".").endswith(ranking.iloc[1]["label"])
+    # the runner-up the verdict compares with is the second layout, not another configuration of the first
+    assert f"for {ranking.iloc[1]['label']} (margin" in page.answer
+
+
+def test_few_frames_per_bin_leave_the_pick_not_decided(tmp_path):
+    folder = fx.write_folder(tmp_path / "run", fx.make_tables(frames_per_range=4))
+    _, report, page, _ = _report(folder, tmp_path)
+    assert page.answer.startswith("Not decided") and "rec48h12 leads" in page.answer
+    assert "only 4 frames (fewer than 10)" in page.answer
+    assert any("at least 10 frames in every envelope range bin" in m for m in page.missing)
+
+
+def test_overlapping_intervals_leave_the_pick_not_decided_and_say_what_would_decide(tmp_path):
+    layouts = {"a": dict(fx.LAYOUTS["rec48h12"]), "b": dict(fx.LAYOUTS["rec48h12"], pose_k=0.00402)}
+    folder = fx.write_folder(tmp_path / "run", fx.make_tables(layouts=layouts, frames_per_range=40))
+    _, report, page, _ = _report(folder, tmp_path)
+    assert page.answer.startswith("Not decided") and "the 95 % intervals overlap" in page.answer
+    assert "frames per candidate would separate them" in page.answer
+    ranking = report.tables["ranking"].set_index("label")
+    # the margin stated is the difference of the two points, in cm
+    margin = 100 * (ranking.loc["b", "trans_err_p95_m"] - ranking.loc["a", "trans_err_p95_m"])
+    assert f"(margin {margin:+.3g} cm)" in page.answer
+
+
+def test_every_rate_interval_is_the_exact_binomial_one(folder, tmp_path):
+    from scipy.stats import binomtest
+
+    _, report, _, path = _report(folder, tmp_path)
+    ranking = pd.read_csv(report.csv_path(path, "ranking"))
+    for _, row in ranking.iterrows():
+        n = int(row["envelope_frames"])
+        k = int(round(row["envelope_recall"] * n))
+        ci = binomtest(k, n).proportion_ci(method="exact")
+        assert (row["envelope_recall_lo"], row["envelope_recall_hi"]) == pytest.approx((ci.low, ci.high))
+    fp = pd.read_csv(report.csv_path(path, "false_positives"))
+    for _, row in fp.iterrows():
+        ci = binomtest(int(row["false_positives"]), int(row["quads"])).proportion_ci(method="exact")
+        assert (row["fp_per_mquad_lo"], row["fp_per_mquad_hi"]) == pytest.approx((1e6 * ci.low, 1e6 * ci.high))
+        ci = binomtest(int(row["fp_frames"]), int(row["negative_frames"])).proportion_ci(method="exact")
+        assert (row["fp_frame_fraction_lo"], row["fp_frame_fraction_hi"]) == pytest.approx((ci.low, ci.high))
+    curve = pd.read_csv(report.csv_path(path, "recall_vs_range"))
+    for _, row in curve.iterrows():
+        ci = binomtest(int(row["detected"]), int(row["frames"])).proportion_ci(method="exact")
+        assert (row["recall_lo"], row["recall_hi"]) == pytest.approx((ci.low, ci.high))
+        assert row["few_frames"] == (row["frames"] < 10)
+    # bootstrap intervals hold their point estimate
+    for col in ("trans_err_p95_m", "emulated_fps_median", "max_reliable_range_m"):
+        assert (ranking[f"{col}_lo"] <= ranking[col] + 1e-12).all() and (ranking[col] <= ranking[f"{col}_hi"] + 1e-12).all()
+
+
+def test_a_layout_the_arm_model_cannot_cost_is_not_costed_never_does_not_fit(tmp_path):
+    from deckmark.reports.layout import layout_table
+
+    tables = fx.make_tables(frames_per_range=12)
+    frames = tables["frames"]
+    aruco = frames["detector"] == "aruco"
+    frames.loc[aruco, "emulated_fps"] = np.nan
+    frames["fits_budget"] = frames["fits_budget"].astype("boolean")
+    frames.loc[aruco, "fits_budget"] = pd.NA
+    data = load_results(fx.write_folder(tmp_path / "run", tables))
+    table, _ = layout_table(data, range_min_m=1.0, range_max_m=5.0, budget_hz=48.0)
+    row = table.set_index("layout").loc["aruco_grid"]
+    assert row["budget_state"] == "not costed"
+    # it does not cover the envelope (too small), but the budget is not what rules it out
+    assert row["qualifies"] == bool(row["covers_envelope"])
+    assert set(table.loc[table["layout"] != "aruco_grid", "budget_state"]) <= {"meets", "fails", "open"}

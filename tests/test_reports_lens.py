@@ -20,7 +20,7 @@ def test_threshold_of_a_known_step():
     obs = pd.DataFrame({"px_per_bit": ppb, "detected": ppb >= 3.0})
     t = lens.measure_threshold(obs, 0.95)
     assert t["threshold_px_per_bit"] == 3.0
-    assert t["p05_px_per_bit"] == t["p95_px_per_bit"] == 3.0
+    assert t["threshold_px_per_bit_lo"] == t["threshold_px_per_bit_hi"] == 3.0
     assert t["bracket_low_px_per_bit"] == 3.0  # the bin [2.5, 3) fails, [3, 3.5) holds
     # a failing top bin leaves no reliable span: no threshold, said as NaN
     obs2 = pd.DataFrame({"px_per_bit": ppb, "detected": (ppb >= 3.0) & (ppb < 11.5)})
@@ -65,6 +65,14 @@ def test_lens_report_from_the_data(tmp_path):
     assert "jevois-ar0135-125deg" in cams.index
     assert cams.loc["jevois-ar0135-125deg", "max_range_m"] == pytest.approx(393.9 * 0.06096 / T)
     assert cams.loc["jevois-ar0135-125deg", "max_range_5px_m"] == pytest.approx(393.9 * 0.06096 / 5.0)
+    # the pick is conservative: coverage is judged at the interval's high end of the threshold
+    thr = report.tables["threshold"].iloc[0]
+    T_hi = thr["threshold_px_per_bit_hi"]
+    assert thr["threshold_px_per_bit_lo"] <= T <= T_hi and thr["resamples"] == 1000
+    assert thr["frames"] == tags.drop_duplicates(["frame_id"]).shape[0]
+    assert np.allclose(cams["max_range_conservative_m"], cams["fx_px"] * 0.06096 / max(T, T_hi))
+    assert (cams["covers_envelope"] == ((cams["min_range_m"] <= 1.0) & (cams["max_range_conservative_m"] >= 5.0))).all()
+    assert f"{max(T, T_hi):g} px/bit" in page.answer and "conservative end" in page.answer
     # one camera in the data: the distortion comparison says what it needs
     assert any("more than one camera" in m for m in page.missing)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pandas as pd
+import scipy.stats
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -41,7 +42,9 @@ def test_sweep_report_numbers_come_from_the_frames(tmp_path):
     ok = table[table["emulated_fps_median"] >= 48.0]
     best = table.iloc[0]
     assert best["recall"] == ok["recall"].max()
-    assert f"{100 * best['recall']:.1f} %" in page.answer
+    assert f"{100 * best['recall']:.3g} [{100 * best['recall_lo']:.3g}, {100 * best['recall_hi']:.3g}] %" in page.answer
+    # the runner-up comparison is in the answer, decided or not
+    assert "Over the runner-up, " in page.answer
     # Pareto flags against a brute-force check
     for i, row in table.iterrows():
         dominated = ((table["recall"] >= row["recall"]) & (table["emulated_fps_median"] >= row["emulated_fps_median"])
@@ -99,5 +102,9 @@ def test_fits_budget_fraction_counts_emulated_frames_only():
     rates = measure.frame_rates(frames).set_index("config_id").loc["a"]
     assert rates["emulated_frames"] == 2 and rates["emulated_fps_median"] == 55.0
     assert rates["fits_budget_fraction"] == 1.0 and rates["host_time_median_s"] == pytest.approx(0.025)
+    # 2 of 2: the exact interval's lower end, from scipy (0.025 ** (1 / 2))
+    ref = scipy.stats.binomtest(2, 2).proportion_ci(method="exact")
+    assert rates["fits_budget_fraction_lo"] == pytest.approx(ref.low) and rates["fits_budget_fraction_hi"] == 1.0
+    assert rates["emulated_fps_worst"] == 50.0 and 50.0 <= rates["emulated_fps_median_lo"] <= 55.0
     frames["fits_budget"] = pd.array([True, False, None, None], dtype="boolean")  # as the bench writes it
     assert measure.frame_rates(frames)["fits_budget_fraction"].iloc[0] == 0.5

@@ -73,7 +73,12 @@ def test_wave_tables_flag_rows_that_do_not_follow():
 
 
 def test_accuracy_and_rate_verdicts_follow_the_data(tmp_path):
-    folder, report, page, path = _thesis(tmp_path / "a")
+    # 20 frames a range and a pose error well inside 23 cm: enough for the intervals to decide both claims
+    good = {k: dict(v) for k, v in fx.LAYOUTS.items()}
+    good["rec48h12"].update(pose_k=0.002)
+    # (no frames at 5 m, where the fixture's largest-tag rotation error reaches 5.25 degrees)
+    folder, report, page, path = _thesis(tmp_path / "a", layouts=good, frames_per_range=20,
+                                         ranges_m=(0.3, 0.5, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0))
     acc = pd.read_csv(report.csv_path(path, "accuracy_within_5m")).set_index("pose_method")
     poses = pd.read_parquet(folder / "poses.parquet")
     frames = pd.read_parquet(folder / "frames.parquet")
@@ -84,7 +89,13 @@ def test_accuracy_and_rate_verdicts_follow_the_data(tmp_path):
     assert acc.loc["largest_tag", "trans_err_p95_m"] == pytest.approx(np.percentile(p["trans_err_m"], 95))
     assert acc.loc["largest_tag", "rot_err_max_deg"] == pytest.approx(p["rot_err_deg"].max())
     assert page.answer.startswith("2 of 2 measured claims reproduced")
-    assert f"95th percentile {100 * acc.loc['largest_tag', 'trans_err_p95_m']:.1f} cm" in page.answer
+    a = acc.loc["largest_tag"]
+    assert (f"95th percentile {100 * a['trans_err_p95_m']:.3g} [{100 * a['trans_err_p95_m_lo']:.3g}, "
+            f"{100 * a['trans_err_p95_m_hi']:.3g}] cm") in page.answer
+    assert a["bound_verdict"] == "within (decided)" and a["trans_err_p95_m_hi"] < 0.23
+    # the rate verdict states its n, its interval, the IPC it uses and the IPC the thesis implies
+    assert "≥ 48 Hz (decided)" in page.answer and "the verdict uses IPC" in page.answer
+    assert "implies an IPC of" in page.answer
     rate = pd.read_csv(report.csv_path(path, "frame_rate"))
     assert rate["emulated_fps_median"].iloc[0] == pytest.approx(
         frames[(frames["family"] == "tagCustom48h12")]["emulated_fps"].median())
@@ -92,9 +103,14 @@ def test_accuracy_and_rate_verdicts_follow_the_data(tmp_path):
     # a worse pose and a slower detector: both claims fail, and the page says so
     layouts = {k: dict(v) for k, v in fx.LAYOUTS.items()}
     layouts["rec48h12"].update(pose_k=0.02, fps_base=30.0)
-    _, r2, p2, _ = _thesis(tmp_path / "b", layouts=layouts)
+    _, r2, p2, _ = _thesis(tmp_path / "b", layouts=layouts, frames_per_range=20)
     assert p2.answer.startswith("0 of 2 measured claims reproduced")
-    assert "not within 23 cm" in p2.answer and "< 48 Hz" in p2.answer
+    assert "not within (decided) against 23 cm" in p2.answer and "< 48 Hz (decided)" in p2.answer
+
+    # few frames: 7 poses within 5 m decide nothing, and the answer says so
+    _, r3, p3, _ = _thesis(tmp_path / "c", frames_per_range=1, negatives=0)
+    assert ", 2 not decided" in p3.answer.split(":")[0]
+    assert "not decided against 23 cm" in p3.answer and "fewer than 10" in p3.answer
 
 
 def test_thesis_report_without_poses_or_cost(tmp_path):

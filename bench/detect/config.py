@@ -26,6 +26,13 @@ CONFIG_SOURCE = "detector config"
 # 2 bits would need a 4.67e9-byte decode table (families.theory.decode_table_bytes).
 THESIS_FAMILY = "tagCustom48h12[0-3]"
 THESIS_BITS_CORRECTED = 2
+# OpenCV's ArUco tutorial and its DetectorParameters documentation advise sub-pixel corner
+# refinement whenever the corners feed a pose: without it the corners are the polygon's
+# integer-ish vertices (median corner error 0.76 px against 0.05 px for libapriltag on the
+# bench's range sweep). So an ArUco or ChArUco configuration gets it unless it says otherwise
+# (``cornerRefinementMethod: CORNER_REFINE_NONE``), and the setting is part of its config id.
+ARUCO_DETECTORS = ("aruco", "charuco")
+ARUCO_BEST_PRACTICE = {"cornerRefinementMethod": "CORNER_REFINE_SUBPIX"}
 # One line per detector setting, with its unit: the help of every command line that sets them
 # (deckmark detect, deckmark armcost), so the two say the same.
 PARAMETER_HELP = {
@@ -99,6 +106,8 @@ class DetectorConfig:
     aruco_params : dict
         ``cv2.aruco.DetectorParameters`` fields by name (``cornerRefinementMethod`` may be given
         as ``"CORNER_REFINE_SUBPIX"`` etc.). Stored as sorted pairs so the config stays hashable.
+        An ArUco or ChArUco configuration gets ``ARUCO_BEST_PRACTICE`` (sub-pixel corner
+        refinement) for every field it does not set.
     max_decode_table_mb : float, optional
         AprilTag: refuse a family whose decode table is larger than this many MiB (2**20
         bytes); None: ``$DECKMARK_MAX_DECODE_TABLE_MB``, else 1024 MiB (see
@@ -162,6 +171,9 @@ class DetectorConfig:
         for k, v in params:
             if not isinstance(v, (bool, int, float, str, np.integer, np.floating)):
                 _fail(f"expected a number, bool or constant name for {k}, got {v!r}", f"aruco_params.{k}")
+        if self.detector in ARUCO_DETECTORS:
+            given = {k for k, _ in params}
+            params = params + tuple((k, v) for k, v in ARUCO_BEST_PRACTICE.items() if k not in given)
         object.__setattr__(self, "aruco_params", tuple(sorted(params)))
         object.__setattr__(self, "family", self.family.strip())
         for name in ("quad_decimate", "quad_sigma", "decode_sharpening", "critical_angle_rad", "max_line_fit_mse"):
