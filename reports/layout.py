@@ -171,7 +171,12 @@ def build_layout_report(data: BenchData, *, range_min_m: float = 1.0, range_max_
                             + ", ".join(f"{r['label']} has {int(r['envelope_fewest_frames'])}" for _, r in thin.iterrows())
                             + " in its thinnest bin, so no verdict rests on those bins (deckmark bench --plan sizes a run)")
     if best["qualifies"]:
-        if decision is None:
+        fewest = int(best.get("envelope_fewest_frames", 0) or 0)
+        if decision is None and fewest < stats.MIN_FRAMES:
+            head, tail, ok = "Not decided", (f" Not decided: an envelope range bin holds only {fewest} frames "
+                                             f"(fewer than {stats.MIN_FRAMES}), too few to say it meets "
+                                             f"{100 * min_recall:g} % there."), False
+        elif decision is None:
             head, tail, ok = "Recommended", "", True
         elif decision.decided:
             head, tail, ok = "Recommended", f" Over the runner-up, {decision.sentence}.", True

@@ -189,3 +189,11 @@ def test_a_layout_the_arm_model_cannot_cost_is_not_costed_never_does_not_fit(tmp
     # it does not cover the envelope (too small), but the budget is not what rules it out
     assert row["qualifies"] == bool(row["covers_envelope"])
     assert set(table.loc[table["layout"] != "aruco_grid", "budget_state"]) <= {"meets", "fails", "open"}
+
+
+@pytest.mark.parametrize("frames_per_range, head", [(4, "Not decided"), (12, "Recommended")])
+def test_a_lone_layout_is_recommended_only_on_enough_frames(tmp_path, frames_per_range, head):
+    tables = fx.make_tables(layouts={"rec48h12": fx.LAYOUTS["rec48h12"]}, frames_per_range=frames_per_range)
+    _, report, page, _ = _report(fx.write_folder(tmp_path / "run", tables), tmp_path)
+    assert page.answer.startswith(head)
+    assert ("only 4 frames" in page.answer) == (frames_per_range == 4)
