@@ -34,9 +34,16 @@ import click
                    "verdict, and the wall time on this machine from a few calibration renders and detector runs "
                    "timed now (in a temporary folder). Honours --frames, --negatives, --spp and --workers.")
 @click.option("--json", "as_json", is_flag=True, help="With --plan: print the plan as JSON.")
+@click.option("--until-decided", is_flag=True,
+              help="After the run, add frames to every grid point whose recall is not decided against the "
+                   "scenario's summary.recall_threshold (its 95 % Clopper-Pearson interval straddles it, or it "
+                   "holds fewer than 10 frames), round after round, until every point is decided or "
+                   "--frame-budget is spent; resumable; OUT/adaptive.json lists the rounds.")
+@click.option("--frame-budget", type=int, default=None,
+              help="With --until-decided: frames with the marker per layout over all rounds, a count.")
 def cli(scenario: Path, out_dir: Path | None, frames: int | None, negatives: int | None, spp: int | None,
         scheduler: str | None, workers: int | None, frames_dir: Path | None, no_progress: bool, show_plan: bool,
-        as_json: bool) -> None:
+        as_json: bool, until_decided: bool, frame_budget: int | None) -> None:
     """Render, detect and score a scenario; write tidy results.
 
     Writes OUT/results.parquet, frames.parquet, poses.parquet, summary.csv,
@@ -52,16 +59,36 @@ def cli(scenario: Path, out_dir: Path | None, frames: int | None, negatives: int
 
     if as_json and not show_plan:
         raise DeckmarkError("--json prints the plan; expected it together with --plan", source="--json")
+    if (frame_budget is not None) != until_decided:
+        raise DeckmarkError("--until-decided and --frame-budget go together; expected both or neither",
+                            source="--frame-budget" if frame_budget is not None else "--until-decided")
+    if until_decided and (show_plan or frames_dir is not None):
+        raise DeckmarkError("--until-decided keeps its frames in OUT/frames and runs; expected it without "
+                            "--plan and --frames-dir", source="--until-decided")
     sc = load_scenario(scenario)
     if show_plan:
         _print_plan(sc, frames=frames, negatives=negatives, spp=spp, workers=workers, scheduler=scheduler,
                     as_json=as_json)
         return
 
+    import pandas as pd
+
     from .results import format_summary
     from .sweep import run_scenario
 
     out = out_dir if out_dir is not None else Path("out") / sc.name
+    if until_decided:
+        from .adaptive import run_until_decided
+
+        record = run_until_decided(sc, out, frame_budget=frame_budget, frames=frames, negatives=negatives, spp=spp,
+                                   scheduler=scheduler, workers=workers, progress=not no_progress)
+        click.echo(format_summary(pd.read_csv(out / "summary.csv")))
+        added = sum(r["frames"] for r in record["rounds"])
+        click.echo(f"\n{'decided' if record['decided'] else 'not decided'}: {record['reason']}; "
+                   f"{record['frames_per_layout']} frames per layout ({added} added in {len(record['rounds'])} "
+                   f"top-up(s)); open points: {record['open_points'] or 'none'}")
+        click.echo(f"results: {out / 'results.parquet'}\nrounds: {out / 'adaptive.json'}")
+        return
     result = run_scenario(sc, out, frames=frames, negatives=negatives, scheduler=scheduler, spp=spp,
                           frames_dir=frames_dir, progress=not no_progress, workers=workers)
     click.echo(format_summary(result.summary))

@@ -496,13 +496,7 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames
             records, outcomes = run(c)
     part_ids = [o["part_id"] for o in outcomes]
     tables = results.read_parts(out_dir, part_ids)
-    summary, by_range, tradeoff, by_wave = summaries(tables, sc)
-    for name in results.PART_TABLES:
-        results.write_parquet(out_dir / f"{name}.parquet", tables[name])
-    results.write_csv(out_dir / "summary.csv", summary)
-    results.write_csv(out_dir / "recall_vs_range.csv", by_range)
-    results.write_csv(out_dir / "hamming_tradeoff.csv", tradeoff)
-    results.write_csv(out_dir / "pose_by_wave.csv", by_wave)
+    summary = write_tables(out_dir, sc, tables)
     rendered = sum(bool(getattr(r, "rendered", False)) for r in records)
     write_json(out_dir / "scenario.json", sc.to_dict())  # the validated scenario, defaults filled in
     write_json(out_dir / "run.json", run_metadata(sc, plan, records, spp, started, scheduler or
@@ -510,6 +504,18 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames
     written = sum(o["written"] for o in outcomes)
     return RunOutput(out_dir=out_dir, summary=summary, tables=tables, parts_written=written,
                      parts_skipped=len(outcomes) - written, frames_rendered=rendered)
+
+
+def write_tables(out_dir: Path, sc: Scenario, tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    """The run's tables and the CSVs made from them, written into ``out_dir``; returns the summary."""
+    summary, by_range, tradeoff, by_wave = summaries(tables, sc)
+    for name in results.PART_TABLES:
+        results.write_parquet(out_dir / f"{name}.parquet", tables[name])
+    results.write_csv(out_dir / "summary.csv", summary)
+    results.write_csv(out_dir / "recall_vs_range.csv", by_range)
+    results.write_csv(out_dir / "hamming_tradeoff.csv", tradeoff)
+    results.write_csv(out_dir / "pose_by_wave.csv", by_wave)
+    return summary
 
 
 def _wait(client: Any, futures: list[Any], what: str, progress: bool) -> list[Any]:
