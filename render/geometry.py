@@ -118,7 +118,7 @@ def _deck_state(spec: SceneSpec, t: float) -> tuple[float, float, float, dict]:
         w = m.wave
         wave = dict(kind=w.kind, amplitude_m=w.amplitude_m, frequency_hz=w.frequency_hz,
                     roll_amplitude_deg=w.roll_amplitude_deg, pitch_amplitude_deg=w.pitch_amplitude_deg,
-                    components=w.components)
+                    components=w.components, spectrum=w.spectrum, peak_enhancement=w.peak_enhancement)
         info = {"sea_state": seastate.sea_state_code(seastate.froude_scale(w.amplitude_m, w.frequency_hz)[0]),
                 "wave": dict(wave)}
     if wave is not None:

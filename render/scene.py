@@ -186,6 +186,16 @@ class PoseSpec(_Model):
 
 
 class WaveSpec(_Model):
+    """The waves that move the deck (model scale).
+
+    ``regular``: one sinusoid of ``amplitude_m`` (m) and ``frequency_hz`` (Hz), the deck rolling
+    and pitching with ``roll_amplitude_deg`` / ``pitch_amplitude_deg`` (degrees).
+    ``irregular``: a sea of ``components`` sinusoids from a Pierson-Moskowitz or JONSWAP
+    (``peak_enhancement``: gamma) spectrum peaking at ``frequency_hz``, whose *significant*
+    amplitudes, ``2 sqrt(m0)`` (half of H_s = 4 sqrt(m0)), are the given heave, roll and pitch
+    amplitudes (``render.seastate.deck_motion``).
+    """
+
     kind: Literal["regular", "irregular"] = "regular"
     amplitude_m: NonNegativeLength = 0.15
     frequency_hz: float = Field(0.5, gt=0)
@@ -194,7 +204,10 @@ class WaveSpec(_Model):
     # Recorded with the frame only: the roll and pitch amplitudes already say how the deck
     # answers a wave from this direction, so the motion model does not use it.
     direction_deg: Angle = 0.0
-    components: int = Field(12, ge=1, le=200)
+    # irregular: the amplitudes are significant ones (2 sqrt(m0)) of a sea with this spectrum
+    components: int = Field(64, ge=1, le=400)
+    spectrum: Literal["pierson-moskowitz", "jonswap"] = "pierson-moskowitz"
+    peak_enhancement: float = Field(3.3, ge=1.0, le=10.0)   # JONSWAP gamma
 
 
 class MotionSpec(_Model):

@@ -141,13 +141,67 @@ class DeckMotion:
     heave_m: np.ndarray
 
 
-def _pierson_moskowitz(f: np.ndarray, fp: float) -> np.ndarray:
-    """Shape of the Pierson-Moskowitz spectrum with peak fp (unnormalized)."""
-    return f ** -5.0 * np.exp(-1.25 * (fp / f) ** 4)
+SPECTRA = ("pierson-moskowitz", "jonswap")
+JONSWAP_GAMMA = 3.3                 # the JONSWAP peak enhancement of its mean North Sea fit
+_JONSWAP_SIGMA = (0.07, 0.09)       # spectral width below / above the peak
+IRREGULAR_BAND = (0.5, 3.0)         # component frequencies, in peak frequencies
+IRREGULAR_COMPONENTS = 64
+
+
+def wave_spectrum(f, fp: float, spectrum: str = "pierson-moskowitz", gamma: float = JONSWAP_GAMMA) -> np.ndarray:
+    """Shape of a wave elevation spectrum S(f) with peak frequency ``fp`` (Hz), unnormalized.
+
+    Pierson-Moskowitz, written in its peak frequency: ``f^-5 exp(-5/4 (fp/f)^4)`` (the
+    constants ``alpha g^2 (2 pi)^-4`` drop out: the motion is scaled to its significant
+    amplitude). JONSWAP: the same times ``gamma^r``, ``r = exp(-(f - fp)^2 / (2 sigma^2 fp^2))``
+    with ``sigma`` 0.07 below the peak and 0.09 above (Hasselmann et al. 1973).
+    """
+    f = np.asarray(f, dtype=float)
+    if spectrum not in SPECTRA:
+        raise DeckmarkError(f"expected one of {', '.join(SPECTRA)}, got {spectrum!r}", field="motion.wave.spectrum")
+    shape = f ** -5.0 * np.exp(-1.25 * (fp / f) ** 4)
+    if spectrum == "jonswap":
+        if not gamma >= 1.0:
+            raise DeckmarkError(f"expected a peak enhancement of at least 1, got {gamma!r}",
+                                field="motion.wave.peak_enhancement")
+        sigma = np.where(f <= fp, _JONSWAP_SIGMA[0], _JONSWAP_SIGMA[1])
+        shape = shape * gamma ** np.exp(-((f - fp) ** 2) / (2.0 * sigma ** 2 * fp ** 2))
+    return shape
+
+
+def irregular_components(frequency_hz: float, *, components: int = IRREGULAR_COMPONENTS,
+                         spectrum: str = "pierson-moskowitz", gamma: float = JONSWAP_GAMMA,
+                         seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Frequencies (Hz), unit-significant-amplitude weights and phases (3, n) of an irregular sea.
+
+    ``components`` frequencies over ``IRREGULAR_BAND`` peak frequencies, one per equal band,
+    placed at random within its band (so the sum does not repeat within a record of many
+    band widths); weights ``sqrt(2 S(f_i) df)`` scaled so that a motion ``A sum w_i sin(...)``
+    has the significant amplitude ``A``: ``2 sqrt(m0) = A``, i.e. ``sum w_i^2 = 1 / 2``.
+    Independent random phases for heave, pitch and roll, from ``seed``.
+    """
+    if isinstance(components, bool) or not isinstance(components, (int, np.integer)) or components < 1:
+        raise DeckmarkError(f"expected a positive number of components, got {components!r}",
+                            field="motion.wave.components")
+    rng = np.random.default_rng(seed)
+    lo, hi = IRREGULAR_BAND
+    df = (hi - lo) * frequency_hz / components
+    freqs = lo * frequency_hz + df * (np.arange(components) + rng.uniform(0.0, 1.0, components))
+    weights = np.sqrt(2.0 * wave_spectrum(freqs, frequency_hz, spectrum, gamma) * df)
+    weights *= math.sqrt(0.5 / float(np.sum(weights ** 2)))
+    phases = rng.uniform(0.0, 2.0 * math.pi, size=(3, components))
+    return freqs, weights, phases
+
+
+def significant_amplitude(x) -> float:
+    """Significant amplitude of a zero-mean record: ``2 sqrt(m0)``, half of ``H_s = 4 sqrt(m0)``."""
+    x = np.asarray(x, dtype=float)
+    return float(2.0 * np.sqrt(np.mean((x - x.mean()) ** 2)))
 
 
 def deck_motion(time_s, *, amplitude_m: float, frequency_hz: float, roll_amplitude_deg: float,
-                pitch_amplitude_deg: float, kind: str = "regular", components: int = 12,
+                pitch_amplitude_deg: float, kind: str = "regular", components: int = IRREGULAR_COMPONENTS,
+                spectrum: str = "pierson-moskowitz", peak_enhancement: float = JONSWAP_GAMMA,
                 seed: int = 0) -> DeckMotion:
     """Deck roll, pitch and heave at the given times.
 
@@ -156,42 +210,45 @@ def deck_motion(time_s, *, amplitude_m: float, frequency_hz: float, roll_amplitu
     time_s : float or array
         Seconds.
     amplitude_m : float
-        Wave (and heave) amplitude of the dominant mode, metres. The deck is taken to heave
-        with the wave (long waves compared with the hull).
+        Regular: the wave's (and the heave's) amplitude, metres. Irregular: the significant
+        amplitude ``2 sqrt(m0)`` (half the significant wave height ``H_s = 4 sqrt(m0)``). The
+        thesis lists only the dominant mode of its irregular waves ("a sum of sinusoids and
+        only the frequency and amplitude of the dominant mode is listed", Table 5.2), and
+        defines no spectrum: deckmark reads its amplitude as the significant one. The deck is
+        taken to heave with the wave (long waves compared with the hull).
     frequency_hz : float
-        Frequency of the dominant mode.
+        Regular: the wave's frequency; irregular: the spectrum's peak frequency.
     roll_amplitude_deg, pitch_amplitude_deg : float
-        The deck's response amplitudes to the dominant mode (the thesis measured them with
-        motion capture, Tables 5.2 and 6.1).
+        The deck's response: regular, the amplitudes; irregular, the significant amplitudes
+        of roll and pitch (the thesis measured them with motion capture, Tables 5.2 and 6.1).
+        Roll and pitch follow the same spectrum as the heave (a response flat over the band).
     kind : "regular" or "irregular"
-        Regular: one sinusoid. Irregular: ``components`` sinusoids from about 0.65 to 1.95 times
-        the peak frequency (the peak among them), amplitudes following the Pierson-Moskowitz spectrum's shape with the
-        dominant (peak) mode at the given amplitude, random phases from ``seed``.
+        Regular: one sinusoid. Irregular: ``components`` sinusoids from ``spectrum`` (see
+        :func:`irregular_components`), random phases from ``seed``.
+    spectrum : "pierson-moskowitz" or "jonswap"
+    peak_enhancement : float
+        JONSWAP's gamma (1 gives Pierson-Moskowitz).
 
     Notes
     -----
-    Phases are assumed: pitch leads heave by 90 degrees and roll by 90 degrees as well (a
-    head or quartering sea); the thesis gives amplitudes only.
+    Phases are assumed for a regular wave: pitch and roll lead heave by 90 degrees (a head or
+    quartering sea); the thesis gives amplitudes only. An irregular sea draws each motion's
+    phases independently.
     """
     t = np.atleast_1d(np.asarray(time_s, dtype=float))
     if kind == "regular":
         freqs = np.array([frequency_hz])
-        ratios = np.array([1.0])
-        phases = np.zeros((3, 1))
+        weights = np.array([1.0])
+        phases = np.array([[0.0], [math.pi / 2], [math.pi / 2]])
     elif kind == "irregular":
-        # evenly spaced over about 0.65-1.95 fp, with fp itself one of the components
-        step = 1.3 / max(components - 1, 1)
-        freqs = (1.0 + (np.arange(components) - components // 4) * step) * frequency_hz
-        shape = np.sqrt(_pierson_moskowitz(freqs, frequency_hz) / _pierson_moskowitz(np.array([frequency_hz]), frequency_hz))
-        ratios = shape
-        rng = np.random.default_rng(seed)
-        phases = rng.uniform(0, 2 * math.pi, size=(3, len(freqs)))
+        freqs, weights, phases = irregular_components(frequency_hz, components=components, spectrum=spectrum,
+                                                      gamma=peak_enhancement, seed=seed)
     else:
         raise DeckmarkError(f"expected 'regular' or 'irregular', got {kind!r}", field="motion.wave.kind")
     arg = 2 * math.pi * np.outer(t, freqs)
-    heave = (amplitude_m * ratios * np.sin(arg + phases[0])).sum(axis=1)
-    pitch = (math.radians(pitch_amplitude_deg) * ratios * np.sin(arg + phases[1] + math.pi / 2)).sum(axis=1)
-    roll = (math.radians(roll_amplitude_deg) * ratios * np.sin(arg + phases[2] + math.pi / 2)).sum(axis=1)
+    heave = (amplitude_m * weights * np.sin(arg + phases[0])).sum(axis=1)
+    pitch = (math.radians(pitch_amplitude_deg) * weights * np.sin(arg + phases[1])).sum(axis=1)
+    roll = (math.radians(roll_amplitude_deg) * weights * np.sin(arg + phases[2])).sum(axis=1)
     return DeckMotion(t, roll, pitch, heave)
 
 

@@ -59,14 +59,72 @@ def test_regular_deck_motion_has_the_given_amplitudes_and_period():
     assert np.argmax(spectrum) == 2   # 2 cycles in 4 s
 
 
-def test_irregular_deck_motion_dominant_mode_and_seed():
+@pytest.mark.parametrize("spectrum", ["pierson-moskowitz", "jonswap"])
+@pytest.mark.parametrize("row", [r for r in ss.THESIS_TABLE_5_2 if r.kind == "irregular"], ids=lambda r: f"row{r.row}")
+def test_irregular_sea_has_the_stated_significant_amplitudes_over_30_minutes(spectrum, row):
+    # the significant amplitude is 2 sqrt(m0) (half of H_s = 4 sqrt(m0)); the thesis's
+    # irregular rows give heave, roll and pitch amplitudes that the motion must reproduce
+    t = np.arange(0.0, 1800.0, 0.05)
+    m = ss.deck_motion(t, amplitude_m=row.amplitude_m, frequency_hz=row.frequency_hz,
+                       roll_amplitude_deg=row.roll_amplitude_deg, pitch_amplitude_deg=row.pitch_amplitude_deg,
+                       kind="irregular", spectrum=spectrum, seed=7)
+    assert ss.significant_amplitude(m.heave_m) == pytest.approx(row.amplitude_m, rel=0.05)
+    assert ss.significant_amplitude(np.degrees(m.pitch_rad)) == pytest.approx(row.pitch_amplitude_deg, rel=0.05)
+    assert ss.significant_amplitude(np.degrees(m.roll_rad)) == pytest.approx(row.roll_amplitude_deg, rel=0.05)
+    # the largest excursion of a Gaussian sea in 30 minutes (about 570 waves) is about
+    # sqrt(2 ln N) / 2 ~ 1.8 significant amplitudes, never the 4-5x of summing full modes
+    assert np.max(np.abs(np.degrees(m.pitch_rad))) < 2.5 * row.pitch_amplitude_deg
+    # the energy peaks at the dominant mode's frequency
+    freqs = np.fft.rfftfreq(len(t), 0.05)
+    power = np.abs(np.fft.rfft(m.heave_m)) ** 2
+    smooth = np.convolve(power, np.ones(201) / 201, mode="same")
+    assert freqs[np.argmax(smooth)] == pytest.approx(row.frequency_hz, rel=0.15)
+
+
+def test_spectra_follow_their_formulas_and_jonswap_is_the_more_peaked():
+    fp = 0.3
+    f = np.linspace(0.15, 0.9, 2000)
+    pm = ss.wave_spectrum(f, fp)
+    # Pierson-Moskowitz peaks at fp: d/df [f^-5 exp(-5/4 (fp/f)^4)] = 0 there
+    assert f[np.argmax(pm)] == pytest.approx(fp, abs=0.001)
+    js = ss.wave_spectrum(f, fp, "jonswap", 3.3)
+    # at the peak the enhancement is gamma; far from it JONSWAP is Pierson-Moskowitz
+    assert ss.wave_spectrum(fp, fp, "jonswap", 3.3) / ss.wave_spectrum(fp, fp) == pytest.approx(3.3)
+    assert js[-1] / pm[-1] == pytest.approx(1.0, abs=1e-6)
+    near = np.abs(f - fp) < 0.1 * fp
+    assert js[near].sum() / js.sum() > pm[near].sum() / pm.sum()
+    assert np.allclose(ss.wave_spectrum(f, fp, "jonswap", 1.0), pm)
+    with pytest.raises(DeckmarkError, match="spectrum"):
+        ss.wave_spectrum(f, fp, "bretschneider")
+
+
+def test_irregular_motion_is_seeded():
     t = np.arange(0, 200, 0.05)
     kw = dict(amplitude_m=0.22, frequency_hz=0.315, roll_amplitude_deg=0.61, pitch_amplitude_deg=4.48,
-              kind="irregular", components=12)
+              kind="irregular")
     a, b, c = ss.deck_motion(t, seed=1, **kw), ss.deck_motion(t, seed=1, **kw), ss.deck_motion(t, seed=2, **kw)
     assert np.array_equal(a.heave_m, b.heave_m) and not np.allclose(a.heave_m, c.heave_m)
-    freqs = np.fft.rfftfreq(len(t), 0.05)
-    peak = freqs[np.argmax(np.abs(np.fft.rfft(a.heave_m)))]
-    assert peak == pytest.approx(0.315, abs=0.01)
-    # a sum of sinusoids whose largest term is the dominant mode's amplitude
-    assert np.max(np.abs(a.heave_m)) > 0.22
+
+
+def test_thesis_hover_irregular_rows_stay_within_their_amplitudes():
+    # the scenes the bench renders: the thesis-hover rows at times over the 30 s it samples
+    from deckmark.render.geometry import _deck_state
+    from deckmark.render.load import load_scene
+
+    base = {"camera": {"preset": "jevois-ar0135-125deg"}, "marker": {"array": "thesis_48h12_24in"}}
+    for row in (r for r in ss.THESIS_TABLE_5_2 if r.kind == "irregular"):
+        wave = {"kind": "irregular", "amplitude_m": row.amplitude_m, "frequency_hz": row.frequency_hz,
+                "roll_amplitude_deg": row.roll_amplitude_deg, "pitch_amplitude_deg": row.pitch_amplitude_deg}
+        pitches, heaves = [], []
+        for seed in range(40):
+            spec = load_scene({**base, "seed": seed, "motion": {"wave": wave, "time_s": 0.75 * seed}},
+                              source="test")
+            _, pitch, heave, _ = _deck_state(spec, spec.motion.time_s)
+            pitches.append(math.degrees(pitch))
+            heaves.append(heave)
+        # 22-27 degrees and 0.7-0.8 m before; now within 2.5 significant amplitudes
+        assert np.max(np.abs(pitches)) < 2.5 * row.pitch_amplitude_deg
+        assert np.max(np.abs(heaves)) < 2.5 * row.amplitude_m
+        assert ss.significant_amplitude(pitches) == pytest.approx(row.pitch_amplitude_deg, rel=0.35)
+
+
