@@ -28,7 +28,8 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from deckmark.store import atomic_path, atomic_write_text, content_hash
+from deckmark.store import (atomic_path, atomic_write_text, content_hash, report_redo, verify_manifest,
+                            write_manifest)
 
 from .schema import FRAMES, POSES, RESULTS
 
@@ -129,13 +130,34 @@ def part_path(out_dir: str | os.PathLike, part_id: str) -> Path:
     return parts_dir(out_dir) / part_id
 
 
+PART_FILES = [f"{t}.parquet" for t in PART_TABLES]
+
+
 def part_done(out_dir: str | os.PathLike, part_id: str) -> bool:
+    """Whether the part is written and its files are those its manifest lists.
+
+    A part folder whose files fail the check (truncated, replaced, manifest missing) is
+    reported once and moved aside to ``parts/.failed/``, so the part is scored again and
+    nothing is deleted.
+    """
     path = part_path(out_dir, part_id)
-    return all((path / f"{t}.parquet").is_file() for t in PART_TABLES)
+    if not path.is_dir():
+        return False
+    problems = verify_manifest(path, PART_FILES)
+    if not problems:
+        return True
+    aside = parts_dir(out_dir) / ".failed"
+    aside.mkdir(parents=True, exist_ok=True)
+    try:
+        os.rename(path, Path(tempfile.mkdtemp(prefix=f"{part_id}.", dir=aside)) / part_id)
+    except FileNotFoundError:
+        return part_done(out_dir, part_id)  # another worker moved it first
+    report_redo(f"result part parts/{part_id}", problems)
+    return False
 
 
 def write_part(out_dir: str | os.PathLike, part_id: str, tables: dict[str, pa.Table]) -> bool:
-    """Write one part atomically; returns False (writing nothing) if it already exists."""
+    """Write one part atomically, with its manifest; returns False (writing nothing) if it exists."""
     final = part_path(out_dir, part_id)
     if part_done(out_dir, part_id):
         return False
@@ -144,6 +166,7 @@ def write_part(out_dir: str | os.PathLike, part_id: str, tables: dict[str, pa.Ta
     try:
         for name in PART_TABLES:
             pq.write_table(tables[name], tmp / f"{name}.parquet")
+        write_manifest(tmp, PART_FILES)
         try:
             os.rename(tmp, final)
         except OSError:

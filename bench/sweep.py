@@ -358,8 +358,12 @@ def dask_client(scheduler: str | None = None, *, workers: int | None = None) -> 
             client.close()
         return
     with dask.config.set({"distributed.admin.tick.limit": "60s"}):
+        # no dashboard, and the HTTP servers a scheduler and a worker always start bound to
+        # loopback: with dashboard_address=None the scheduler still served on :8787 and the
+        # worker on every interface, to anyone who could reach the machine
         cluster = LocalCluster(n_workers=1, threads_per_worker=workers or os.cpu_count() or 1, processes=False,
-                               dashboard_address=None)
+                               dashboard_address="127.0.0.1:0", scheduler_kwargs={"dashboard": False},
+                               worker_dashboard_address="127.0.0.1:0")
         client = Client(cluster)
         try:
             yield client

@@ -125,6 +125,85 @@ class _AtomicPath:
             self.tmp.unlink()
 
 
+# -- caches that verify what they vouch for ---------------------------------------------------
+#
+# A cache entry is trusted only when its files still are what was written: their sizes and
+# SHA-256 digests are kept beside them (a manifest, written after the files) and checked
+# before reuse. An entry that fails is reported once, set aside and redone.
+
+MANIFEST_NAME = "manifest.json"
+
+
+def file_digest(path: str | os.PathLike) -> dict[str, Any]:
+    """``{"bytes": size, "sha256": hex digest}`` of a file."""
+    h = hashlib.sha256()
+    size = 0
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            h.update(block)
+            size += len(block)
+    return {"bytes": size, "sha256": h.hexdigest()}
+
+
+def check_digests(folder: str | os.PathLike, expected: dict[str, dict]) -> list[str]:
+    """What is wrong with the files ``expected`` names (relative to ``folder``); [] when all match."""
+    folder = Path(folder)
+    problems = []
+    for name, want in expected.items():
+        try:
+            got = file_digest(folder / name)
+        except OSError as exc:
+            problems.append(f"{name} cannot be read ({exc.strerror or exc})")
+            continue
+        if not isinstance(want, dict) or got["bytes"] != want.get("bytes"):
+            problems.append(f"{name} has {got['bytes']} bytes, its record says "
+                            f"{want.get('bytes') if isinstance(want, dict) else 'nothing'}")
+        elif got["sha256"] != want.get("sha256"):
+            problems.append(f"{name} is not the file that was written (its SHA-256 differs)")
+    return problems
+
+
+def write_manifest(folder: str | os.PathLike, names: list[str]) -> Path:
+    """The manifest of ``names`` in ``folder``, written atomically after them."""
+    folder = Path(folder)
+    return write_json(folder / MANIFEST_NAME, {name: file_digest(folder / name) for name in names})
+
+
+def verify_manifest(folder: str | os.PathLike, names: list[str]) -> list[str]:
+    """What is wrong with ``folder``'s files ``names`` against its manifest; [] when all match."""
+    folder = Path(folder)
+    try:
+        manifest = json.loads((folder / MANIFEST_NAME).read_text())
+    except FileNotFoundError:
+        return [f"{MANIFEST_NAME} is missing"]
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        return [f"{MANIFEST_NAME} cannot be read ({exc.__class__.__name__})"]
+    if not isinstance(manifest, dict) or set(names) - set(manifest):
+        return [f"{MANIFEST_NAME} does not list {', '.join(sorted(set(names) - set(manifest or {})))}"]
+    return check_digests(folder, {n: manifest[n] for n in names})
+
+
+def seal(obj: Any) -> dict[str, Any]:
+    """``obj`` with the SHA-256 of its canonical JSON, for a cache file that checks itself."""
+    return {"sha256": hashlib.sha256(canonical_json(obj).encode()).hexdigest(), "content": obj}
+
+
+def unseal(data: Any) -> Any:
+    """The content of a :func:`seal`; ValueError when the seal does not match it."""
+    if not isinstance(data, dict) or set(data) != {"sha256", "content"}:
+        raise ValueError("not a sealed record")
+    if hashlib.sha256(canonical_json(data["content"]).encode()).hexdigest() != data["sha256"]:
+        raise ValueError("its content does not match its seal")
+    return data["content"]
+
+
+def report_redo(what: str, problems: list[str]) -> None:
+    """One line on stderr: a cache entry failed its check and is being redone."""
+    import sys
+
+    sys.stderr.write(f"deckmark: {what} failed its check ({'; '.join(problems)}); redoing it\n")
+
+
 def check_output_file(path: str | os.PathLike, option: str) -> None:
     """Refuse, before any work, an output path that cannot become a file (a folder, a file as folder)."""
     p = Path(path)

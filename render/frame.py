@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from deckmark.store import content_hash
+from deckmark.store import check_digests, content_hash, file_digest, report_redo
 
 from . import environment as env
 from .geometry import rng_for, scene_geometry
@@ -111,6 +111,34 @@ def pixel_directions(camera) -> tuple[np.ndarray, np.ndarray]:
     return d, imaged
 
 
+def cached_truth(out: Path, fid: str) -> dict | None:
+    """The ground truth of a cached frame whose files pass their check, else None.
+
+    A frame is cached when its truth JSON (written last) reads and the PNG and EXR it lists
+    have the sizes and SHA-256 digests it records. A frame that fails (a truncated or
+    replaced file, a JSON cut short) is reported once and rendered again; its files are
+    replaced atomically.
+    """
+    rec_json = out / f"{fid}.json"
+    if not rec_json.exists():
+        return None
+    problems: list[str] = []
+    try:
+        truth = json.loads(rec_json.read_text())
+        checksums = truth["checksums"]
+        if set(checksums) != {f"{fid}.png", f"{fid}.exr"}:
+            raise KeyError("checksums")
+        problems = check_digests(out, checksums)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        problems = [f"{rec_json.name} cannot be read ({exc.__class__.__name__})"]
+    except (KeyError, TypeError, AttributeError):
+        problems = [f"{rec_json.name} records no checksums of its images"]
+    if problems:
+        report_redo(f"frame {out.name}/{fid}", problems)
+        return None
+    return truth
+
+
 def _record(out: Path, fid: str, truth: dict, **kw) -> FrameRecord:
     return FrameRecord(fid, out / f"{fid}.png", out / f"{fid}.exr", out / f"{fid}.json", truth, **kw)
 
@@ -143,8 +171,8 @@ def render_frame(scene: SceneSpec | str | Path | dict, out_dir: str | Path, *, s
     array = load_marker(scene)
     fid = frame_id(scene, spp, v, array)
     rec_json = out / f"{fid}.json"
-    if rec_json.is_file() and (out / f"{fid}.png").is_file() and (out / f"{fid}.exr").is_file():
-        truth = json.loads(rec_json.read_text())
+    truth = cached_truth(out, fid)
+    if truth is not None:
         return _record(out, fid, truth, rendered=False, total_s=time.perf_counter() - t_start)
     geo = scene_geometry(scene, array)
     radiance, render_s = render_radiance(scene, geo, spp)
@@ -156,6 +184,8 @@ def render_frame(scene: SceneSpec | str | Path | dict, out_dir: str | Path, *, s
     truth = finite(truth)
     write_exr(out / f"{fid}.exr", radiance)
     write_png(out / f"{fid}.png", image)
+    # the truth, written last, vouches for the images: their sizes and digests
+    truth["checksums"] = {f"{fid}.{ext}": file_digest(out / f"{fid}.{ext}") for ext in ("png", "exr")}
     write_truth(rec_json, truth)
     return _record(out, fid, truth, rendered=True, render_s=render_s,
                    total_s=time.perf_counter() - t_start)

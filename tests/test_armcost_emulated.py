@@ -5,6 +5,7 @@ scripts/setup.d/30-armcost.sh installs them. Images are small (<= 320x240, decim
 the whole file runs in well under a minute on two cores.
 """
 
+import json
 import shutil
 import tempfile
 
@@ -226,6 +227,28 @@ def test_results_are_cached_by_content(build):
     strict = frame_costs([image], config, parse_budget("100000hz"))
     assert strict[0]["instructions_critical"] == first[0]["instructions_critical"]
     assert strict[0]["fits_budget"] is False and "below the 100000 Hz" in strict[0]["reason"]
+
+
+def test_a_damaged_cache_entry_is_redone_not_trusted(build, capfd, monkeypatch, tmp_path):
+    from deckmark.bench.armcost import cost
+
+    monkeypatch.setattr(cost, "cache_dir", lambda: tmp_path)  # results in a folder of this test's own
+    image = scene(160, 120, [5], tag_px=50, seed=11)
+    config = DetectorConfig(family="tag36h11", bits_corrected=1)
+    first = frame_costs([image], config)
+    (entry,) = (tmp_path / "results").glob("*.json")
+    sealed = json.loads(entry.read_text())
+    # a count changed inside an entry that still parses: its seal no longer matches
+    sealed["content"]["setup"] = (sealed["content"]["setup"] or 0) + 1
+    entry.write_text(json.dumps(sealed))
+    capfd.readouterr()
+    again = frame_costs([image], config)
+    assert "failed its check" in capfd.readouterr().err
+    assert [r["instructions_critical"] for r in again] == [r["instructions_critical"] for r in first]
+    assert again[0]["setup_instructions"] == first[0]["setup_instructions"]
+    entry.write_text(entry.read_text()[:40])  # cut short
+    assert frame_costs([image], config)[0]["instructions_critical"] == first[0]["instructions_critical"]
+    assert "failed its check" in capfd.readouterr().err
 
 
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind not installed (apt-get install valgrind)")

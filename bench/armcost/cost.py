@@ -18,7 +18,7 @@ import numpy as np
 
 from deckmark.errors import DeckmarkError
 from deckmark.families.theory import decode_table_bytes
-from deckmark.store import content_hash, write_json
+from deckmark.store import content_hash, report_redo, seal, unseal, write_json
 
 from ..detect.config import DetectorConfig
 from .budget import ADDRESS_SPACE_BYTES, DEFAULT_BUDGET, MIB, Budget, emulated_time_s, parse_budget
@@ -32,7 +32,7 @@ from .toolchain import APRILTAG_VERSION, build, cache_dir
 # decode_table_bytes (families.theory) holds on the target.
 
 #: Bumped whenever the driver, plugin or model changes what a cached result means.
-CODE_VERSION = "armcost-3"  # 3: counts no longer depend on the caller's environment
+CODE_VERSION = "armcost-4"  # 3: counts no longer depend on the caller's environment; 4: sealed cache entries
 
 
 def _image_key(image: np.ndarray) -> str:
@@ -92,8 +92,9 @@ def frame_costs(images: Sequence[Any], config: DetectorConfig | dict, budget: Bu
     run: dict | None = None
     if use_cache and cached.is_file():
         try:
-            run = json.loads(cached.read_text())
-        except (OSError, json.JSONDecodeError):
+            run = unseal(json.loads(cached.read_text()))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError, ValueError) as exc:
+            report_redo(f"emulated A33 cost {cached.name}", [f"{exc.__class__.__name__}: {exc}"])
             run = None
     if run is None:
         if table >= ADDRESS_SPACE_BYTES:
@@ -109,7 +110,7 @@ def frame_costs(images: Sequence[Any], config: DetectorConfig | dict, budget: Bu
                    "detections": [[{"id": d["id"], "hamming": d["hamming"]} for d in f] for f in r.detections],
                    "heap_peak_bytes": r.heap_peak_bytes, "image_bytes": r.image_bytes}
         if use_cache:
-            write_json(cached, run)
+            write_json(cached, seal(run))  # checked on reuse: a damaged entry is redone, not trusted
     settings = {k: v for k, v in config.to_dict().items() if k != "aruco_params"}
     records = []
     peak_mb = (run["heap_peak_bytes"] + run["image_bytes"]) / MIB
