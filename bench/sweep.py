@@ -34,6 +34,7 @@ import pandas as pd
 
 from deckmark import __version__
 from deckmark.errors import DeckmarkError
+from deckmark.limits import MAX_SAMPLES_PER_PIXEL
 from deckmark.scenario import Scenario, load_scenario
 from deckmark.store import content_hash, write_json
 
@@ -472,8 +473,9 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     if frames is not None or negatives is not None:
         sc = sc.with_frames(frames, negatives)
-    if spp is not None and (isinstance(spp, bool) or not isinstance(spp, int) or spp < 1):
-        raise DeckmarkError(f"expected a positive whole number of samples per pixel, got {spp!r}", source="--spp")
+    if spp is not None and (isinstance(spp, bool) or not isinstance(spp, int) or not 1 <= spp <= MAX_SAMPLES_PER_PIXEL):
+        raise DeckmarkError(f"expected a whole number of samples per pixel from 1 to {MAX_SAMPLES_PER_PIXEL}, "
+                            f"got {spp!r}", source="--spp")
     spp = spp if spp is not None else sc.spp
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise DeckmarkError(f"expected a positive number of worker threads, got {workers!r}", source="--workers")

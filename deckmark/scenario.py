@@ -64,6 +64,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from .errors import DeckmarkError
+from .limits import MAX_FRAMES_PER_LAYOUT, MAX_NEGATIVE_FRAMES, MAX_SAMPLES_PER_PIXEL, SEED_MAX
 from .store import read_mapping
 
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
@@ -148,7 +149,7 @@ class Sweep(_Strict):
 
 
 class Negatives(_Strict):
-    frames: int = Field(default=0, ge=0)
+    frames: int = Field(default=0, ge=0, le=MAX_NEGATIVE_FRAMES)
     scene: dict[str, Any] = Field(default_factory=lambda: {"marker": None})
     grid: dict[str, list[Any]] = Field(default_factory=dict)
     random: dict[str, RandomParam] = Field(default_factory=dict)
@@ -243,10 +244,10 @@ class Scenario(_Strict):
 
     name: str
     description: str = ""
-    seed: int = 0
+    seed: int = Field(default=0, ge=0, le=SEED_MAX)   # 32-bit: a larger one would alias another's frames
     scene: str | dict[str, Any]
     overrides: dict[str, Any] = Field(default_factory=dict)
-    spp: int | None = Field(default=None, ge=1)
+    spp: int | None = Field(default=None, ge=1, le=MAX_SAMPLES_PER_PIXEL)
     layouts: list[Layout] = Field(min_length=1)
     sweep: Sweep = Field(default_factory=Sweep)
     negatives: Negatives = Field(default_factory=Negatives)
@@ -256,7 +257,7 @@ class Scenario(_Strict):
     armcost: ArmCost = Field(default_factory=ArmCost)
     summary: Summary = Field(default_factory=Summary)
     part_frames: int = Field(default=8, ge=1)
-    frames: int | None = Field(default=None, ge=1)
+    frames: int | None = Field(default=None, ge=1, le=MAX_FRAMES_PER_LAYOUT)
     reference: dict[str, Any] = Field(default_factory=dict)
     source: str | None = None
 
@@ -280,6 +281,11 @@ class Scenario(_Strict):
             raise ValueError(f"layout names must be unique; repeated: {dupes}")
         if "negatives" in names:
             raise ValueError("the layout name 'negatives' is reserved for the frames without a marker")
+        # the grid's size is a product: bound it before anything is expanded (deckmark/limits.py)
+        if self.frames is None and self.sweep.grid_points * self.sweep.samples > MAX_FRAMES_PER_LAYOUT:
+            raise ValueError(f"the sweep asks for {self.sweep.grid_points:,} grid points x {self.sweep.samples} "
+                             f"samples = {self.sweep.grid_points * self.sweep.samples:,} frames per layout; "
+                             f"expected at most {MAX_FRAMES_PER_LAYOUT:,} (set frames: to sample the grid)")
         for layout in self.layouts:
             grid = self.detectors.grid if layout.grid is None else layout.grid
             clash = sorted(set(layout.detector) & (set(grid) | set(self.detectors.random)))
@@ -311,12 +317,14 @@ class Scenario(_Strict):
         """
         data = self.model_dump(mode="python")
         if frames is not None:
-            if isinstance(frames, bool) or not isinstance(frames, int) or frames < 1:
-                raise DeckmarkError(f"expected a positive number of frames, got {frames!r}", source="--frames")
+            if isinstance(frames, bool) or not isinstance(frames, int) or not 1 <= frames <= MAX_FRAMES_PER_LAYOUT:
+                raise DeckmarkError(f"expected a number of frames from 1 to {MAX_FRAMES_PER_LAYOUT:,}, got {frames!r}",
+                                    source="--frames")
             data["frames"] = frames
         if negatives is not None:
-            if isinstance(negatives, bool) or not isinstance(negatives, int) or negatives < 0:
-                raise DeckmarkError(f"expected zero or more negative frames, got {negatives!r}", source="--negatives")
+            if isinstance(negatives, bool) or not isinstance(negatives, int) or not 0 <= negatives <= MAX_NEGATIVE_FRAMES:
+                raise DeckmarkError(f"expected 0 to {MAX_NEGATIVE_FRAMES:,} negative frames, got {negatives!r}",
+                                    source="--negatives")
             data["negatives"]["frames"] = negatives
         return Scenario.model_validate(data)
 

@@ -229,22 +229,18 @@ def read_mapping(path: str | os.PathLike, *, what: str, allow_empty: bool = Fals
     allow_empty : bool
         Whether an empty file stands for an empty mapping.
     """
-    import yaml  # local: only file readers need it
+    from .limits import load_document
 
     path = Path(path)
     if not path.is_file():
         raise DeckmarkError(f"no such {what} file", source=str(path))
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DeckmarkError(f"cannot read it ({exc.__class__.__name__}); expected a UTF-8 YAML or JSON {what} file",
-                            source=str(path)) from None
-    except yaml.YAMLError as exc:
-        # one line: the parser's problem and where, not its multi-line excerpt of the file
-        mark = getattr(exc, "problem_mark", None)
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        raise DeckmarkError(f"not valid YAML{where}: {problem}", source=str(path)) from None
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise DeckmarkError(f"cannot read it ({exc.strerror or exc.__class__.__name__}); expected a readable "
+                            f"YAML or JSON {what} file", source=str(path)) from None
+    # within the size, depth and alias bounds, in one line naming the file (deckmark/limits.py)
+    data = load_document(raw, source=str(path), what=what)
     if data is None and allow_empty:
         return {}
     if not isinstance(data, dict):

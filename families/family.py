@@ -22,8 +22,10 @@ from typing import Any
 import numpy as np
 
 from deckmark.errors import DeckmarkError
+from deckmark.limits import MAX_IDS
 from deckmark.store import write_json
 
+from .codes import min_distance
 from .layout import MAX_NBITS, Layout, parse_layout
 
 FORMAT = "deckmark.family/1"
@@ -263,6 +265,18 @@ class Family:
             values.append(v)
         if "ncodes" in d and d["ncodes"] != len(values):
             raise bad("ncodes", f"{d['ncodes']!r}, but codes holds {len(values)}; expected {len(values)}")
+        if not values:
+            raise bad("codes", "empty; expected at least one code")
+        if len(set(values)) != len(values):
+            k = next(k for k, v in enumerate(values) if values.index(v) != k)
+            raise bad(f"codes[{k}]", f"repeats codes[{values.index(values[k])}]; expected distinct codes "
+                                     f"(a detector could not tell the two tags apart)")
+        if len(values) <= MAX_CHECKED_CODES:
+            # the family's promise: every pair of codes, in every rotation, at least h bits apart
+            found = min_distance(np.asarray(values, dtype=np.uint64), layout)
+            if found < h:
+                raise bad("h", f"{h}, but two codes (or a code and its own rotation) are only {found} bits apart; "
+                               f"expected h at most {found}")
         ids = d.get("ids")
         if ids is None:
             ids_arr = np.arange(len(values), dtype=np.int64)
@@ -291,6 +305,11 @@ class Family:
         return f"Family({self.name!r}, layout={self.layout.name[:40]!r}, h={self.h}, ncodes={self.ncodes})"
 
 
+# the pairwise distance check is O(n^2): 20,000 codes take about 2.5 s on 2 cores, the
+# 42,211 of tagCustom48h12 about 10 s; larger families in a file are checked for repeats only
+MAX_CHECKED_CODES = 20_000
+
+
 def save_family(family: Family, path) -> Path:
     """Write ``family`` as JSON to ``path`` atomically (a temporary file renamed into place)."""
     return write_json(path, family.to_dict())
@@ -306,16 +325,22 @@ def parse_ids(text: str, *, source: str | None = None, field: str = "ids",
         Naming ``source`` and ``field``, for an item that is not a whole number or a range, or
         a range that runs backwards.
     """
-    ids: list[int] = []
+    spans: list[tuple[int, int]] = []
+    count = 0
     for part in str(text).split(","):
         part = part.strip()
-        m = re.fullmatch(r"(\d+)(?:\s*-\s*(\d+))?", part)
+        m = re.fullmatch(r"(\d{1,12})(?:\s*-\s*(\d{1,12}))?", part)
         if not m:
-            raise DeckmarkError(f"bad id list item {part!r}; expected whole numbers and ranges, e.g. {example}",
+            raise DeckmarkError(f"bad id list item {part[:40]!r}; expected whole numbers and ranges, e.g. {example}",
                                 source=source, field=field)
         lo = int(m.group(1))
         hi = int(m.group(2)) if m.group(2) is not None else lo
         if hi < lo:
             raise DeckmarkError(f"range {part!r} runs backwards; expected low-high", source=source, field=field)
-        ids.extend(range(lo, hi + 1))
-    return ids
+        # counted before anything is expanded: 0-999999999 would be a billion ints (gigabytes)
+        count += hi - lo + 1
+        if count > MAX_IDS:
+            raise DeckmarkError(f"the list holds more than {MAX_IDS:,} ids (at {part!r}); expected at most that "
+                                f"(no family has more codes)", source=source, field=field)
+        spans.append((lo, hi))
+    return [i for lo, hi in spans for i in range(lo, hi + 1)]

@@ -17,7 +17,6 @@ imports it.
 
 from __future__ import annotations
 
-import json
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -27,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from deckmark.errors import DeckmarkError
+from deckmark.limits import load_json_document
 
 from . import libapriltag
 from .family import SUBSET_PATTERN, Family, parse_ids
@@ -92,14 +92,10 @@ def builtin_family(name: str) -> Family:
 
 def _read_family_json(path: Path, spec: str) -> Family:
     try:
-        text = path.read_text(encoding="utf-8")
+        raw = path.read_bytes()
     except OSError as exc:
         raise DeckmarkError(f"cannot read: {exc.strerror}; expected a family JSON file", source=spec) from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise DeckmarkError(f"not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg}); expected a "
-                            f"family JSON file", source=str(path)) from None
+    data = load_json_document(raw, source=str(path), what="family")
     return Family.from_dict(data, source=str(path))
 
 

@@ -219,6 +219,10 @@ lib.apriltag_detector_destroy.argtypes = [ctypes.c_void_p]
 cf = la.CFamily(fam)
 td = lib.apriltag_detector_create()
 proc = psutil.Process()
+try:  # memory freed by the work above (the family's checks) back to the system, or the table reuses it
+    ctypes.CDLL("libc.so.6").malloc_trim(0)
+except (OSError, AttributeError):
+    pass
 rss0 = proc.memory_info().rss
 t0 = time.perf_counter()
 lib.apriltag_detector_add_family_bits(td, cf.ptr, args["k"])

@@ -20,9 +20,11 @@ AprilTag tag size), level 1 4.8 in (2.88 in), level 2 0.96 in (0.576 in), level 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 from deckmark.errors import DeckmarkError
+from deckmark.limits import MIN_TAG_SIZE_M
 
 from .draw import check_id, family_geometry, is_aruco
 from .spec import ArraySpec, TagPlacement, family_label, place_tag, validate_spec
@@ -72,6 +74,12 @@ def nested_levels(family: str, ids: Sequence[int], total_size_m: float, *, cente
     if len(set(ids)) != len(ids):
         raise DeckmarkError(f"ids {ids} repeat; every level needs its own id so the detector can tell them apart",
                             source=source, field="ids")
+    innermost = float(total_size_m) * frac ** (len(ids) - 1)
+    if innermost < MIN_TAG_SIZE_M:
+        fits = 1 + int(math.floor(math.log(MIN_TAG_SIZE_M / float(total_size_m)) / math.log(frac))) if frac < 1 else 1
+        raise DeckmarkError(f"the innermost of {len(ids)} levels would be {innermost:.3g} m across (each level "
+                            f"{frac:g} of its parent); expected at least {MIN_TAG_SIZE_M * 1e3:g} mm, so at most "
+                            f"{max(fits, 1)} levels at {float(total_size_m):g} m", source=source, field="ids")
     placements = []
     size = float(total_size_m)
     cx, cy = float(center_xy_m[0]), float(center_xy_m[1])

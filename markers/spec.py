@@ -27,7 +27,6 @@ Sizes
 
 from __future__ import annotations
 
-import json
 import math
 import re
 from dataclasses import dataclass, field
@@ -36,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from deckmark.errors import DeckmarkError
+from deckmark.limits import load_json_document
 from deckmark.store import write_json
 
 from .draw import check_id, family_geometry, is_aruco
@@ -359,17 +359,13 @@ def load_array_spec(path) -> ArraySpec:
     """
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        raw = p.read_bytes()
     except FileNotFoundError:
         raise DeckmarkError("no such array spec file", source=str(p)) from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except OSError as exc:
         raise DeckmarkError(f"cannot read the array spec ({exc.__class__.__name__}); expected a UTF-8 JSON file",
                             source=str(p)) from None
-    try:
-        d = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise DeckmarkError(f"not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})",
-                            source=str(p)) from None
+    d = load_json_document(raw, source=str(p), what="array spec")
     return spec_from_dict(d, source=str(p))
 
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import json
 
 import click
-import yaml
 
 from deckmark.errors import DeckmarkError
+from deckmark.limits import MAX_IMAGE_SIDE_PX, MAX_SAMPLES_PER_PIXEL, load_document
 
 from .variant import KNOWN_VARIANTS
 
@@ -22,8 +22,8 @@ def _split(item: str, option: str, form: str) -> tuple[str, str]:
 def _value(text: str, option: str, field: str):
     """A command-line value read as YAML (``3``, ``24in``, ``[1.0, 2.0]``, ``null``)."""
     try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError:
+        return load_document(text, source=option, what="value")
+    except DeckmarkError:
         raise DeckmarkError(f"expected a YAML value (a number, a string such as 24in, or a list [a, b]), "
                             f"got {text!r}", source=option, field=field) from None
 
@@ -48,14 +48,14 @@ def _grid(sets: tuple[str, ...], sweeps: tuple[str, ...], width: int | None, hei
 @click.argument("scenes", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @click.option("-o", "--out", "out_dir", required=True, type=click.Path(file_okay=False),
               help="Output folder; frames go to OUT/frames/<id>.{exr,png,json}.")
-@click.option("--spp", type=click.IntRange(1, 4096), default=None,
+@click.option("--spp", type=click.IntRange(1, MAX_SAMPLES_PER_PIXEL), default=None,
               help="Samples per pixel (default: the scene's render.spp).")
 @click.option("--variant", type=click.Choice(KNOWN_VARIANTS), default=None,
               help="Mitsuba variant (default: $DECKMARK_RENDER_VARIANT, else CUDA with a GPU, else LLVM, else scalar).")
-@click.option("--width", type=click.IntRange(1, 16384), default=None,
+@click.option("--width", type=click.IntRange(1, MAX_IMAGE_SIDE_PX), default=None,
               help="Image width in pixels; the camera's intrinsics are rescaled (keep the camera's aspect "
                    "ratio: give --height too unless it stays the same).")
-@click.option("--height", type=click.IntRange(1, 16384), default=None, help="Image height in pixels (see --width).")
+@click.option("--height", type=click.IntRange(1, MAX_IMAGE_SIDE_PX), default=None, help="Image height in pixels (see --width).")
 @click.option("--set", "sets", multiple=True, metavar="FIELD=VALUE",
               help="Override a dotted scene field, e.g. --set pose.range_m=3m (repeatable). Lengths (*_m) take "
                    "a unit (m, cm, mm, in, ft; a bare number is metres); angles (*_deg) are degrees.")

@@ -27,6 +27,7 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_valida
 
 from deckmark.camera import PRESETS, CameraModel, load_camera
 from deckmark.errors import DeckmarkError
+from deckmark.limits import MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE_PX, MAX_RANGE_M, MAX_SAMPLES_PER_FRAME, MAX_SAMPLES_PER_PIXEL
 from deckmark.units import parse_length
 
 from .seastate import thesis_condition
@@ -88,8 +89,8 @@ class CameraSpec(_Model):
 
     preset: str | None = "jevois-ar0135-125deg"
     file: str | None = None
-    width_px: int | None = Field(None, gt=0)
-    height_px: int | None = Field(None, gt=0)
+    width_px: int | None = Field(None, gt=0, le=MAX_IMAGE_SIDE_PX)
+    height_px: int | None = Field(None, gt=0, le=MAX_IMAGE_SIDE_PX)
     fov_x_deg: Angle | None = None
     fx: float | None = None
     fy: float | None = None
@@ -107,12 +108,30 @@ class SensorSpec(_Model):
     """The image sensor behind the lens (electrons -> 8-bit numbers), see ``sensor.py``.
 
     The defaults are assumed values for a small global-shutter monochrome sensor like the
-    AR0135 (3.75 um pixels): they are not from the thesis.
+    AR0135 (3.75 um pixels): they are not from the thesis. The exposure limits come from what
+    the project knows of the JeVois's AR0135 (``sensor.py``, "Exposure"), stated there.
+
+    ``exposure_s`` is ``auto`` (the default: the sensor meters the rendered radiance and sets
+    its exposure time, then its gain, toward ``auto_target_dn``), ``sunlit-white`` (the time
+    that puts a sunlit white print at ``auto_white_fraction`` of the full well, whatever the
+    frame holds, at ``gain``) or a fixed time in seconds (at ``gain``).
     """
 
-    exposure_s: float | Literal["auto"] = "auto"
-    auto_white_fraction: Fraction = 0.6     # auto exposure: sunlit white print at this fraction of full well
-    gain: float = Field(1.0, gt=0)           # analog gain; 1 maps full well to 255
+    exposure_s: float | Literal["auto", "sunlit-white"] = "auto"
+    auto_white_fraction: Fraction = 0.6     # sunlit-white: a sunlit white print at this fraction of full well
+    # auto: the metered mean's aim, in output DN after the response curve; 118 is 18 % mid-grey
+    # through the sRGB curve (0.18 -> 0.461 of 255)
+    auto_target_dn: float = Field(118.0, gt=0, lt=255)
+    auto_metering: Literal["centre-weighted", "window"] = "centre-weighted"
+    auto_metering_window: float = Field(0.5, gt=0, le=1)   # window: its width and height, fractions of the image's
+    min_exposure_s: float = Field(1e-6, gt=0)     # auto: shortest exposure time (s)
+    max_exposure_s: float = Field(1 / 54, gt=0)   # auto: longest (s): the frame period at the AR0135's 54 Hz
+    gain: float = Field(1.0, gt=0)           # analog gain (1 maps full well to 255); auto: the gain it starts from
+    max_gain: float = Field(8.0, gt=0)       # auto: highest analog gain, used once the exposure is at max_exposure_s
+    # what the digital numbers encode: the signal itself (linear) or a gamma-encoded signal:
+    # the sRGB curve (IEC 61966-2-1) or a pure power DN = 255 x^(1 / response_gamma)
+    response: Literal["srgb", "gamma", "linear"] = "srgb"
+    response_gamma: float = Field(2.2, ge=1.0, le=4.0)
     full_well_e: float = Field(10000.0, gt=0)
     read_noise_e: float = Field(6.0, ge=0)
     black_level_dn: float = Field(0.0, ge=0, le=64)
@@ -125,8 +144,18 @@ class SensorSpec(_Model):
 
     @model_validator(mode="after")
     def _check(self):
-        if self.exposure_s != "auto" and not (isinstance(self.exposure_s, (int, float)) and 0 < self.exposure_s < 10):
-            raise ValueError(f"exposure_s: expected 'auto' or a time in seconds between 0 and 10, got {self.exposure_s!r}")
+        if isinstance(self.exposure_s, (int, float)) and not 0 < self.exposure_s < 10:
+            raise ValueError(f"exposure_s: expected 'auto', 'sunlit-white' or a time in seconds between 0 and 10, "
+                             f"got {self.exposure_s!r}")
+        if self.max_exposure_s <= self.min_exposure_s:
+            raise ValueError(f"max_exposure_s: expected a longest exposure above min_exposure_s "
+                             f"({self.min_exposure_s} s), got {self.max_exposure_s} s")
+        if self.exposure_s == "auto" and self.max_gain < self.gain:
+            raise ValueError(f"max_gain: expected at least gain ({self.gain}), the auto-exposure's starting gain, "
+                             f"got {self.max_gain}")
+        if self.auto_target_dn <= self.black_level_dn:
+            raise ValueError(f"auto_target_dn: expected a target above black_level_dn ({self.black_level_dn} DN), "
+                             f"got {self.auto_target_dn} DN")
         return self
 
 
@@ -166,7 +195,7 @@ class MarkerSpec(_Model):
 class PoseSpec(_Model):
     """Where the camera is, relative to the array centre, in the level frame."""
 
-    range_m: Length = 2.0
+    range_m: Annotated[float, BeforeValidator(_length), Field(gt=0, le=MAX_RANGE_M)] = 2.0
     azimuth_deg: Angle = 180.0          # from the array toward the camera, bow = 0, starboard = 90
     elevation_deg: Angle = 90.0         # above the deck plane; 90 = overhead
     camera_pitch_deg: Angle | None = None   # optical axis above the horizontal (negative = down); None aims at the array
@@ -282,7 +311,7 @@ class HazeSpec(_Model):
 
 
 class RenderSpec(_Model):
-    spp: int = Field(16, ge=1, le=4096)
+    spp: int = Field(16, ge=1, le=MAX_SAMPLES_PER_PIXEL)
     max_depth: int = Field(4, ge=2, le=32)
 
 
@@ -301,6 +330,24 @@ class SceneSpec(_Model):
     haze: HazeSpec | None = None
     render: RenderSpec = RenderSpec()
     source: str | None = Field(None, exclude=True)
+
+    @model_validator(mode="after")
+    def _bounded(self):
+        # the frame's size and samples, checked before Mitsuba is asked for them (deckmark/limits.py)
+        c = self.camera
+        base = PRESETS.get(c.preset) if c.preset else None
+        w = c.width_px or (base.width_px if base else None)
+        h = c.height_px or (base.height_px if base else None)
+        if w and h:
+            if w * h > MAX_IMAGE_PIXELS:
+                raise ValueError(f"camera: {w} x {h} = {w * h:,} pixels; expected at most {MAX_IMAGE_PIXELS:,} "
+                                 f"(4096 x 4096)")
+            samples = w * h * self.render.spp
+            if samples > MAX_SAMPLES_PER_FRAME:
+                raise ValueError(f"render: {w} x {h} pixels x {self.render.spp} spp = {samples:,} samples a frame; "
+                                 f"expected at most {MAX_SAMPLES_PER_FRAME:,} (about 3.5 minutes a frame at the "
+                                 f"5 million samples a second measured on 2 cores)")
+        return self
 
     def to_dict(self) -> dict:
         return self.model_dump(mode="json", exclude={"source"})

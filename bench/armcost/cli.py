@@ -57,14 +57,14 @@ def _budget(budget: str | None, clock: str | None, cores: int | None, ipc: float
 
 def _read_config_file(path: str) -> dict:
     """The mapping of DetectorConfig fields in a YAML/JSON file (or its ``config`` mapping)."""
-    import yaml
+    from deckmark.limits import load_document
+
     try:
-        data = yaml.safe_load(Path(path).read_text())
+        raw = Path(path).read_bytes()
     except OSError as exc:
         raise DeckmarkError(f"cannot read it ({exc.strerror}); expected a YAML or JSON file", source=path,
                             field="config") from None
-    except yaml.YAMLError as exc:
-        raise DeckmarkError(f"not valid YAML/JSON ({str(exc).splitlines()[0]})", source=path, field="config") from None
+    data = load_document(raw, source=path, what="detector config")
     if isinstance(data, dict) and isinstance(data.get("config"), dict) and "config_id" in data:
         data = data["config"]      # a `deckmark detect --json` file
     if not isinstance(data, dict):
