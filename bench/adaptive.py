@@ -213,7 +213,7 @@ def run_until_decided(scenario: Scenario | str | Path, out_dir: str | Path, *, f
 
     if client is not None:
         return one(client)
-    with dask_client(scheduler, workers=workers) as c:
+    with dask_client(scheduler, workers=workers, log_path=out_dir / "dask.log") as c:
         return one(c)
 
 

@@ -292,6 +292,14 @@ def build_plan(scenario: Scenario) -> Plan:
     from .detect.registry import check_config
 
     src = scenario.source or f"scenario {scenario.name}"
+    if scenario.armcost.enabled:
+        # checked with the rest, not after every frame has rendered
+        from .armcost.budget import parse_budget
+
+        try:
+            parse_budget(scenario.armcost.budget, source=src)
+        except DeckmarkError as exc:
+            raise DeckmarkError(exc.message, source=src, field="armcost.budget") from None
     frames = frame_plans(scenario)
     if not frames:
         raise DeckmarkError("the scenario expands to no frames", source=src, field="sweep")

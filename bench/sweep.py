@@ -22,6 +22,7 @@ import logging
 import math
 import os
 import platform
+import re
 import threading
 import uuid
 from contextlib import contextmanager
@@ -36,7 +37,7 @@ from deckmark import __version__
 from deckmark.errors import DeckmarkError
 from deckmark.limits import MAX_SAMPLES_PER_PIXEL
 from deckmark.scenario import Scenario, load_scenario
-from deckmark.store import content_hash, write_json
+from deckmark.store import check_output_folder, content_hash, write_json
 
 from . import metrics, results
 from .scenario_run import Plan, build_plan
@@ -339,26 +340,118 @@ def score_part(task: PartTask, *records: Any) -> dict[str, Any]:
 
 # -- the run -----------------------------------------------------------------------------------
 
+_SCHEDULER_ADDRESS = re.compile(r"^(?:(tcp|tls)://)?(\[[0-9a-fA-F:]+\]|[A-Za-z0-9.\-]+):(\d{1,5})$")
+SCHEDULER_CONNECT_S = 3.0     # a refused or unreachable port is reported within this
+SCHEDULER_HANDSHAKE_S = 10.0  # a server that accepts but is not a Dask scheduler, within this
+SCHEDULER_WORKERS_S = 15.0    # a scheduler with no worker, within this
+
+
+def check_scheduler_address(address: str) -> tuple[str, str, int]:
+    """``(scheme, host, port)`` of ``tcp://host:port`` (or ``host:port``, ``tls://...``), else a DeckmarkError."""
+    m = _SCHEDULER_ADDRESS.match(str(address).strip())
+    if not m or not 0 < int(m.group(3)) < 65536:
+        raise DeckmarkError(f"{str(address)[:80]!r}; expected a Dask scheduler address tcp://HOST:PORT "
+                            f"(e.g. tcp://127.0.0.1:8786)", source="--scheduler")
+    return m.group(1) or "tcp", m.group(2).strip("[]"), int(m.group(3))
+
+
+def _connect(address: str) -> Any:
+    """A client on a running scheduler, each fault reported within seconds and in words."""
+    import socket
+
+    from distributed import Client
+
+    scheme, host, port = check_scheduler_address(address)
+    try:
+        probe = socket.create_connection((host, port), timeout=SCHEDULER_CONNECT_S)
+    except OSError as exc:
+        raise DeckmarkError(f"cannot reach {host}:{port} ({exc.strerror or exc.__class__.__name__}); expected a "
+                            f"running Dask scheduler there", source="--scheduler") from None
+    # a Dask server speaks first: a framed msgpack handshake naming its compression and pickle
+    # protocol. Anything else (silence, a banner) is not a scheduler, and Dask's own client
+    # would wait on it for minutes.
+    greeting = b""
+    if scheme == "tcp":
+        probe.settimeout(SCHEDULER_HANDSHAKE_S)
+        try:
+            while len(greeting) < 256 and b"pickle-protocol" not in greeting:
+                chunk = probe.recv(256)
+                if not chunk:
+                    break
+                greeting += chunk
+        except OSError:
+            pass
+    probe.close()
+    if scheme == "tcp" and b"pickle-protocol" not in greeting:
+        heard = "said nothing" if not greeting else f"sent {greeting[:24]!r}"
+        raise DeckmarkError(f"{host}:{port} accepts connections but does not answer as a Dask scheduler ({heard} "
+                            f"within {SCHEDULER_HANDSHAKE_S:g} s)", source="--scheduler")
+    try:
+        client = Client(f"{scheme}://{host}:{port}", timeout=f"{SCHEDULER_HANDSHAKE_S}s")
+    except (OSError, TimeoutError) as exc:
+        raise DeckmarkError(f"{host}:{port} accepts connections but does not answer as a Dask scheduler within "
+                            f"{SCHEDULER_HANDSHAKE_S:g} s ({exc.__class__.__name__})", source="--scheduler") from None
+    try:
+        client.wait_for_workers(1, timeout=SCHEDULER_WORKERS_S)
+    except (OSError, TimeoutError):
+        client.close()
+        raise DeckmarkError(f"the scheduler at {host}:{port} has no worker after {SCHEDULER_WORKERS_S:g} s; "
+                            f"expected at least one (start one with: dask worker {scheme}://{host}:{port})",
+                            source="--scheduler") from None
+    return client
+
+
+class _LazyFileHandler(logging.FileHandler):
+    """A log file made only when something is logged: a run refused early writes nothing."""
+
+    def __init__(self, path: Path):
+        super().__init__(path, encoding="utf-8", delay=True)
+
+    def _open(self):
+        Path(self.baseFilename).parent.mkdir(parents=True, exist_ok=True)
+        return super()._open()
+
+
 @contextmanager
-def dask_client(scheduler: str | None = None, *, workers: int | None = None) -> Iterator[Any]:
-    """A Dask client: on ``scheduler`` if given, else an in-process local cluster (threads, all cores)."""
+def _dask_log(path: Path | None) -> Iterator[None]:
+    """Dask's own log (its task tracebacks among it) to ``path``, or nowhere; never to the terminal,
+    where our one-line error says what went wrong."""
+    dist = logging.getLogger("distributed")
+    saved = (dist.handlers[:], dist.propagate, dist.level)
+    handler: logging.Handler = logging.NullHandler()
+    if path is not None:
+        handler = _LazyFileHandler(path)
+        handler.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s"))
+    dist.handlers = [handler]
+    dist.propagate = False
+    dist.setLevel(logging.WARNING)
+    try:
+        yield
+    finally:
+        handler.close()
+        dist.handlers, dist.propagate, _ = saved
+        dist.setLevel(saved[2])
+
+
+@contextmanager
+def dask_client(scheduler: str | None = None, *, workers: int | None = None,
+                log_path: Path | None = None) -> Iterator[Any]:
+    """A Dask client: on ``scheduler`` if given, else an in-process local cluster (threads, all cores).
+
+    Dask's log goes to ``log_path`` (the bench: ``OUT/dask.log``), not the terminal.
+    """
     import dask
     from distributed import Client, LocalCluster
 
-    for name in ("distributed", "distributed.worker", "distributed.scheduler", "distributed.nanny",
-                 "distributed.core", "distributed.http.proxy"):
-        logging.getLogger(name).setLevel(logging.ERROR)
     if scheduler:
-        try:
-            client = Client(scheduler, timeout="20s")
-        except (OSError, TimeoutError) as exc:
-            raise DeckmarkError(f"cannot reach the Dask scheduler: {exc}", source="--scheduler") from None
-        try:
-            yield client
-        finally:
-            client.close()
+        with _dask_log(log_path):
+            client = _connect(scheduler)
+            try:
+                yield client
+            finally:
+                client.close()
         return
-    with dask.config.set({"distributed.admin.tick.limit": "60s"}):
+    with _dask_log(log_path), dask.config.set({"distributed.admin.tick.limit": "60s"}):
         # no dashboard, and the HTTP servers a scheduler and a worker always start bound to
         # loopback: with dashboard_address=None the scheduler still served on :8787 and the
         # worker on every interface, to anyone who could reach the machine
@@ -482,6 +575,8 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames
     plan = build_plan(sc)  # validates every frame and configuration: nothing is written before
     out_dir = Path(out_dir)
     frames_root = Path(frames_dir) if frames_dir is not None else out_dir
+    for folder, option in ((out_dir, "-o"), (frames_root, "--frames-dir")):
+        check_output_folder(folder, option)
     frames_dir = frames_root / "frames"
     tasks = part_tasks(plan, out_dir.resolve())
 
@@ -495,11 +590,23 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames
         outcomes = _wait(c, parts, "score", progress)
         return c.gather(renders), outcomes
 
-    if client is not None:
-        records, outcomes = run(client)
-    else:
-        with dask_client(scheduler, workers=workers) as c:
-            records, outcomes = run(c)
+    try:
+        if client is not None:
+            records, outcomes = run(client)
+        else:
+            with dask_client(scheduler, workers=workers, log_path=out_dir / "dask.log") as c:
+                records, outcomes = run(c)
+    except DeckmarkError:
+        raise
+    except Exception as exc:  # the cluster itself failed: a lost scheduler or worker, a cancelled task
+        from distributed.client import FutureCancelledError
+
+        if isinstance(exc, (FutureCancelledError, OSError, TimeoutError)) or type(exc).__name__ in (
+                "CommClosedError", "KilledWorker", "CancelledError"):
+            raise DeckmarkError(f"the Dask cluster failed mid-run ({type(exc).__name__}); what finished is kept: "
+                                f"run the same command again to resume (Dask's log: {out_dir / 'dask.log'})",
+                                source="--scheduler" if scheduler else "bench") from None
+        raise
     part_ids = [o["part_id"] for o in outcomes]
     tables = results.read_parts(out_dir, part_ids)
     summary = write_tables(out_dir, sc, tables)

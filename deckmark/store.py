@@ -204,6 +204,21 @@ def report_redo(what: str, problems: list[str]) -> None:
     sys.stderr.write(f"deckmark: {what} failed its check ({'; '.join(problems)}); redoing it\n")
 
 
+def check_output_folder(path: str | os.PathLike, option: str) -> None:
+    """Refuse, before any work, a folder that cannot be written: a file in its place, or no write
+    permission where it would be created. Creates nothing."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise DeckmarkError("is a file; expected a folder to write into", source=str(path), field=option)
+    existing = next((q for q in (p, *p.parents) if q.exists()), None)
+    if existing is not None and not existing.is_dir():
+        raise DeckmarkError(f"{existing} is a file, not a folder; expected a writable path", source=str(path),
+                            field=option)
+    if existing is not None and not os.access(existing, os.W_OK | os.X_OK):
+        raise DeckmarkError(f"{existing} is not writable; expected a folder this user can write into",
+                            source=str(path), field=option)
+
+
 def check_output_file(path: str | os.PathLike, option: str) -> None:
     """Refuse, before any work, an output path that cannot become a file (a folder, a file as folder)."""
     p = Path(path)

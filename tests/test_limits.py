@@ -47,6 +47,8 @@ def _files(tmp: Path) -> dict[str, Path]:
     put("bomb.yaml", yaml.safe_dump(_tiny()) + "reference:\n" + "".join("  " + line + "\n" for line in
                                                                          ALIAS_BOMB.splitlines()))
     put("frames.yaml", yaml.safe_dump(_tiny(frames=10**12)))
+    put("budget.yaml", yaml.safe_dump(_tiny(armcost={"enabled": True, "budget": "48hz,lots"})))
+    put("a_file", "not a folder")
     put("seed.yaml", yaml.safe_dump(_tiny(seed=10**30)))
     put("seed_negative.yaml", yaml.safe_dump(_tiny(seed=-1)))
     put("grid.yaml", yaml.safe_dump(_tiny(sweep={"grid": {"pose.range_m": list(range(1, 1001)),
@@ -72,6 +74,10 @@ CASES = [
     ("a grid of a million points", ["bench", "{grid.yaml}", "-o", "{out}"], "1,000,000 frames per layout"),
     ("an alias bomb in reference", ["bench", "{bomb.yaml}", "-o", "{out}"], "aliases expand"),
     ("bench spp", ["bench", str(TINY), "-o", "{out}", "--spp", "100000000"], "from 1 to 4096"),
+    ("a bad ARM budget, before any frame", ["bench", "{budget.yaml}", "-o", "{out}"], "armcost.budget"),
+    ("an output folder that is a file", ["bench", str(TINY), "-o", "{a_file}"], "is a file"),
+    ("a scheduler address that is not one", ["bench", str(TINY), "-o", "{out}", "--scheduler", "notanaddress"],
+     "expected a Dask scheduler address"),
     ("a binary scenario", ["bench", "{binary.yaml}", "-o", "{out}"], "not UTF-8"),
     ("a deep scenario", ["bench", "{deep.yaml}", "-o", "{out}"], "nested"),
     ("a family id range of a billion", ["families", "show", "tagCustom48h12[0-999999999]"], "65,536"),
