@@ -37,7 +37,7 @@ from deckmark import __version__
 from deckmark.errors import DeckmarkError
 from deckmark.limits import MAX_SAMPLES_PER_PIXEL
 from deckmark.scenario import Scenario, load_scenario
-from deckmark.store import check_output_folder, content_hash, write_json
+from deckmark.store import check_output_folder, claimed, content_hash, write_json
 
 from . import metrics, results
 from .scenario_run import Plan, build_plan
@@ -248,15 +248,26 @@ def _ipc_source(armcost: dict) -> str:
 
 
 def score_part(task: PartTask, *records: Any) -> dict[str, Any]:
-    """Detect, score and write one part (skipped if its id exists). Runs on a worker."""
-    from deckmark.camera import CameraModel
+    """Detect, score and write one part (skipped if its id exists). Runs on a worker.
 
-    from .detect.pose import estimate_array_pose
-
+    The part is claimed first (``store.claimed``): a second run on the same folder waits for
+    it and then finds it done, instead of scoring it again.
+    """
     frame_ids = [r.frame_id for r in records]
     part_id = task.part_id(frame_ids)
     if results.part_done(task.out_dir, part_id):
         return {"part_id": part_id, "written": False}
+    with claimed(results.parts_dir(task.out_dir) / f".{part_id}.lock"):
+        if results.part_done(task.out_dir, part_id):
+            return {"part_id": part_id, "written": False}
+        return _score_part(task, records, part_id)
+
+
+def _score_part(task: PartTask, records: tuple[Any, ...], part_id: str) -> dict[str, Any]:
+    from deckmark.camera import CameraModel
+
+    from .detect.pose import estimate_array_pose
+
     spec = _array_spec(task.array_spec)
     config_cols = _config_columns(task.config)
     keys = {"scenario": task.scenario, "config_id": task.config_id}

@@ -6,8 +6,9 @@ import hashlib
 import json
 import os
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 
@@ -195,6 +196,27 @@ def unseal(data: Any) -> Any:
     if hashlib.sha256(canonical_json(data["content"]).encode()).hexdigest() != data["sha256"]:
         raise ValueError("its content does not match its seal")
     return data["content"]
+
+
+@contextmanager
+def claimed(path: str | os.PathLike) -> Iterator[None]:
+    """Hold an exclusive claim on ``path`` (a lock file) while a piece of work is done.
+
+    Two runs sharing a folder claim each frame or part before making it, and look again once
+    they hold the claim, so nothing is made twice. The claim is an advisory ``flock``: the
+    kernel releases it when its holder exits, killed or not, so a crashed run leaves no stale
+    claim behind.
+    """
+    import fcntl
+
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(p, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # closing releases the lock
 
 
 def report_redo(what: str, problems: list[str]) -> None:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from deckmark.store import check_digests, content_hash, file_digest, report_redo
+from deckmark.store import check_digests, claimed, content_hash, file_digest, report_redo
 
 from . import environment as env
 from .geometry import rng_for, scene_geometry
@@ -111,7 +111,7 @@ def pixel_directions(camera) -> tuple[np.ndarray, np.ndarray]:
     return d, imaged
 
 
-def cached_truth(out: Path, fid: str) -> dict | None:
+def cached_truth(out: Path, fid: str, *, report: bool = True) -> dict | None:
     """The ground truth of a cached frame whose files pass their check, else None.
 
     A frame is cached when its truth JSON (written last) reads and the PNG and EXR it lists
@@ -134,7 +134,8 @@ def cached_truth(out: Path, fid: str) -> dict | None:
     except (KeyError, TypeError, AttributeError):
         problems = [f"{rec_json.name} records no checksums of its images"]
     if problems:
-        report_redo(f"frame {out.name}/{fid}", problems)
+        if report:
+            report_redo(f"frame {out.name}/{fid}", problems)
         return None
     return truth
 
@@ -174,6 +175,16 @@ def render_frame(scene: SceneSpec | str | Path | dict, out_dir: str | Path, *, s
     truth = cached_truth(out, fid)
     if truth is not None:
         return _record(out, fid, truth, rendered=False, total_s=time.perf_counter() - t_start)
+    # another run sharing this folder may be rendering it now: wait for it, then look again
+    with claimed(out / f".{fid}.lock"):
+        truth = cached_truth(out, fid, report=False) if rec_json.exists() else None
+        if truth is not None:
+            return _record(out, fid, truth, rendered=False, total_s=time.perf_counter() - t_start)
+        return _render_new(scene, out, fid, v, spp, array, t_start)
+
+
+def _render_new(scene: SceneSpec, out: Path, fid: str, v: str, spp: int, array, t_start: float) -> FrameRecord:
+    rec_json = out / f"{fid}.json"
     geo = scene_geometry(scene, array)
     radiance, render_s = render_radiance(scene, geo, spp)
     radiance = env.apply_dome_drops(radiance, geo.dome_drops)

@@ -88,3 +88,21 @@ def test_damaged_parts_and_frames_are_redone_and_the_rerun_equals_a_clean_run(cl
     again = run_scenario(TINY, out, progress=False)
     assert again.frames_rendered == 0 and again.parts_written == 0
     assert "failed its check" not in capfd.readouterr().err
+
+
+def test_two_runs_on_one_folder_render_every_frame_once(tmp_path):
+    import re
+    import subprocess
+    import sys
+
+    out = tmp_path / "shared"
+    cmd = [sys.executable, "-m", "deckmark", "bench", str(TINY), "-o", str(out), "--no-progress"]
+    procs = [subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for _ in range(2)]
+    outputs = [p.communicate(timeout=300) for p in procs]
+    assert all(p.returncode == 0 for p in procs), [e[-2000:] for _, e in outputs]
+    rendered = [int(re.search(r"(\d+) frames rendered", o).group(1)) for o, _ in outputs]
+    scored = [int(re.search(r"(\d+) parts scored", o).group(1)) for o, _ in outputs]
+    # 6 frames and 6 parts between them, each made by one run only
+    assert sum(rendered) == 6 and sum(scored) == 6, (rendered, scored)
+    assert len(list((out / "frames").glob("*.png"))) == 6
