@@ -257,7 +257,7 @@ def score_part(task: PartTask, *records: Any) -> dict[str, Any]:
     part_id = task.part_id(frame_ids)
     if results.part_done(task.out_dir, part_id):
         return {"part_id": part_id, "written": False}
-    with claimed(results.parts_dir(task.out_dir) / f".{part_id}.lock"):
+    with claimed(results.parts_dir(task.out_dir) / ".claims" / f"{part_id}.lock"):
         if results.part_done(task.out_dir, part_id):
             return {"part_id": part_id, "written": False}
         return _score_part(task, records, part_id)

@@ -7,6 +7,7 @@ on disk without rendering.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import time
@@ -24,7 +25,7 @@ from .groundtruth import ground_truth
 from .load import load_scene
 from .output import finite, write_exr, write_png, write_truth
 from .scene import SceneSpec, load_marker
-from .sensor import sensor_image
+from .sensor import choose_exposure, sensor_image
 from .variant import ensure_variant
 
 FRAMES_DIR = "frames"
@@ -176,7 +177,7 @@ def render_frame(scene: SceneSpec | str | Path | dict, out_dir: str | Path, *, s
     if truth is not None:
         return _record(out, fid, truth, rendered=False, total_s=time.perf_counter() - t_start)
     # another run sharing this folder may be rendering it now: wait for it, then look again
-    with claimed(out / f".{fid}.lock"):
+    with claimed(out / ".claims" / f"{fid}.lock"):
         truth = cached_truth(out, fid, report=False) if rec_json.exists() else None
         if truth is not None:
             return _record(out, fid, truth, rendered=False, total_s=time.perf_counter() - t_start)
@@ -188,8 +189,11 @@ def _render_new(scene: SceneSpec, out: Path, fid: str, v: str, spp: int, array, 
     geo = scene_geometry(scene, array)
     radiance, render_s = render_radiance(scene, geo, spp)
     radiance = env.apply_dome_drops(radiance, geo.dome_drops)
-    image = sensor_image(radiance, scene, geo.exposure_s, rng=rng_for(scene.seed, "sensor"))
-    truth = {"frame_id": fid, "scene": scene.to_dict(), **ground_truth(scene, geo),
+    # the sensor meters the render (auto-exposure) and reads it out; its choice goes to the truth
+    exposure = choose_exposure(radiance, scene, geo.exposure_s)
+    image = sensor_image(radiance, scene, exposure, rng=rng_for(scene.seed, "sensor"))
+    exposure = dataclasses.replace(exposure, saturated_fraction=float(np.mean(image == 255)))
+    truth = {"frame_id": fid, "scene": scene.to_dict(), **ground_truth(scene, geo, exposure),
              "render": {"spp": spp, "variant": v, "code_version": code_version()},
              "files": {"png": f"{fid}.png", "exr": f"{fid}.exr"}}
     truth = finite(truth)

@@ -18,6 +18,7 @@ from deckmark.frames import invert_T, transform_points
 from .environment import dome_drop_mask
 from .geometry import Geometry, Rect
 from .scene import SceneSpec
+from .sensor import Exposure, exposure_record
 
 GRID = 16   # points per side sampled on each tag for the visible and shadowed fractions
 
@@ -116,8 +117,12 @@ def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
     return math.degrees(math.acos(max(-1.0, min(1.0, c))))
 
 
-def ground_truth(spec: SceneSpec, geo: Geometry) -> dict:
-    """The frame's ground truth (the JSON beside the image, less file names and hashes)."""
+def ground_truth(spec: SceneSpec, geo: Geometry, exposure: Exposure | None = None) -> dict:
+    """The frame's ground truth (the JSON beside the image, less file names and hashes).
+
+    ``exposure``: what the sensor chose for the image (``sensor.choose_exposure``); without it
+    the record holds what is known before the image is made.
+    """
     from deckmark.markers.draw import family_geometry
 
     cam = geo.camera
@@ -126,10 +131,14 @@ def ground_truth(spec: SceneSpec, geo: Geometry) -> dict:
     cam_o = geo.T_L_cam[:3, 3]
     arr_c = T_L_array[:3, 3]
     up_arr = -T_L_array[:3, 2]
+    # what the sensor integrated and amplified, and the shutter the blur was traced with (the
+    # two differ under auto-exposure: ``sensor.py``)
+    record = exposure_record(spec, geo.exposure_s, exposure)
     truth: dict = {
         "camera": cam.to_dict(),
-        "sensor": {**spec.sensor.model_dump(mode="json"), "exposure_s": geo.exposure_s,
-                   "line_time_s": geo.ray_model.line_time_s},
+        "sensor": {**spec.sensor.model_dump(mode="json"), "exposure_s": record["exposure_s"],
+                   "gain": record["gain"], "line_time_s": geo.ray_model.line_time_s},
+        "exposure": record,
         "T_L_deck": geo.T_L_deck.tolist(),
         "T_L_cam": geo.T_L_cam.tolist(),
         "T_cam_deck": geo.T_cam_deck.tolist(),

@@ -112,16 +112,16 @@ class SensorSpec(_Model):
     the project knows of the JeVois's AR0135 (``sensor.py``, "Exposure"), stated there.
 
     ``exposure_s`` is ``auto`` (the default: the sensor meters the rendered radiance and sets
-    its exposure time, then its gain, toward ``auto_target_dn``), ``sunlit-white`` (the time
+    its exposure time, then its gain, toward ``auto_target_fraction``), ``sunlit-white`` (the time
     that puts a sunlit white print at ``auto_white_fraction`` of the full well, whatever the
     frame holds, at ``gain``) or a fixed time in seconds (at ``gain``).
     """
 
     exposure_s: float | Literal["auto", "sunlit-white"] = "auto"
     auto_white_fraction: Fraction = 0.6     # sunlit-white: a sunlit white print at this fraction of full well
-    # auto: the metered mean's aim, in output DN after the response curve; 118 is 18 % mid-grey
-    # through the sRGB curve (0.18 -> 0.461 of 255)
-    auto_target_dn: float = Field(118.0, gt=0, lt=255)
+    # auto: the metered mean's aim, a fraction of full scale before the response curve: 0.18 is
+    # mid-grey (118 DN through the sRGB curve, 46 DN linear)
+    auto_target_fraction: float = Field(0.18, gt=0, lt=1)
     auto_metering: Literal["centre-weighted", "window"] = "centre-weighted"
     auto_metering_window: float = Field(0.5, gt=0, le=1)   # window: its width and height, fractions of the image's
     min_exposure_s: float = Field(1e-6, gt=0)     # auto: shortest exposure time (s)
@@ -142,6 +142,19 @@ class SensorSpec(_Model):
     shutter: Literal["global", "rolling"] = "global"
     line_time_s: float = Field(30e-6, ge=0)  # rolling shutter: time between the starts of two rows
 
+    @model_validator(mode="before")
+    @classmethod
+    def _exposure_word(cls, data):
+        # a misspelt mode would otherwise be reported as a number that failed to parse
+        value = data.get("exposure_s") if isinstance(data, dict) else None
+        if isinstance(value, str) and value not in ("auto", "sunlit-white"):
+            try:
+                float(value)
+            except ValueError:
+                raise ValueError(f"exposure_s: expected 'auto', 'sunlit-white' or a time in seconds, "
+                                 f"got {value!r}") from None
+        return data
+
     @model_validator(mode="after")
     def _check(self):
         if isinstance(self.exposure_s, (int, float)) and not 0 < self.exposure_s < 10:
@@ -153,9 +166,6 @@ class SensorSpec(_Model):
         if self.exposure_s == "auto" and self.max_gain < self.gain:
             raise ValueError(f"max_gain: expected at least gain ({self.gain}), the auto-exposure's starting gain, "
                              f"got {self.max_gain}")
-        if self.auto_target_dn <= self.black_level_dn:
-            raise ValueError(f"auto_target_dn: expected a target above black_level_dn ({self.black_level_dn} DN), "
-                             f"got {self.auto_target_dn} DN")
         return self
 
 

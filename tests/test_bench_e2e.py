@@ -99,7 +99,7 @@ def test_recall_pose_and_negatives(tiny_run):
 
 def test_rerun_does_nothing_and_rewrites_no_part(tiny_run, tmp_path):
     out, _ = tiny_run
-    parts = sorted((out / "parts").iterdir())
+    parts = sorted(p for p in (out / "parts").iterdir() if not p.name.startswith("."))  # not .claims
     stamps = {p: (p / "results.parquet").stat().st_mtime_ns for p in parts}
     before = _tables(out)
     result = run_scenario(TINY, out, progress=False)

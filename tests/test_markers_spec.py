@@ -11,6 +11,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from deckmark.errors import DeckmarkError
+from deckmark.limits import MIN_TAG_SIZE_M
 from deckmark.families.family import Family, save_family
 from deckmark.families.layout import layout_from_string
 from deckmark.markers.boards import aruco_grid_board, bundle_array, charuco_board, grid_array, single_tag
@@ -222,6 +223,12 @@ def test_recursive_specs_are_nested_squares(family_dir, which, n, hole, seed, de
     rng = np.random.default_rng(id_seed)
     ids = [int(i) for i in rng.choice(min(geom.ncodes, 1000), size=depth, replace=False)]
     size = 10.0 ** size_exp
+    innermost = size * (geom.hole[1] / geom.total_width) ** (depth - 1) if depth > 1 else size
+    if innermost < MIN_TAG_SIZE_M:
+        # below the smallest printable tag: refused, naming how many levels would fit
+        with pytest.raises(DeckmarkError, match="expected at least 1 mm"):
+            recursive_array(family, ids, size)
+        return
     spec = recursive_array(family, ids, size)
     validate_spec(spec)
     assert [t.id for t in spec.tags] == ids

@@ -49,8 +49,13 @@ def _rotation_deg(found: np.ndarray, truth: np.ndarray) -> float:
     return math.degrees(math.atan2(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]), np.sum(a * b)))
 
 
+# a check of the ray model, not of the sensor: linear numbers at the content-independent
+# exposure, so that the sensor's response curve (sRGB by default) does not move the edges
+LINEAR_SENSOR = {"sensor.response": "linear", "sensor.exposure_s": "sunlit-white"}
+
+
 def measure(overrides: dict, out: Path) -> dict:
-    s = load_scene(FACEON, overrides={"render.spp": SPP, **overrides})
+    s = load_scene(FACEON, overrides={"render.spp": SPP, **LINEAR_SENSOR, **overrides})
     rec = render_frame(s, out)
     cam = s.camera_model()
     img = cv2.imread(str(rec.png_path), cv2.IMREAD_GRAYSCALE)

@@ -126,11 +126,13 @@ def test_haze_transmittance_follows_exp_minus_sigma_d(out):
 
 
 def test_image_mean_scales_with_exposure_until_it_saturates(out):
-    base = {"camera": {"preset": "jevois-60deg", **SMALL}, "sensor": {"noise": False},
-            "marker": {"array": "tag36h11_24in"}, "pose": {"range_m": 1.0}, "render": {"spp": 4}, "seed": 5}
+    # linear digital numbers, so that twice the exposure is twice the mean (the default sRGB
+    # curve is checked in test_render_exposure.py)
+    base = {"camera": {"preset": "jevois-60deg", **SMALL}, "marker": {"array": "tag36h11_24in"},
+            "pose": {"range_m": 1.0}, "render": {"spp": 4}, "seed": 5}
     means = []
     for t in (2e-6, 4e-6, 8e-6, 1e-3):
-        rec = render_frame(load_scene({**base, "sensor": {"noise": False, "exposure_s": t}}), out)
+        rec = render_frame(load_scene({**base, "sensor": {"noise": False, "exposure_s": t, "response": "linear"}}), out)
         import cv2
 
         means.append(cv2.imread(str(rec.png_path), cv2.IMREAD_GRAYSCALE).astype(float))
@@ -157,12 +159,14 @@ def test_sensor_noise_matches_shot_plus_read_plus_quantization():
     from deckmark.render.geometry import rng_for
     from deckmark.render.sensor import dn_per_electron, exposure_for, noise_std_dn, responsivity_e_per_radiance_s, sensor_image
 
-    s = load_scene({"marker": {"array": "tag36h11_24in"}, "sensor": {"read_noise_e": 8.0}})
+    # the content-independent exposure and linear numbers: the noise in electrons, as read out
+    linear = {"read_noise_e": 8.0, "exposure_s": "sunlit-white", "response": "linear"}
+    s = load_scene({"marker": {"array": "tag36h11_24in"}, "sensor": linear})
     t = exposure_for(s)
-    # auto exposure: a sunlit white print at 60 % of the full well
+    # sunlit-white exposure: a sunlit white print at 60 % of the full well
     L_white = 0.85 * (500 * math.sin(math.radians(55)) + 100) / math.pi
     assert L_white * responsivity_e_per_radiance_s(s) * t == pytest.approx(0.6 * 10000, rel=1e-9)
-    hi_gain = load_scene({"marker": {"array": "tag36h11_24in"}, "sensor": {"read_noise_e": 8.0, "gain": 20.0}})
+    hi_gain = load_scene({"marker": {"array": "tag36h11_24in"}, "sensor": {**linear, "gain": 20.0}})
     # (scene, radiance): 20 electrons at 0.51 DN/e (the Poisson branch), then 2,600 and 5,200 at 0.0255 DN/e
     for spec, level in ((hi_gain, 20 / (responsivity_e_per_radiance_s(s) * t)), (s, 60.0), (s, 120.0)):
         flat = np.full((300, 300), level, np.float32)

@@ -109,7 +109,7 @@ def test_bad_camera_fields_name_the_file_and_field(tmp_path, text, field, words)
 def test_undecodable_mapping_file_is_a_deckmark_error(tmp_path):
     f = tmp_path / "cam.yaml"
     f.write_bytes(b"\xa6\xff\x00binary")
-    with pytest.raises(DeckmarkError, match="cannot read it") as info:
+    with pytest.raises(DeckmarkError, match="is not UTF-8") as info:
         cam.load_camera(f)
     assert info.value.source == str(f)
 
