@@ -23,6 +23,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "detect": ("deckmark.bench.detect.cli", "Run a detector on images and estimate tag and array poses."),
     "armcost": ("deckmark.bench.armcost.cli", "Emulated JeVois A33 (Cortex-A7) cost of a detector configuration."),
     "bench": ("deckmark.bench.cli", "Render, detect and score a scenario; write tidy results."),
+    "falsepos": ("deckmark.bench.fpharness.cli", "False positives per candidate quad on images with no marker."),
     "report": ("deckmark.reports.cli", "HTML reports: layout selection, parameter sweep, lens sizing, thesis."),
 }
 
