@@ -36,7 +36,10 @@ def provenance(data: BenchData, frames: pd.DataFrame | None = None) -> str:
     scen = ", ".join(sorted(map(str, unique["scenario"].unique())))
     cams = ", ".join(sorted(f"{c} {w}x{h}" for c, w, h in
                             unique[["camera", "width_px", "height_px"]].drop_duplicates().itertuples(index=False)))
-    return (f"scenario {scen}; {n_pos} rendered frames with the marker and {n_neg} without; camera {cams}; "
+    counts = " and ".join(t for t in (f"{n_pos} rendered frames with the marker" if n_pos else "",
+                                      (f"{n_neg} without" if n_pos else f"{n_neg} rendered frames without the marker")
+                                      if n_neg else "") if t)
+    return (f"scenario {scen}; {counts}; camera {cams}; "
             f"{_values(data.runs, 'spp')} samples per pixel; render variant {_values(data.runs, 'render_variant')}; "
             f"machine {_values(data.runs, 'machine')}")
 
@@ -55,7 +58,15 @@ def fill_meta(report: Report, data: BenchData) -> None:
         report.meta(f"{name} rows", "absent" if table is None else len(table))
     for text in data.missing:
         report.note_missing(text)
-    report.footer = measure.__doc__.split("\n\n", 1)[1].strip()
+    report.footer = plain_text(measure.__doc__.split("\n\n", 1)[1].strip())
+
+
+def plain_text(doc: str) -> str:
+    """A docstring as a reader sees it: reST's ``literals`` and :role:`targets` without their marks."""
+    import re
+
+    doc = re.sub(r":[a-z]+:`~?([^`]+)`", r"\1", doc)
+    return re.sub(r"``([^`]+)``", r"\1", doc)
 
 
 def detector_settings(frames: pd.DataFrame) -> str:

@@ -24,7 +24,7 @@ import pandas as pd
 from deckmark import stats
 
 from . import measure, style, verdict
-from .common import detector_settings, fill_meta, frame_rate_basis, provenance
+from .common import detector_settings, fill_meta, frame_rate_basis, plain_text, provenance
 from .html import Report
 from .load import BenchData
 
@@ -129,7 +129,7 @@ def build_layout_report(data: BenchData, *, range_min_m: float = 1.0, range_max_
     lo, hi = range_min_m, range_max_m
     report = Report("layout", "Layout selection")
     fill_meta(report, data)
-    report.footer = f"{__doc__.strip()}\n\n{report.footer}"
+    report.footer = f"{plain_text(__doc__.strip())}\n\n{report.footer}"
     report.meta("range envelope", f"{lo:g} – {hi:g} m")
     report.meta("frame-rate budget", f"{budget_hz:g} Hz (emulated JeVois A33)")
     report.meta("reliable recall", f"{100 * min_recall:g} %")

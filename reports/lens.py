@@ -30,7 +30,7 @@ from deckmark import stats
 from deckmark.camera import PRESETS, CameraModel
 
 from . import measure, style
-from .common import fill_meta, provenance
+from .common import fill_meta, plain_text, provenance
 from .html import Report
 from .load import BenchData
 
@@ -246,7 +246,7 @@ def build_lens_report(data: BenchData, *, cell_m: float = 0.6096 / 10, marker_wi
     """The camera/lens sizing report for a marker (largest cell and total width, m) and range envelope (m)."""
     report = Report("lens", "Camera and lens sizing")
     fill_meta(report, data)
-    report.footer = f"{__doc__.strip()}\n\n{report.footer}"
+    report.footer = f"{plain_text(__doc__.strip())}\n\n{report.footer}"
     report.meta("marker", f"largest cell {100 * cell_m:.2f} cm, total width {100 * marker_width_m:.1f} cm")
     report.meta("range envelope", f"{range_min_m:g} – {range_max_m:g} m")
     obs = tag_observations(data, array_name)

@@ -21,7 +21,7 @@ import pandas as pd
 from deckmark import stats
 
 from . import measure, style, verdict
-from .common import detector_settings, fill_meta, frame_rate_basis, provenance
+from .common import detector_settings, fill_meta, frame_rate_basis, plain_text, provenance
 from .html import Report
 from .load import BenchData
 
@@ -107,7 +107,7 @@ def build_sweep_report(data: BenchData, *, budget_hz: float = 48.0, range_min_m:
     """The parameter-sweep report against a frame-rate budget (Hz), optionally within a range span (m)."""
     report = Report("sweep", "Detector parameter sweep")
     fill_meta(report, data)
-    report.footer = f"{__doc__.strip()}\n\n{report.footer}"
+    report.footer = f"{plain_text(__doc__.strip())}\n\n{report.footer}"
     report.meta("frame-rate budget", f"{budget_hz:g} Hz (emulated JeVois A33)")
     span = "all ranges" if range_min_m is None and range_max_m is None else (
         f"ranges {range_min_m if range_min_m is not None else 0:g} – {range_max_m if range_max_m is not None else np.inf:g} m")

@@ -24,7 +24,7 @@ from deckmark import stats
 from deckmark.bench.metrics import base_family
 
 from . import measure, style
-from .common import fill_meta, frame_rate_basis, provenance
+from .common import fill_meta, frame_rate_basis, plain_text, provenance
 from .html import Report
 from .load import BenchData
 
@@ -265,7 +265,7 @@ def build_thesis_report(data: BenchData) -> Report:
     """The thesis-reproduction report."""
     report = Report("thesis", "Thesis reproduction (Nicholson 2022)")
     fill_meta(report, data)
-    report.footer = f"{__doc__.strip()}\n\n{report.footer}"
+    report.footer = f"{plain_text(__doc__.strip())}\n\n{report.footer}"
     prov = provenance(data)
     verdicts = []
 
@@ -389,6 +389,7 @@ def build_thesis_report(data: BenchData) -> Report:
         report.section("Detection by sea state")
         pos = data.positives
         by = pos.groupby("sea_state")["array_detected"].agg(frames="size", detected="sum").reset_index()
+        by["sea_state"] = by["sea_state"].map(lambda code: "none (no waves)" if code < 0 else f"WMO {code}")
         by = stats.with_rate_interval(by, "detected", "frames", "recall")
         report.table("recall_by_sea_state", by, f"Recall per WMO sea state of the rendered deck motion, with 95 % "
                                                 f"Clopper-Pearson intervals. Measured on {prov}.")

@@ -43,3 +43,15 @@ def test_thin_data_gives_a_report(tmp_path, kind, case):
         assert any("results.parquet" in m for m in page.missing)
     if case == "nothing_detected" and kind == "layout":
         assert page.answer.startswith("No layout meets")
+
+
+def test_pages_show_no_rest_markup_and_say_counts_in_words(tmp_path):
+    from deckmark.reports.common import plain_text, provenance
+
+    assert plain_text("``is_negative`` and :mod:`deckmark.stats`") == "is_negative and deckmark.stats"
+    data = load_results(fx.write_folder(tmp_path / "run", fx.make_tables()))
+    for build in (build_layout_report, build_lens_report, build_sweep_report, build_thesis_report):
+        text = build(data).render_html()
+        assert "``" not in text and ":mod:" not in text, build.__name__
+    only_negatives = provenance(data, data.negatives)
+    assert "rendered frames without the marker" in only_negatives and "0 rendered" not in only_negatives
