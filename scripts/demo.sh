@@ -5,7 +5,8 @@
 #   3. the thesis-hover scenario at its small default size (the 24-inch tagCustom48h12 array
 #      0.5-5 m away in the wave conditions of thesis Table 5.2, plus frames without a marker),
 #      rendered, detected and scored;
-#   4. the thesis-reproduction and layout-selection reports of that run.
+#   4. three layouts of the same printed size compared over the thesis's 1-5 m (layout-compare);
+#   5. the thesis-reproduction report of the hover run and the layout-selection report of the comparison.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DM=.venv/bin/deckmark
@@ -24,12 +25,15 @@ $DM armcost thesis || echo "demo: the ARM cost model is not available here (see 
 echo "== bench: thesis-hover"
 $DM bench scenarios/thesis-hover.yaml -o "$OUT" "$@"
 
+echo "== bench: layout-compare (three layouts of 24-inch outer size)"
+$DM bench scenarios/layout-compare.yaml -o "$OUT/layouts" "$@"
+
 echo "== reports"
-for kind in thesis layout; do
-  $DM report "$kind" "$OUT" -o "$OUT/report-$kind.html"
-done
+$DM report thesis "$OUT" -o "$OUT/report-thesis.html"
+$DM report layout "$OUT/layouts" -o "$OUT/report-layout.html"
 echo
 echo "bench results: $OUT/results.parquet, $OUT/frames.parquet, $OUT/poses.parquet, $OUT/summary.csv"
+echo "layout comparison: $OUT/layouts/results.parquet"
 for kind in thesis layout; do
   echo "report: $OUT/report-$kind.html"
 done
