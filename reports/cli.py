@@ -131,7 +131,13 @@ def sweep_cmd(results, out, budget_hz, range_min, range_max):
 @click.option("--marker-width", default="24in", show_default=True, help=f"total width of the marker; {_LENGTH}")
 @click.option("--array", "array_name", default=None, help="measure the threshold on this layout only (layout or array_name)")
 @click.option("--camera", "cameras", multiple=True, help="extra candidate: a camera preset or YAML/JSON file (repeatable)")
-def lens_cmd(results, out, range_min, range_max, min_recall, cell_size, marker_width, array_name, cameras):
+@click.option("--inner-width", default=None,
+              help="a nested array's smallest tag that still decodes up close, total width: the minimum range "
+                   f"counts the array as seen while it is whole in view; {_LENGTH}")
+@click.option("--sensor-width", default="4.8mm", show_default=True,
+              help=f"the sensor's active width, for focal lengths in mm (the AR0135: 1280 x 3.75 um); {_LENGTH}")
+def lens_cmd(results, out, range_min, range_max, min_recall, cell_size, marker_width, array_name, cameras,
+             inner_width, sensor_width):
     """Camera and lens sizing: px/bit threshold, range against focal length, candidate cameras."""
     from .lens import build_lens_report
     from .load import load_results
@@ -149,8 +155,14 @@ def lens_cmd(results, out, range_min, range_max, min_recall, cell_size, marker_w
         raise DeckmarkError(f"layout {array_name!r} is not in the data; expected one of {sorted(names)}",
                             source="command line",
                             field="--array")
+    inner = _length(inner_width, "--inner-width") if inner_width is not None else None
+    if inner is not None and not 0 < inner < width:
+        raise DeckmarkError(f"{inner_width!r}; expected a width smaller than the marker's ({marker_width})",
+                            source="command line", field="--inner-width")
     report = build_lens_report(data, cell_m=cell, marker_width_m=width, range_min_m=lo, range_max_m=hi,
-                               min_recall=min_recall, array_name=array_name, cameras=extra)
+                               min_recall=min_recall, array_name=array_name, cameras=extra,
+                               inner_marker_width_m=inner,
+                               sensor_width_mm=1e3 * _length(sensor_width, "--sensor-width"))
     _done(report.write(path), report)
 
 

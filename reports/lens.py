@@ -36,6 +36,26 @@ from .load import BenchData
 
 BIN_PX = 0.5
 RULE_OF_THUMB_PX_PER_BIT = 5.0   # the common rule of thumb for reliable decoding, px per bit
+# The JeVois's AR0135: 1280 x 960 pixels of 3.75 um, a 1/3-inch format 4.8 mm wide (onsemi's
+# figures; the read-outs at 640x480 and 320x240 bin it, so their pixels are 7.5 and 15 um)
+SENSOR_WIDTH_MM = 1280 * 3.75e-3
+# Focal lengths M12 (S-mount) board lenses are commonly sold in, mm
+M12_FOCAL_LENGTHS_MM = (1.2, 1.55, 1.7, 1.8, 2.1, 2.5, 2.8, 3.0, 3.6, 4.0, 4.3, 6.0, 8.0, 12.0, 16.0, 25.0)
+
+
+def focal_length_mm(fx_px: float, width_px: int, sensor_width_mm: float = SENSOR_WIDTH_MM) -> float:
+    """A camera's focal length in mm: ``fx`` (px) times the pixel pitch of its read-out
+    (the sensor's width over the image's width)."""
+    return float(fx_px) * sensor_width_mm / int(width_px)
+
+
+def nearest_stock_focal_mm(f_mm: float, *, at_least: bool = False) -> float:
+    """The stock M12 focal length nearest ``f_mm`` (or the smallest not below it)."""
+    stock = np.asarray(M12_FOCAL_LENGTHS_MM)
+    if at_least:
+        above = stock[stock >= f_mm - 1e-9]
+        return float(above.min()) if len(above) else float("nan")
+    return float(stock[np.argmin(np.abs(stock - f_mm))])
 
 
 def tag_observations(data: BenchData, array_name: str | None = None) -> pd.DataFrame:
@@ -240,10 +260,36 @@ def _pose_by_camera_figure(report: Report, pose_stats: pd.DataFrame, method: str
                       f"pose; bars: 95 % bootstrap intervals of the 95th percentile. Measured on {prov}.")
 
 
+def focal_length_window(threshold_px_per_bit: float, *, cell_m: float, width_m: float, range_min_m: float,
+                        range_max_m: float, sensor_width_mm: float = SENSOR_WIDTH_MM,
+                        widths_px=(320, 640, 1280, 1920)) -> pd.DataFrame:
+    """Per read-out width (4:3), the focal lengths (mm) that reach ``range_max_m`` and still see a
+    marker of ``width_m`` whole at ``range_min_m`` (pinhole), and the stock M12 ones between."""
+    rows = []
+    for w in widths_px:
+        h = w * 3 // 4
+        f_reach_px = range_max_m * threshold_px_per_bit / cell_m
+        f_view_px = (h / 2.0) * range_min_m / (width_m / 2.0)
+        lo, hi = focal_length_mm(f_reach_px, w, sensor_width_mm), focal_length_mm(f_view_px, w, sensor_width_mm)
+        stock = [f for f in M12_FOCAL_LENGTHS_MM if lo <= f <= hi]
+        rows.append({"width_px": w, "height_px": h, "pixel_pitch_um": 1e3 * sensor_width_mm / w,
+                     "focal_min_mm": lo, "focal_max_mm": hi,
+                     "stock_m12_mm": ", ".join(f"{f:g}" for f in stock) if stock else "none"})
+    return pd.DataFrame(rows)
+
+
 def build_lens_report(data: BenchData, *, cell_m: float = 0.6096 / 10, marker_width_m: float = 0.6096,
                       range_min_m: float = 1.0, range_max_m: float = 5.0, min_recall: float = 0.95,
-                      array_name: str | None = None, cameras: list[CameraModel] | None = None) -> Report:
-    """The camera/lens sizing report for a marker (largest cell and total width, m) and range envelope (m)."""
+                      array_name: str | None = None, cameras: list[CameraModel] | None = None,
+                      inner_marker_width_m: float | None = None,
+                      sensor_width_mm: float = SENSOR_WIDTH_MM) -> Report:
+    """The camera/lens sizing report for a marker (largest cell and total width, m) and range envelope (m).
+
+    ``inner_marker_width_m``: for a nested array, the total width of the smallest tag that
+    still decodes up close; the minimum range then counts the array as seen while that tag is
+    whole in view. ``sensor_width_mm``: the sensor's active width, for focal lengths in mm
+    (default the JeVois's AR0135, 4.8 mm).
+    """
     report = Report("lens", "Camera and lens sizing")
     fill_meta(report, data)
     report.footer = f"{plain_text(__doc__.strip())}\n\n{report.footer}"
@@ -273,13 +319,16 @@ def build_lens_report(data: BenchData, *, cell_m: float = 0.6096 / 10, marker_wi
     rows = []
     for cam in cams:
         hx, hy, folds = view_half_angles(cam)
-        r_lo = min_range_m(cam, marker_width_m)
+        # a nested array stays seen, close in, as long as an inner tag is whole in view
+        r_lo = min_range_m(cam, inner_marker_width_m if inner_marker_width_m else marker_width_m)
         r_hi = float(max_range_m(cam.fx, cell_m, T)) if measured else float("nan")
         r_safe = float(max_range_m(cam.fx, cell_m, T_safe)) if measured else float("nan")
         r_hi_thumb = float(max_range_m(cam.fx, cell_m, RULE_OF_THUMB_PX_PER_BIT))
         spread = (float(max_range_m(cam.fx, cell_m, T_hi)), float(max_range_m(cam.fx, cell_m, T_lo)))
         covers = (r_lo <= range_min_m) and (r_safe >= range_max_m) if measured else None
+        f_mm = focal_length_mm(cam.fx, cam.width_px, sensor_width_mm)
         rows.append(dict(camera=cam.name, width_px=cam.width_px, height_px=cam.height_px, fx_px=cam.fx,
+                         focal_length_mm=f_mm, nearest_m12_focal_mm=nearest_stock_focal_mm(f_mm),
                          distorted=cam.has_distortion, fov_h_deg=math.degrees(2 * hx), fov_v_deg=math.degrees(2 * hy), model_folds=folds,
                          min_range_m=r_lo, max_range_m=r_hi, max_range_m_lo=spread[0], max_range_m_hi=spread[1],
                          max_range_conservative_m=r_safe, max_range_5px_m=r_hi_thumb, covers_envelope=covers))
@@ -301,7 +350,9 @@ def build_lens_report(data: BenchData, *, cell_m: float = 0.6096 / 10, marker_wi
             pick = good.sort_values(["width_px", "max_range_conservative_m"], ascending=[True, False]).iloc[0]
             caveat = (f" Not decided: the threshold rests on {thr['frames']} frames" +
                       ("" if math.isfinite(T_hi) else " and its interval is undefined") + "." if few else "")
-            report.answer(f"Tags decode reliably from {T:g} px/bit ({bracket}; rule of thumb 5): {pick['camera']} covers {range_min_m:g}–"
+            report.answer(f"Tags decode reliably from {T:g} px/bit ({bracket}; rule of thumb 5): {pick['camera']} "
+                          f"(focal length {pick['focal_length_mm']:.2f} mm on a {sensor_width_mm:g} mm wide sensor, "
+                          f"{pick['fov_h_deg']:.0f} x {pick['fov_v_deg']:.0f} degrees) covers {range_min_m:g}–"
                           f"{range_max_m:g} m (it sees the marker whole from {pick['min_range_m']:.2f} m and decodes it "
                           f"to {pick['max_range_conservative_m']:.1f} m at the interval's conservative end, "
                           f"{T_safe:g} px/bit; {pick['max_range_m']:.1f} m at the point estimate), the lowest resolution "
@@ -394,6 +445,11 @@ def build_lens_report(data: BenchData, *, cell_m: float = 0.6096 / 10, marker_wi
         report.note_missing("poses.parquet rows: the effect of lens distortion on pose error cannot be shown")
     else:
         joined = measure.poses_with_conditions(data.poses, data.frames, method)
+        if array_name is not None:  # --array filters this section too
+            hit = joined["array_name"] == array_name
+            if "layout" in joined.columns:
+                hit |= joined["layout"] == array_name
+            joined = joined[hit]
         joined["range_bin_m"] = measure.range_bins(joined["range_m"])
         pose_stats = measure.pose_error_stats(joined, ["camera", "range_bin_m"])
         pose_stats["distorted"] = pose_stats["camera"].map(lambda c: PRESETS[c].has_distortion if c in PRESETS else None)
@@ -409,6 +465,19 @@ def build_lens_report(data: BenchData, *, cell_m: float = 0.6096 / 10, marker_wi
                      "non-zero distortion coefficients (presets only).", collapsed=True)
 
     report.section("Candidate cameras")
+    if measured:
+        window = focal_length_window(T_safe, cell_m=cell_m, width_m=inner_marker_width_m or marker_width_m,
+                                     range_min_m=range_min_m, range_max_m=range_max_m,
+                                     sensor_width_mm=sensor_width_mm)
+        report.table("focal_length_window", window,
+                     f"In a buyer's terms, for a pinhole-like lens on a {sensor_width_mm:g} mm wide sensor (4:3): the "
+                     f"shortest focal length that decodes the largest cell ({100 * cell_m:.2f} cm) at "
+                     f"{range_max_m:g} m at the threshold's conservative end ({T_safe:g} px/bit), the longest that "
+                     f"keeps the {'inner tag' if inner_marker_width_m else 'marker'} "
+                     f"({100 * (inner_marker_width_m or marker_width_m):.1f} cm) whole in the vertical view at "
+                     f"{range_min_m:g} m, and the stock M12 focal lengths between them (none: no single lens covers "
+                     f"the envelope at that resolution). A distorting wide-angle lens sees more than its pinhole "
+                     f"view; the candidate table below uses each lens model's true view.")
     report.table("cameras", table,
                  f"Field of view from the lens model (distortion included) at the image edge middles (model_folds: the polynomial turns back before the edge, so the view shown ends at the turn and is a lower bound); min range: the "
                  f"{100 * marker_width_m:.1f} cm marker just fills the vertical view; max range from the measured "

@@ -91,3 +91,32 @@ def test_lens_report_without_results(tmp_path):
     page = fx.check_page(report, report.write(tmp_path / "lens.html"))
     assert any("results.parquet" in m for m in page.missing)
     assert "rule of thumb" in page.answer
+
+
+def test_lens_sizing_in_a_buyers_terms(tmp_path):
+    # the thesis camera: fx 393.9 px at 640x480 of the AR0135's 4.8 mm wide array (1280 x 3.75 um,
+    # binned 2x2: 7.5 um pixels): 393.9 x 7.5 um = 2.954 mm, nearest stock M12 lens 3.0 mm
+    assert lens.focal_length_mm(393.9, 640) == pytest.approx(393.9 * 7.5e-3)
+    assert lens.nearest_stock_focal_mm(2.954) == 3.0
+    assert lens.nearest_stock_focal_mm(2.85) == 2.8 and lens.nearest_stock_focal_mm(2.85, at_least=True) == 3.0
+    w = lens.focal_length_window(4.0, cell_m=0.06096, width_m=0.6096, range_min_m=1.0, range_max_m=5.0)
+    row = w.set_index("width_px").loc[640]
+    # reach: f = 5 m x 4 px/bit / 6.096 cm = 328 px; view: f = 240 px x 1 m / 0.3048 m = 787 px
+    assert row["focal_min_mm"] == pytest.approx(5.0 * 4.0 / 0.06096 * 7.5e-3)
+    assert row["focal_max_mm"] == pytest.approx(240 * 1.0 / 0.3048 * 7.5e-3)
+    assert row["stock_m12_mm"] == "2.5, 2.8, 3, 3.6, 4, 4.3"
+
+    folder = fx.write_folder(tmp_path / "run", fx.make_tables())
+    data = load_results(folder)
+    report = lens.build_lens_report(data, array_name="rec48h12")
+    cams = report.tables["cameras"].set_index("camera")
+    assert cams.loc["jevois-ar0135-125deg", "focal_length_mm"] == pytest.approx(393.9 * 4.8 / 640)
+    pick = next(c for c in cams.index if report.answer_text.split(" (focal length")[0].endswith(c))
+    assert f"focal length {cams.loc[pick, 'focal_length_mm']:.2f} mm on a 4.8 mm wide sensor" in report.answer_text
+    # a nested array is seen close in while its inner tag is: a smaller minimum range
+    nested = lens.build_lens_report(data, array_name="rec48h12", inner_marker_width_m=0.12)
+    assert (nested.tables["cameras"]["min_range_m"] < report.tables["cameras"]["min_range_m"]).all()
+    # --array filters the pose section too: another layout's pose rows are not in it
+    poses = report.tables["pose_error_by_camera"]
+    everyone = lens.build_lens_report(data).tables["pose_error_by_camera"]
+    assert poses["poses"].sum() < everyone["poses"].sum()
