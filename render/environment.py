@@ -29,7 +29,12 @@ SUN_SAMPLING_WEIGHT = 1e4       # the sun's share of emitter samples against the
 
 
 def sun_direction_L(spec) -> np.ndarray:
-    """Unit vector toward the sun in the level frame (x bow, y starboard, z down)."""
+    """Unit vector toward the sun in the level frame (x bow, y starboard, z down).
+
+    From ``sun.elevation_deg`` (apparent, degrees above the horizon) and ``sun.azimuth_deg``
+    (degrees, bow = 0, starboard = 90): given, or computed by ``SunSpec`` from ``time_utc``,
+    the place and ``ship_heading_deg`` (``solar.py``); the same numbers give the same vector.
+    """
     e, a = math.radians(spec.sun.elevation_deg), math.radians(spec.sun.azimuth_deg)
     return np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), -math.sin(e)])
 

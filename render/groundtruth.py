@@ -156,6 +156,9 @@ def ground_truth(spec: SceneSpec, geo: Geometry, exposure: Exposure | None = Non
         "haze_visibility_m": spec.haze.visibility_m if spec.haze is not None else None,
         "sun_elevation_deg": spec.sun.elevation_deg,
         "sun_azimuth_deg": spec.sun.azimuth_deg,
+        # where the sun came from: angles given, or time, place and heading through solar.py,
+        # and the irradiance model (``SunSpec.record``)
+        "sun": spec.sun.record(),
         "sea_state": int(geo.deck_motion["sea_state"]),
         "deck_motion": geo.deck_motion,
         "array_name": geo.array.name if geo.array is not None else None,

@@ -23,7 +23,7 @@ import re
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_serializer, model_validator
 
 from deckmark.camera import PRESETS, CameraModel, load_camera
 from deckmark.errors import DeckmarkError
@@ -271,16 +271,200 @@ class MotionSpec(_Model):
 
 
 class SunSpec(_Model):
-    elevation_deg: Angle = 55.0
-    azimuth_deg: Angle = 135.0             # level frame, bow = 0, starboard = 90
-    irradiance_w_m2: float = Field(500.0, ge=0)      # direct beam, normal to it, in the sensor's band
-    sky_irradiance_w_m2: float = Field(100.0, ge=0)  # diffuse, on a horizontal plane (uniform sky)
+    """The sun and the sky: where the sun is, and how much light each gives (``environment.py``).
+
+    The sun is placed in one of two ways, not both:
+
+    - by angle: ``elevation_deg`` (apparent, above the horizon) and ``azimuth_deg`` in the level
+      frame (bow = 0, starboard = 90); 55 and 135 degrees when neither way is given;
+    - by date, time and place: ``time_utc`` (ISO 8601; a time without an offset is UTC),
+      ``latitude_deg`` (north positive), ``longitude_deg`` (east positive) and
+      ``ship_heading_deg`` (the bow's true heading, clockwise from north), all four. The
+      apparent elevation and true azimuth come from NOAA's solar calculator equations with
+      Saemundsson's refraction (``solar.py``: within 0.02 degree of NREL's SPA, 1900-2100);
+      the level frame's azimuth is the true azimuth less the heading. A sun at or below the
+      horizon is refused (no night scenes).
+
+    The light, by ``irradiance_model``: ``given`` takes ``irradiance_w_m2`` (direct beam,
+    normal to it) and ``sky_irradiance_w_m2`` (diffuse, on a horizontal plane, uniform sky), in
+    the sensor's band, 500 and 100 W/m^2 unless given; ``clear-sky`` computes both from the
+    sun's elevation and the Linke ``turbidity`` (Ineichen & Perez 2002), ``overcast`` gives no
+    beam and a sky of a quarter of the clear sky's global irradiance (Kasten & Czeplak 1980,
+    8 oktas); both scaled to the sensor's 400-700 nm band (``solar.in_band``). The default is
+    ``clear-sky`` for a sun placed by time and place, ``given`` otherwise.
+
+    After validation the fields hold what the renderer uses (the computed elevation, azimuth
+    and irradiances included); ``model_dump`` writes back only what was given (the computed
+    ones as null), so a dumped spec validates again to the same sun. :meth:`record` says where
+    the sun came from, for the ground truth.
+    """
+
+    # placed by angle (degrees)
+    elevation_deg: Angle | None = None     # apparent elevation above the horizon (deg); 55 if not placed by time
+    azimuth_deg: Angle | None = None       # level frame, bow = 0, starboard = 90 (deg); 135 if not placed by time
+    # placed by date, time and place (all four, instead of elevation_deg / azimuth_deg)
+    time_utc: str | None = None            # ISO 8601 date-time, e.g. 2026-06-21T12:00Z; no offset = UTC
+    latitude_deg: Angle | None = None      # degrees north of the equator (south negative)
+    longitude_deg: Angle | None = None     # degrees east of Greenwich (west negative)
+    ship_heading_deg: Angle | None = None  # the bow's true heading, degrees clockwise from north
+    # the light; no model: clear-sky if placed by time, else given
+    irradiance_model: Literal["given", "clear-sky", "overcast"] | None = None
+    # given: direct beam, normal to it, in the sensor's band (W/m^2); 500
+    irradiance_w_m2: float | None = Field(None, ge=0)
+    # given: diffuse, on a horizontal plane (uniform sky), in the sensor's band (W/m^2); 100
+    sky_irradiance_w_m2: float | None = Field(None, ge=0)
+    # clear-sky, overcast: Linke turbidity at air mass 2 (dimensionless); 3, a clear maritime sky
+    turbidity: float | None = Field(None, ge=1.0, le=10.0)
+
+    # private (not fields, not dumped): what validation filled in, for the dump and ``record``
+    _filled: dict = {}                     # field -> the default or computed value put in it
+    _position: Any = None                  # solar.SolarPosition, where placed by time and place
+    _sky: Any = None                       # solar.SkyIrradiance, where an irradiance model computed the light
+
+    @model_validator(mode="before")
+    @classmethod
+    def _read_time(cls, data):
+        # an ISO 8601 string, or the datetime YAML makes of an unquoted one, to "YYYY-MM-DDTHH:MM:SSZ"
+        if not isinstance(data, dict) or data.get("time_utc") is None:
+            return data
+        from datetime import date, datetime, timezone
+
+        value = data["time_utc"]
+        expected = "expected an ISO 8601 date and time such as '2026-06-21T12:00Z' (no offset: UTC)"
+        if isinstance(value, str):
+            text = value.strip()
+            if not re.match(r"^\d{4}-\d{2}-\d{2}[T ]\d{2}:\d{2}", text):
+                raise ValueError(f"time_utc: {expected}, got {value!r}")
+            try:
+                value = datetime.fromisoformat(text)
+            except ValueError:
+                raise ValueError(f"time_utc: {expected}, got {text!r}") from None
+        elif isinstance(value, date) and not isinstance(value, datetime):
+            raise ValueError(f"time_utc: {expected}, got the date {value.isoformat()} without a time")
+        elif not isinstance(value, datetime):
+            raise ValueError(f"time_utc: {expected}, got {value!r}")
+        value = value.replace(tzinfo=timezone.utc) if value.tzinfo is None else value.astimezone(timezone.utc)
+        if not 1900 <= value.year <= 2100:
+            raise ValueError(f"time_utc: expected a date in 1900-2100, the span the solar position is checked "
+                             f"over, got {value.isoformat().replace('+00:00', 'Z')}")
+        return {**data, "time_utc": value.isoformat().replace("+00:00", "Z")}
 
     @model_validator(mode="after")
-    def _check(self):
-        if not 0.0 < self.elevation_deg <= 90.0:
-            raise ValueError("elevation_deg: expected the sun above the horizon, in (0, 90] degrees")
+    def _resolve(self):
+        from datetime import datetime
+
+        from . import solar
+
+        place_fields = ("time_utc", "latitude_deg", "longitude_deg", "ship_heading_deg")
+        given = {name for name in type(self).model_fields if getattr(self, name) is not None}
+        place = [name for name in place_fields if name in given]
+        fill: dict[str, Any] = {}
+        position = None
+        if place:
+            angles = [name for name in ("elevation_deg", "azimuth_deg") if name in given]
+            if angles:
+                raise ValueError(f"{angles[0]}: give the sun's elevation_deg and azimuth_deg (level frame) or its "
+                                 f"time_utc, latitude_deg, longitude_deg and ship_heading_deg, not both")
+            missing = [name for name in place_fields if name not in given]
+            if missing:
+                raise ValueError(f"{missing[0]}: the sun placed by date, time and place needs time_utc, latitude_deg, "
+                                 f"longitude_deg and ship_heading_deg; got only {', '.join(place)}")
+            if not -90.0 <= self.latitude_deg <= 90.0:
+                raise ValueError(f"latitude_deg: expected degrees north in [-90, 90], got {self.latitude_deg}")
+            if not -180.0 <= self.longitude_deg <= 180.0:
+                raise ValueError(f"longitude_deg: expected degrees east in [-180, 180] (west negative), "
+                                 f"got {self.longitude_deg}")
+            position = solar.solar_position(datetime.fromisoformat(self.time_utc), self.latitude_deg,
+                                            self.longitude_deg)
+            if position.elevation_deg <= 0.0:
+                where = (f"{abs(self.latitude_deg):.2f} {'N' if self.latitude_deg >= 0 else 'S'}, "
+                         f"{abs(self.longitude_deg):.2f} {'E' if self.longitude_deg >= 0 else 'W'}")
+                raise ValueError(f"time_utc: the sun is {-position.elevation_deg:.1f} degrees below the horizon at "
+                                 f"{self.time_utc} ({where}); expected a daytime scene: a time_utc, latitude_deg and "
+                                 f"longitude_deg with the sun above the horizon (night is not modelled)")
+            fill["elevation_deg"] = position.elevation_deg
+            fill["azimuth_deg"] = solar.deck_azimuth_deg(position.azimuth_deg, self.ship_heading_deg)
+        else:
+            fill["elevation_deg"] = 55.0 if self.elevation_deg is None else self.elevation_deg
+            fill["azimuth_deg"] = 135.0 if self.azimuth_deg is None else self.azimuth_deg
+            if not 0.0 < fill["elevation_deg"] <= 90.0:
+                raise ValueError("elevation_deg: expected the sun above the horizon, in (0, 90] degrees")
+        model = self.irradiance_model or ("clear-sky" if place else "given")
+        fill["irradiance_model"] = model
+        sky = None
+        if model == "given":
+            if self.turbidity is not None:
+                raise ValueError("turbidity: only the clear-sky and overcast irradiance models use it; expected "
+                                 "irradiance_model: clear-sky or overcast, or no turbidity")
+            fill["irradiance_w_m2"] = 500.0 if self.irradiance_w_m2 is None else self.irradiance_w_m2
+            fill["sky_irradiance_w_m2"] = 100.0 if self.sky_irradiance_w_m2 is None else self.sky_irradiance_w_m2
+        else:
+            fixed = [name for name in ("irradiance_w_m2", "sky_irradiance_w_m2") if name in given]
+            if fixed:
+                raise ValueError(f"{fixed[0]}: irradiance_model {model} computes it from the sun's elevation and "
+                                 f"turbidity; expected irradiance_model: given to set it, or no {fixed[0]}")
+            fill["turbidity"] = 3.0 if self.turbidity is None else self.turbidity
+            sky = solar.sky_model(model, fill["elevation_deg"], fill["turbidity"],
+                                  position.distance_au if position is not None else 1.0)
+            fill["irradiance_w_m2"], fill["sky_irradiance_w_m2"] = solar.in_band(sky)
+        fill = {name: value for name, value in fill.items() if name not in given}
+        for name, value in fill.items():   # frozen: set once, here, before anyone reads the spec
+            object.__setattr__(self, name, value)
+        self._filled, self._position, self._sky = fill, position, sky
         return self
+
+    @model_serializer(mode="wrap")
+    def _as_given(self, handler):
+        # what was given; what validation filled in (defaults, computed values) as null, so the
+        # dump validates again to the same sun and takes another placement in an override
+        data = handler(self)
+        for name, value in self._filled.items():
+            if data.get(name) == value:
+                data[name] = None
+        return data
+
+    def record(self) -> dict:
+        """Where the sun came from and what it gives, for the frame's ground truth.
+
+        Returns
+        -------
+        dict
+            ``placed_by`` (``angles`` or ``time-and-place``), the level frame's ``elevation_deg``
+            and ``azimuth_deg`` (degrees), ``irradiance_model`` and the in-band
+            ``irradiance_w_m2`` / ``sky_irradiance_w_m2`` (W/m^2). Placed by time and place, also
+            the time, place and heading, the true azimuth, true elevation, refraction,
+            declination, hour angle (degrees), equation of time (minutes), Sun-Earth distance
+            (AU) and the models. With a clear-sky or overcast model, also the turbidity, air
+            mass, broadband DNI, DHI and GHI (W/m^2), the band (nm) and the band fractions.
+        """
+        from . import solar
+
+        out: dict[str, Any] = {
+            "placed_by": "time-and-place" if self._position is not None else "angles",
+            "elevation_deg": self.elevation_deg, "azimuth_deg": self.azimuth_deg,
+            "irradiance_model": self.irradiance_model,
+            "irradiance_w_m2": self.irradiance_w_m2, "sky_irradiance_w_m2": self.sky_irradiance_w_m2,
+        }
+        p = self._position
+        if p is not None:
+            out.update({
+                "time_utc": self.time_utc, "latitude_deg": self.latitude_deg, "longitude_deg": self.longitude_deg,
+                "ship_heading_deg": self.ship_heading_deg, "true_azimuth_deg": p.azimuth_deg,
+                "true_elevation_deg": p.true_elevation_deg, "refraction_deg": p.refraction_deg,
+                "declination_deg": p.declination_deg, "hour_angle_deg": p.hour_angle_deg,
+                "equation_of_time_min": p.equation_of_time_min, "distance_au": p.distance_au,
+                "position_model": solar.POSITION_MODEL, "refraction_model": solar.REFRACTION_MODEL,
+            })
+        s = self._sky
+        if s is not None:
+            out.update({
+                "turbidity": self.turbidity, "air_mass": s.air_mass, "extraterrestrial_w_m2": s.extraterrestrial_w_m2,
+                "dni_w_m2": s.dni_w_m2, "dhi_w_m2": s.dhi_w_m2, "ghi_w_m2": s.ghi_w_m2,
+                "sky_model": solar.SKY_MODELS[s.model], "band_nm": list(solar.BAND_NM),
+                "band_fraction_beam": solar.BAND_FRACTION_DIRECT,
+                "band_fraction_sky": solar.BAND_FRACTION_GLOBAL if s.model == "overcast" else solar.BAND_FRACTION_DIFFUSE,
+            })
+        return out
 
 
 class ShadowSpec(_Model):
