@@ -25,6 +25,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "bench": ("deckmark.bench.cli", "Render, detect and score a scenario; write tidy results."),
     "falsepos": ("deckmark.bench.fpharness.cli", "False positives per candidate quad on images with no marker."),
     "report": ("deckmark.reports.cli", "HTML reports: layout selection, parameter sweep, lens sizing, thesis."),
+    "export": ("deckmark.bench.export.cli", "A render folder or bench run as a COCO keypoints or BOP data set."),
 }
 
 
@@ -52,6 +53,25 @@ class LazyGroup(click.Group):
         # Help lists the one-line summaries without importing every area.
         with formatter.section("Commands"):
             formatter.write_dl([(name, short) for name, (_, short) in SUBCOMMANDS.items()])
+
+
+def refuse_renamed(renamed: dict[str, str]):
+    """A click decorator: hidden options for the flags in ``renamed`` (old -> new) that stop the
+    command with one line naming the new flag, so an old script fails clearly, not silently."""
+    def refuse(ctx: click.Context, param: click.Parameter, value) -> None:
+        if value not in (None, ()):
+            old = param.opts[0]
+            raise DeckmarkError(f"{old} was renamed {renamed[old]} (the name the setting has in scenarios, "
+                                f"results and Python); expected {renamed[old]}", source="command line", field=old)
+
+    def decorate(command):
+        for k, old in enumerate(renamed):
+            # a name of its own: "--threads" would otherwise share the parameter "threads" of the
+            # option that replaced it
+            command = click.option(old, f"_renamed_flag_{k}", expose_value=False, hidden=True, multiple=True,
+                                   callback=refuse)(command)
+        return command
+    return decorate
 
 
 def _fail(message: str) -> None:

@@ -301,8 +301,8 @@ def test_cli_runs_and_reports_bad_input_in_one_line(build, tmp_path):
     from deckmark.cli import main
     path = tmp_path / "f.pgm"
     write_pgm(path, scene(160, 120, [4], tag_px=50))
-    assert main(["armcost", str(path), "--family", "tag36h11", "--decimate", "2", "--threads", "1",
-                 "--threads", "2", "--bits-corrected", "1", "--budget", "48hz,256mb",
+    assert main(["armcost", str(path), "--family", "tag36h11", "--quad-decimate", "2", "--nthreads", "1",
+                 "--nthreads", "2", "--bits-corrected", "1", "--budget", "48hz,256mb",
                  "--csv", str(tmp_path / "out.csv")]) == 0
     import pandas as pd
     table = pd.read_csv(tmp_path / "out.csv")

@@ -189,5 +189,6 @@ def test_every_cli_option_is_explained():
     from deckmark.bench.armcost.cli import cli
     for name, command in cli.commands.items():
         for param in command.params:
-            if isinstance(param, click.Option) and "--help" not in param.opts:
+            # hidden options are the renamed flags, which only refuse themselves
+            if isinstance(param, click.Option) and "--help" not in param.opts and not param.hidden:
                 assert param.help and len(param.help) > 20, (name, param.opts)

@@ -349,7 +349,7 @@ def test_unregistered_detector_is_refused_by_the_registry():
         with pytest.raises(DeckmarkError, match="unknown detector 'orb'; expected one of apriltag, aruco") as e:
             call(config)
         assert e.value.field == "detector"
-    assert list(DETECTORS) == ["apriltag", "aruco", "charuco"]
+    assert list(DETECTORS) == ["apriltag", "aruco", "charuco", "wpilib", "rapidtag", "napa"]
 
 
 def test_bad_family_file_is_refused(tmp_path):

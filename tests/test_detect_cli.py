@@ -93,7 +93,9 @@ def test_bad_inputs_give_one_line(scene, tmp_path, capsys):
         ([str(img), "--array", str(spec_file), "--camera", "generic-640x480-90deg", "--json", str(out),
           "--family", "tagNoSuch"], "unknown family"),
         # the option typed is named, in its own unit
-        ([str(img), "--decimate", "0.5"], "field '--decimate (quad_decimate)': expected a number of at least 1"),
+        ([str(img), "--quad-decimate", "0.5"], "field '--quad-decimate (quad_decimate)': expected a number of at least 1"),
+        ([str(img), "--decimate", "2"], "--decimate was renamed --quad-decimate"),
+        ([str(img), "--threads", "2"], "--threads was renamed --nthreads"),
         ([str(img), "--critical-angle-deg", "200"], "field '--critical-angle-deg': expected an angle from 0 to 90"),
         # an output that cannot be written is refused before the detector runs
         ([str(img), "--json", str(tmp_path)], "is a folder"),
@@ -122,5 +124,6 @@ def test_every_option_is_explained():
     import click
     from deckmark.bench.detect.cli import cli
     for param in cli.params:
-        if isinstance(param, click.Option) and "--help" not in param.opts:
+        # hidden options are the renamed flags, which only refuse themselves
+        if isinstance(param, click.Option) and "--help" not in param.opts and not param.hidden:
             assert param.help and len(param.help) > 20, param.opts

@@ -1,6 +1,6 @@
 """``deckmark armcost``: emulated JeVois A33 (Cortex-A7) cost of detector configurations.
 
-    deckmark armcost IMAGES... --family tagCustom48h12[0-3] --decimate 2 --threads 4 --budget 48hz,256mb
+    deckmark armcost IMAGES... --family tagCustom48h12[0-3] --quad-decimate 2 --nthreads 4 --budget 48hz,256mb
     deckmark armcost IMAGES... --config detector.yaml --min-white-black-diff 20
     deckmark armcost thesis                 # the thesis configuration next to its 48 Hz
     deckmark armcost calibrate IMAGES... --family ... --measured-hz 48
@@ -19,10 +19,11 @@ from pathlib import Path
 
 import click
 
+from deckmark.cli import refuse_renamed
 from deckmark.errors import DeckmarkError
 from deckmark.store import check_output_file
 
-from ..detect.config import CORNER_REFINEMENTS, PARAMETER_HELP, DetectorConfig
+from ..detect.config import CORNER_REFINEMENTS, PARAMETER_HELP, RENAMED_FLAGS, DetectorConfig
 from .budget import A33_CLOCK_HZ, A33_CORES, DEFAULT_BUDGET, DEFAULT_IPC, Budget, calibrate_ipc, parse_budget
 from .cost import frame_costs, summarize
 from .driver import as_config
@@ -190,13 +191,13 @@ _common = [
                  help="YAML/JSON mapping of DetectorConfig fields (or a `deckmark detect --json` file); the options "
                       "below replace its fields."),
     click.option("--family", "-f", default=None, help=_H["family"].split("; for aruco")[0] + "."),
-    click.option("--decimate", type=float, multiple=True,
+    click.option("--quad-decimate", "decimate", type=float, multiple=True,
                  help=_H["quad_decimate"] + " Repeat for several." + _default("quad_decimate", "2")),
-    click.option("--threads", type=int, multiple=True,
+    click.option("--nthreads", "threads", type=int, multiple=True,
                  help=_H["nthreads"] + " Repeat for several." + _default("nthreads")),
-    click.option("--sigma", type=float, default=None, help=_H["quad_sigma"] + _default("quad_sigma", "0")),
+    click.option("--quad-sigma", "sigma", type=float, default=None, help=_H["quad_sigma"] + _default("quad_sigma", "0")),
     click.option("--refine-edges/--no-refine-edges", default=None, help=_H["refine_edges"] + " (default on)"),
-    click.option("--sharpening", type=float, default=None,
+    click.option("--decode-sharpening", "sharpening", type=float, default=None,
                  help=_H["decode_sharpening"] + _default("decode_sharpening")),
     click.option("--bits-corrected", "bits", type=int, default=None,
                  help=_H["bits_corrected"] + _default("bits_corrected")),
@@ -223,7 +224,7 @@ _common = [
 def _with_common(f):
     for opt in reversed(_common):
         f = opt(f)
-    return f
+    return refuse_renamed(RENAMED_FLAGS)(f)
 
 
 @click.group(cls=_DefaultRun, context_settings={"help_option_names": ["-h", "--help"]})

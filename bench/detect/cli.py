@@ -19,11 +19,12 @@ from pathlib import Path
 import click
 import numpy as np
 
+from deckmark.cli import refuse_renamed
 from deckmark.errors import DeckmarkError
 from deckmark.frames import matrix_to_euler321
 from deckmark.store import check_output_file
 
-from .config import CONFIG_SOURCE, CORNER_REFINEMENTS, PARAMETER_HELP, DetectorConfig
+from .config import CONFIG_SOURCE, CORNER_REFINEMENTS, PARAMETER_HELP, RENAMED_FLAGS, DetectorConfig
 from .interface import FrameDetections, as_image_u8
 from .pose import ARRAY_METHODS, TAG_METHODS, deck_pose_in_vehicle, estimate_array_pose
 from .registry import DETECTORS, make_detector
@@ -97,8 +98,8 @@ def _table(rows: list[dict], columns: list[tuple[str, str, str]]) -> str:
 
 # DetectorConfig fields and the options that set them (errors name the option)
 _OPTION_OF = {"detector": "--detector", "family": "--family", "bits_corrected": "--bits-corrected",
-              "quad_decimate": "--decimate", "quad_sigma": "--sigma", "refine_edges": "--refine-edges",
-              "decode_sharpening": "--sharpening", "nthreads": "--threads",
+              "quad_decimate": "--quad-decimate", "quad_sigma": "--quad-sigma", "refine_edges": "--refine-edges",
+              "decode_sharpening": "--decode-sharpening", "nthreads": "--nthreads",
               "min_cluster_pixels": "--min-cluster-pixels",
               "max_nmaxima": "--max-nmaxima", "max_line_fit_mse": "--max-line-fit-mse",
               "critical_angle_rad": "--critical-angle-deg", "min_white_black_diff": "--min-white-black-diff",
@@ -113,14 +114,14 @@ _H = PARAMETER_HELP
               help="libapriltag 3.4.5 (apriltag) or OpenCV (aruco, charuco: needs --array of a ChArUco board).")
 @click.option("--family", default=_D.family, show_default=True, help=_H["family"])
 @click.option("--bits-corrected", type=int, default=_D.bits_corrected, show_default=True, help=_H["bits_corrected"])
-@click.option("--decimate", "quad_decimate", type=float, default=_D.quad_decimate, show_default=True,
+@click.option("--quad-decimate", "quad_decimate", type=float, default=_D.quad_decimate, show_default=True,
               help=_H["quad_decimate"])
-@click.option("--sigma", "quad_sigma", type=float, default=_D.quad_sigma, show_default=True, help=_H["quad_sigma"])
+@click.option("--quad-sigma", "quad_sigma", type=float, default=_D.quad_sigma, show_default=True, help=_H["quad_sigma"])
 @click.option("--refine-edges/--no-refine-edges", default=_D.refine_edges, show_default=True,
               help=_H["refine_edges"])
-@click.option("--sharpening", "decode_sharpening", type=float, default=_D.decode_sharpening, show_default=True,
+@click.option("--decode-sharpening", "decode_sharpening", type=float, default=_D.decode_sharpening, show_default=True,
               help=_H["decode_sharpening"])
-@click.option("--threads", "nthreads", type=int, default=_D.nthreads, show_default=True, help=_H["nthreads"])
+@click.option("--nthreads", "nthreads", type=int, default=_D.nthreads, show_default=True, help=_H["nthreads"])
 @click.option("--min-cluster-pixels", type=int, default=_D.min_cluster_pixels, show_default=True,
               help=_H["min_cluster_pixels"])
 @click.option("--max-nmaxima", type=int, default=_D.max_nmaxima, show_default=True, help=_H["max_nmaxima"])
@@ -153,6 +154,7 @@ _H = PARAMETER_HELP
                    "(thesis: eq. 4.6-4.7).")
 @click.option("--json", "json_path", default=None,
               help="Write everything found (pixels, metres, degrees) to this JSON file, atomically.")
+@refuse_renamed(RENAMED_FLAGS)
 def cli(images, detector, family, bits_corrected, quad_decimate, quad_sigma, refine_edges, decode_sharpening,
         nthreads, min_cluster_pixels, max_nmaxima, max_line_fit_mse, critical_angle_deg, min_white_black_diff,
         deglitch, corner_refinement, aruco_param, array_spec, camera, pose_methods, tag_pose, mount, json_path):

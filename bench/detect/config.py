@@ -18,6 +18,11 @@ from deckmark.errors import DeckmarkError
 from deckmark.store import content_hash
 
 CORNER_REFINEMENTS = ("none", "edges")
+# Command-line flags renamed to the fields they set, so that a setting has one name on the
+# command line, in scenarios, in the results' columns and in Python; the old flags are refused
+# with the new name.
+RENAMED_FLAGS = {"--decimate": "--quad-decimate", "--sigma": "--quad-sigma", "--sharpening": "--decode-sharpening",
+                 "--threads": "--nthreads"}
 CONFIG_SOURCE = "detector config"
 # The thesis's detector (Nicholson 2022, section 3.6): only the four tagCustom48h12 codes
 # printed on the 24-inch recursive array were loaded ("the other 42,207 markers were
