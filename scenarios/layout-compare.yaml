@@ -1,7 +1,7 @@
 # The demo's layout comparison: the thesis's 24-inch recursive tagCustom48h12 array against a
 # single 24-inch tag36h11 and a 24-inch ArUco 4x4 grid (OpenCV with sub-pixel corner
 # refinement, its best practice), all of the same printed outer size, over the thesis's 1-5 m
-# envelope through its camera. Small on purpose (2 frames a range): the layout report then says
+# envelope through its camera, each detector also with the edge refit. Small on purpose (2 frames a range): the layout report then says
 # "not decided" and how many frames would decide; `deckmark bench --plan` sizes a run that does.
 name: layout-compare
 description: Thesis 48h12 array vs tag36h11 vs ArUco 4x4 grid, 24-inch, 1-5 m, thesis camera.
@@ -30,4 +30,7 @@ sweep:
     pose.elevation_deg: {uniform: [50.0, 90.0]}
   samples: 2
 negatives: {frames: 4, scene: {marker: null}, random: {pose.range_m: {uniform: [1.0, 5.0]}}}
+# each detector as it is run in practice and with deckmark's sub-pixel edge refit as a second
+# configuration (the report ranks each layout by its better one and lists both)
+detectors: {grid: {corner_refinement: [none, edges]}}
 armcost: {enabled: true, frames_per_config: 10}
