@@ -9,7 +9,6 @@ drawn tags and on a rendered frame.
 from __future__ import annotations
 
 import os
-import re
 import subprocess
 import sys
 from pathlib import Path
@@ -21,11 +20,12 @@ import pytest
 rapidtag = pytest.importorskip("rapidtag", reason="rapidtag is not installed")
 
 from deckmark.bench import scenario_run as sr  # noqa: E402
+from upstream_photos import match, upstream_photos  # noqa: E402
 from deckmark.bench.detect import DetectorConfig, make_detector  # noqa: E402
 from deckmark.bench.detect import rapidtag as rt  # noqa: E402
 from deckmark.bench.detect import registry  # noqa: E402
 from deckmark.bench.detect.apriltag import family_image  # noqa: E402
-from deckmark.errors import DeckmarkError, MissingToolError  # noqa: E402
+from deckmark.errors import DeckmarkError  # noqa: E402
 from deckmark.families.registry import load_family  # noqa: E402
 from deckmark.markers.boards import single_tag  # noqa: E402
 from deckmark.markers.draw import family_geometry, tag_image  # noqa: E402
@@ -43,39 +43,6 @@ DRAWN_TOL_PX = 0.3
 
 def rcfg(family="tag36h11", params=(), **settings) -> DetectorConfig:
     return DetectorConfig(detector="rapidtag", family=family, aruco_params=dict(params), **settings)
-
-
-def upstream_photos():
-    """(name, grey image, [(id, corners in OpenCV's convention)]) for AprilTag 3.4.5's test photos."""
-    from deckmark.bench.armcost.toolchain import fetch_source
-
-    try:
-        data = fetch_source() / "test" / "data"
-    except MissingToolError as exc:
-        pytest.skip(f"AprilTag 3.4.5's source (its test photos) is not at hand: {exc}")
-    photos = []
-    for jpg in sorted(data.glob("*.jpg")):
-        rows = []
-        for line in jpg.with_suffix(".txt").read_text().splitlines():
-            numbers = [float(x) for x in re.findall(r"-?\d+(?:\.\d+)?", line)]
-            rows.append((int(numbers[0]), np.array(numbers[1:9]).reshape(4, 2) - 0.5))
-        photos.append((jpg.stem, cv2.imread(str(jpg), cv2.IMREAD_GRAYSCALE), rows))
-    assert len(photos) == 3
-    return photos
-
-
-def match(found, reference, tol):
-    """Pair every detection with a reference one of the same id, corners within ``tol``; returns the errors."""
-    left = list(reference)
-    errors = []
-    for d in found:
-        best = min(range(len(left)), key=lambda j: np.abs(left[j][1] - d.corners_px).max(), default=None)
-        assert best is not None, f"detection of id {d.id} at {d.center_px} has no reference left"
-        ref_id, ref_corners = left.pop(best)
-        err = float(np.abs(ref_corners - d.corners_px).max())
-        assert d.id == ref_id and err < tol, (d.id, ref_id, err)
-        errors.append(err)
-    return errors, left
 
 
 # -- upstream's test photos -------------------------------------------------------------------

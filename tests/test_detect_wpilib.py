@@ -8,7 +8,6 @@ the ARM cost model unpacks into ``.cache/armcost/src``.
 from __future__ import annotations
 
 import math
-import re
 from pathlib import Path
 
 import cv2
@@ -18,11 +17,12 @@ import pytest
 robotpy_apriltag = pytest.importorskip("robotpy_apriltag", reason="robotpy-apriltag is not installed")
 
 from deckmark.bench import scenario_run as sr  # noqa: E402
+from upstream_photos import match, upstream_photos  # noqa: E402
 from deckmark.bench.detect import DetectorConfig, make_detector  # noqa: E402
 from deckmark.bench.detect import registry  # noqa: E402
 from deckmark.bench.detect import wpilib  # noqa: E402
 from deckmark.bench.detect.apriltag import family_image  # noqa: E402
-from deckmark.errors import DeckmarkError, MissingToolError  # noqa: E402
+from deckmark.errors import DeckmarkError  # noqa: E402
 from deckmark.families.registry import load_family  # noqa: E402
 from deckmark.markers.boards import single_tag  # noqa: E402
 from deckmark.markers.draw import tag_image  # noqa: E402
@@ -42,40 +42,6 @@ def wp(family="tag36h11", **settings) -> DetectorConfig:
 
 
 # -- upstream's test photos -------------------------------------------------------------------
-
-def upstream_photos():
-    """(name, grey image, [(id, corners in OpenCV's convention)]) for AprilTag 3.4.5's test photos."""
-    from deckmark.bench.armcost.toolchain import fetch_source
-
-    try:
-        data = fetch_source() / "test" / "data"
-    except MissingToolError as exc:
-        pytest.skip(f"AprilTag 3.4.5's source (its test photos) is not at hand: {exc}")
-    photos = []
-    for jpg in sorted(data.glob("*.jpg")):
-        rows = []
-        for line in jpg.with_suffix(".txt").read_text().splitlines():
-            numbers = [float(x) for x in re.findall(r"-?\d+(?:\.\d+)?", line)]
-            # libapriltag's corners, pixel centres at +0.5
-            rows.append((int(numbers[0]), np.array(numbers[1:9]).reshape(4, 2) - 0.5))
-        photos.append((jpg.stem, cv2.imread(str(jpg), cv2.IMREAD_GRAYSCALE), rows))
-    assert len(photos) == 3
-    return photos
-
-
-def match(found, reference, tol):
-    """Pair every detection with a reference one of the same id, corners within ``tol``; returns the errors."""
-    left = list(reference)
-    errors = []
-    for d in found:
-        best = min(range(len(left)), key=lambda j: np.abs(left[j][1] - d.corners_px).max(), default=None)
-        assert best is not None, f"detection of id {d.id} at {d.center_px} has no reference left"
-        ref_id, ref_corners = left.pop(best)
-        err = float(np.abs(ref_corners - d.corners_px).max())
-        assert d.id == ref_id and err < tol, (d.id, ref_id, err)
-        errors.append(err)
-    return errors, left
-
 
 def test_upstream_photos_give_libapriltags_ids_and_corners():
     config = wp(bits_corrected=2, quad_decimate=1.0, refine_edges=False)
