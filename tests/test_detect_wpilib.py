@@ -8,16 +8,14 @@ the ARM cost model unpacks into ``.cache/armcost/src``.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
 
 robotpy_apriltag = pytest.importorskip("robotpy_apriltag", reason="robotpy-apriltag is not installed")
 
 from deckmark.bench import scenario_run as sr  # noqa: E402
-from upstream_photos import match, upstream_photos  # noqa: E402
+from detector_fixtures import match, render_tiny_frame, upstream_photos  # noqa: E402
 from deckmark.bench.detect import DetectorConfig, make_detector  # noqa: E402
 from deckmark.bench.detect import registry  # noqa: E402
 from deckmark.bench.detect import wpilib  # noqa: E402
@@ -29,7 +27,6 @@ from deckmark.markers.draw import tag_image  # noqa: E402
 from deckmark.markers.texture import array_to_pixels, rasterize  # noqa: E402
 from deckmark.scenario import load_scenario  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
 # the upstream reference was decoded by libapriltag's own JPEG reader, these photos by OpenCV's:
 # deckmark's libapriltag detector differs from the reference by up to 0.14 px on them as well
 PHOTO_TOL_PX = 0.2
@@ -182,15 +179,7 @@ def test_three_bits_are_corrected_at_bits_corrected_three():
 
 @pytest.fixture(scope="module")
 def tiny_frame(tmp_path_factory):
-    import deckmark.render  # noqa: F401  (before mitsuba: it finds the LLVM Dr.Jit needs)
-    from deckmark.render.frame import render_frame
-    from deckmark.render.load import load_scene
-
-    scene = load_scene(ROOT / "scenarios/render/thesis-faceon.yaml",
-                       overrides={"camera.width_px": 160, "camera.height_px": 120, "camera.preset": "jevois-60deg",
-                                  "marker.array": "tag36h11_24in", "pose.range_m": 1.5, "render.spp": 8})
-    rec = render_frame(scene, tmp_path_factory.mktemp("render"))
-    return cv2.imread(str(rec.png_path), cv2.IMREAD_GRAYSCALE), rec.truth["tags"][0]
+    return render_tiny_frame(tmp_path_factory.mktemp("render"))
 
 
 def test_rendered_tiny_frame_decodes_with_the_right_id(tiny_frame):

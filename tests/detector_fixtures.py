@@ -1,8 +1,10 @@
-"""AprilTag 3.4.5's own test photos and a matcher, shared by the tests of the other detectors."""
+"""Shared by the tests of the other detectors: AprilTag 3.4.5's own test photos, a corner
+matcher, and a tiny rendered frame of a tag36h11."""
 
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -43,3 +45,19 @@ def match(found, reference, tol):
         assert d.id == ref_id and err < tol, (d.id, ref_id, err)
         errors.append(err)
     return errors, left
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def render_tiny_frame(out_dir: Path):
+    """A 160x120 render (8 spp) of the 24-inch tag36h11 face-on at 1.5 m: (grey image, its tag's truth)."""
+    import deckmark.render  # noqa: F401  (before mitsuba: it finds the LLVM Dr.Jit needs)
+    from deckmark.render.frame import render_frame
+    from deckmark.render.load import load_scene
+
+    scene = load_scene(ROOT / "scenarios/render/thesis-faceon.yaml",
+                       overrides={"camera.width_px": 160, "camera.height_px": 120, "camera.preset": "jevois-60deg",
+                                  "marker.array": "tag36h11_24in", "pose.range_m": 1.5, "render.spp": 8})
+    rec = render_frame(scene, out_dir)
+    return cv2.imread(str(rec.png_path), cv2.IMREAD_GRAYSCALE), rec.truth["tags"][0]
