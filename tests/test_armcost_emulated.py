@@ -342,7 +342,7 @@ def host_detect(config, image):
 
 @pytest.mark.parametrize("changes", [
     {"min_white_black_diff": 60},                       # drops the faint tag: the host finds id 3 only
-    {"max_line_fit_mse": 0.05, "critical_angle_rad": 1.2, "deglitch": True},  # fewer quads, same tags
+    {"max_line_fit_mse": 0.05, "critical_angle_deg": 68.75, "deglitch": True},  # fewer quads, same tags
     {"min_cluster_pixels": 2000, "max_nmaxima": 4},     # every cluster too small: nothing found
 ])
 def test_arm_driver_runs_the_host_configuration_field_for_field(build, changes):

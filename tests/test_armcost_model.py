@@ -104,15 +104,16 @@ def test_driver_args_carry_every_libapriltag_field_exactly():
     assert {f.name for f in fields(DetectorConfig)} - handled == set()
     config = DetectorConfig(family="tag36h11", quad_decimate=1.5, quad_sigma=0.8, refine_edges=False,
                             decode_sharpening=0.1, nthreads=3, bits_corrected=1, min_cluster_pixels=17,
-                            max_nmaxima=4, critical_angle_rad=math.radians(25.0), max_line_fit_mse=0.3,
+                            max_nmaxima=4, critical_angle_deg=25.0, max_line_fit_mse=0.3,
                             min_white_black_diff=40, deglitch=True)
     args = driver_args(config)
     options = dict(zip(args[::2], args[1::2]))
     assert len(options) == len(DRIVER_FIELDS)
     assert options == {"-d": "1.5", "-s": "0.8", "-r": "0", "-k": "0.1", "-t": "3", "-b": "1", "-c": "17",
-                       "-n": "4", "-a": repr(math.radians(25.0)), "-e": "0.3", "-w": "40", "-g": "1"}
-    # the angle reaches the driver as the same double (repr round-trips)
-    assert float(options["-a"]) == config.critical_angle_rad
+                       "-n": "4", "-a": "25.0", "-e": "0.3", "-w": "40", "-g": "1"}
+    # the angle reaches the driver as the same double (repr round-trips), in degrees; the
+    # driver converts it as the host does (armcost_driver.c, option -a)
+    assert float(options["-a"]) == config.critical_angle_deg
     # the cache key sees every field that changes the run, and not the host-only ones
     key = driver_key(config)
     for name in DRIVER_FIELDS:

@@ -81,7 +81,7 @@ def test_every_parameter_reaches_the_c_struct():
     fam = load_family("tag16h5")
     cfg = DetectorConfig(family="tag16h5", bits_corrected=1, quad_decimate=1.5, quad_sigma=0.8, refine_edges=False,
                          decode_sharpening=0.5, nthreads=2, min_cluster_pixels=9, max_nmaxima=7,
-                         critical_angle_rad=math.radians(20), max_line_fit_mse=4.5, min_white_black_diff=11,
+                         critical_angle_deg=20.0, max_line_fit_mse=4.5, min_white_black_diff=11,
                          deglitch=True)
     with AprilTagDetector(fam, bits_corrected=1, config=cfg) as det:
         d = det._td.contents
@@ -327,7 +327,7 @@ def test_strided_view_is_accepted():
 @pytest.mark.parametrize("changes, field", [
     ({"bits_corrected": -1}, "bits_corrected"), ({"quad_decimate": 0.5}, "quad_decimate"),
     ({"nthreads": 0}, "nthreads"), ({"refine_edges": "yes"}, "refine_edges"),
-    ({"detector": ""}, "detector"), ({"critical_angle_rad": 3.0}, "critical_angle_rad"),
+    ({"detector": ""}, "detector"), ({"critical_angle_deg": 95.0}, "critical_angle_deg"),
     ({"corner_refinement": "subpix"}, "corner_refinement"), ({"quad_sigma": float("nan")}, "quad_sigma"),
 ])
 def test_bad_config_names_the_field(changes, field):
@@ -337,6 +337,15 @@ def test_bad_config_names_the_field(changes, field):
     with pytest.raises(DeckmarkError) as e:
         DetectorConfig.from_dict({"familly": "tag36h11"}, source="sweep.yaml")
     assert e.value.field == "familly" and e.value.source == "sweep.yaml"
+
+
+def test_old_setting_name_is_refused_naming_the_new_one():
+    # critical_angle_rad took radians where every other angle a user types is in degrees: a
+    # scenario still using it must stop, not be read in the wrong unit
+    with pytest.raises(DeckmarkError) as e:
+        DetectorConfig.from_dict({"critical_angle_rad": 0.2}, source="sweep.yaml")
+    assert e.value.field == "critical_angle_rad" and "critical_angle_deg" in str(e.value)
+    assert DetectorConfig.from_dict({"critical_angle_deg": 20}).critical_angle_deg == 20.0
 
 
 def test_unregistered_detector_is_refused_by_the_registry():

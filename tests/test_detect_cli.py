@@ -116,7 +116,7 @@ def test_every_quad_threshold_option_reaches_the_config(tmp_path, capsys):
                  "--deglitch", "--min-cluster-pixels", "9", "--critical-angle-deg", "20", "--json", str(out)]) == 0
     c = json.loads(out.read_text())["config"]
     assert (c["max_nmaxima"], c["deglitch"], c["min_cluster_pixels"]) == (4, True, 9)
-    assert c["critical_angle_rad"] == pytest.approx(math.radians(20))
+    assert c["critical_angle_deg"] == pytest.approx(20.0)
     assert "(no detections)" in capsys.readouterr().out
 
 

@@ -247,7 +247,7 @@ def test_a_family_file_that_borrows_a_builtin_name_is_refused(tmp_path):
 def test_every_setting_reaches_the_library():
     config = wp("tag16h5", bits_corrected=1, quad_decimate=1.5, quad_sigma=0.8, refine_edges=False,
                 decode_sharpening=0.5, nthreads=2, min_cluster_pixels=9, max_nmaxima=7,
-                critical_angle_rad=math.radians(20), max_line_fit_mse=4.5, min_white_black_diff=11, deglitch=True)
+                critical_angle_deg=20.0, max_line_fit_mse=4.5, min_white_black_diff=11, deglitch=True)
     with make_detector(config) as det:
         c = det._detector.getConfig()
         q = det._detector.getQuadThresholdParameters()

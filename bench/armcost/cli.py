@@ -102,7 +102,7 @@ def _settings(sigma, refine_edges, sharpening, bits, min_cluster_pixels, max_nma
                             source="command line", field="--critical-angle-deg")
     return {"quad_sigma": sigma, "refine_edges": refine_edges, "decode_sharpening": sharpening,
             "bits_corrected": bits, "min_cluster_pixels": min_cluster_pixels, "max_nmaxima": max_nmaxima,
-            "critical_angle_rad": None if critical_angle_deg is None else math.radians(critical_angle_deg),
+            "critical_angle_deg": critical_angle_deg,
             "max_line_fit_mse": max_line_fit_mse, "min_white_black_diff": min_white_black_diff,
             "deglitch": deglitch, "corner_refinement": corner_refinement}
 
@@ -205,8 +205,8 @@ _common = [
                  help=_H["min_cluster_pixels"] + _default("min_cluster_pixels")),
     click.option("--max-nmaxima", type=int, default=None, help=_H["max_nmaxima"] + _default("max_nmaxima")),
     click.option("--critical-angle-deg", type=float, default=None,
-                 help=_H["critical_angle_deg"] + _default("critical_angle_rad",
-                                                          f"{math.degrees(DetectorConfig.critical_angle_rad):g}")),
+                 help=_H["critical_angle_deg"] + _default("critical_angle_deg",
+                                                          f"{DetectorConfig.critical_angle_deg:g}")),
     click.option("--max-line-fit-mse", type=float, default=None,
                  help=_H["max_line_fit_mse"] + _default("max_line_fit_mse", f"{DetectorConfig.max_line_fit_mse:g}")),
     click.option("--min-white-black-diff", type=int, default=None,

@@ -32,7 +32,9 @@ from .toolchain import APRILTAG_VERSION, build, cache_dir
 # decode_table_bytes (families.theory) holds on the target.
 
 #: Bumped whenever the driver, plugin or model changes what a cached result means.
-CODE_VERSION = "armcost-4"  # 3: counts no longer depend on the caller's environment; 4: sealed cache entries
+# 3: counts no longer depend on the caller's environment; 4: sealed cache entries; 5: the
+# critical angle is given in degrees
+CODE_VERSION = "armcost-5"
 
 
 def _image_key(image: np.ndarray) -> str:

@@ -50,7 +50,7 @@ MARKERS = ("seg_begin", "seg_end", "task_begin", "task_end", "phase_end")
 _DRIVER_OPTIONS: tuple[tuple[str, str], ...] = (
     ("quad_decimate", "-d"), ("quad_sigma", "-s"), ("refine_edges", "-r"), ("decode_sharpening", "-k"),
     ("nthreads", "-t"), ("bits_corrected", "-b"), ("min_cluster_pixels", "-c"), ("max_nmaxima", "-n"),
-    ("critical_angle_rad", "-a"), ("max_line_fit_mse", "-e"), ("min_white_black_diff", "-w"), ("deglitch", "-g"))
+    ("critical_angle_deg", "-a"), ("max_line_fit_mse", "-e"), ("min_white_black_diff", "-w"), ("deglitch", "-g"))
 #: What the ARM run depends on besides the family, the images and the memory cap.
 DRIVER_FIELDS: tuple[str, ...] = tuple(name for name, _ in _DRIVER_OPTIONS)
 #: The other DetectorConfig fields, and why none of them is an option of the driver:

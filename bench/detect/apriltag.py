@@ -466,7 +466,7 @@ class AprilTagDetector:
         Per family (one value for all, or one each); at most 3 (the library's limit).
     quad_decimate, quad_sigma, refine_edges, decode_sharpening, nthreads
         ``apriltag_detector_t`` fields.
-    min_cluster_pixels, max_nmaxima, critical_angle_rad, max_line_fit_mse, min_white_black_diff, deglitch
+    min_cluster_pixels, max_nmaxima, critical_angle_deg, max_line_fit_mse, min_white_black_diff, deglitch
         ``apriltag_quad_thresh_params`` fields (the library keeps the cosine of the angle).
     corner_refinement : {"none", "edges"}
         See :class:`~deckmark.bench.detect.DetectorConfig`.
@@ -486,7 +486,7 @@ class AprilTagDetector:
     def __init__(self, families: Family | Sequence[Family], *, bits_corrected: int | Sequence[int] = 2,
                  quad_decimate: float = 2.0, quad_sigma: float = 0.0, refine_edges: bool = True,
                  decode_sharpening: float = 0.25, nthreads: int = 1, min_cluster_pixels: int = 5,
-                 max_nmaxima: int = 10, critical_angle_rad: float = math.radians(10.0),
+                 max_nmaxima: int = 10, critical_angle_deg: float = 10.0,
                  max_line_fit_mse: float = 10.0, min_white_black_diff: int = 5, deglitch: bool = False,
                  corner_refinement: str = "none", camera=None, max_decode_table_bytes: int | None = None,
                  config: DetectorConfig | None = None, readout: str | None = None):
@@ -506,7 +506,7 @@ class AprilTagDetector:
             detector="apriltag", family=fams[0].name, bits_corrected=int(bits[0]), quad_decimate=quad_decimate,
             quad_sigma=quad_sigma, refine_edges=refine_edges, decode_sharpening=decode_sharpening,
             nthreads=nthreads, min_cluster_pixels=min_cluster_pixels, max_nmaxima=max_nmaxima,
-            critical_angle_rad=critical_angle_rad, max_line_fit_mse=max_line_fit_mse,
+            critical_angle_deg=critical_angle_deg, max_line_fit_mse=max_line_fit_mse,
             min_white_black_diff=min_white_black_diff, deglitch=deglitch, corner_refinement=corner_refinement)
         c = self.config
         if max_decode_table_bytes is None and c.max_decode_table_mb is not None:
@@ -543,8 +543,8 @@ class AprilTagDetector:
         d.debug = 0
         d.qtp.min_cluster_pixels = c.min_cluster_pixels
         d.qtp.max_nmaxima = c.max_nmaxima
-        d.qtp.critical_rad = c.critical_angle_rad
-        d.qtp.cos_critical_rad = math.cos(c.critical_angle_rad)
+        d.qtp.critical_rad = math.radians(c.critical_angle_deg)
+        d.qtp.cos_critical_rad = math.cos(math.radians(c.critical_angle_deg))
         d.qtp.max_line_fit_mse = c.max_line_fit_mse
         d.qtp.min_white_black_diff = c.min_white_black_diff
         d.qtp.deglitch = int(c.deglitch)

@@ -102,7 +102,7 @@ _OPTION_OF = {"detector": "--detector", "family": "--family", "bits_corrected": 
               "decode_sharpening": "--decode-sharpening", "nthreads": "--nthreads",
               "min_cluster_pixels": "--min-cluster-pixels",
               "max_nmaxima": "--max-nmaxima", "max_line_fit_mse": "--max-line-fit-mse",
-              "critical_angle_rad": "--critical-angle-deg", "min_white_black_diff": "--min-white-black-diff",
+              "critical_angle_deg": "--critical-angle-deg", "min_white_black_diff": "--min-white-black-diff",
               "deglitch": "--deglitch", "corner_refinement": "--corner-refinement"}
 _D = DetectorConfig()          # the defaults: the thesis's detector (bench.detect)
 _H = PARAMETER_HELP
@@ -127,7 +127,7 @@ _H = PARAMETER_HELP
 @click.option("--max-nmaxima", type=int, default=_D.max_nmaxima, show_default=True, help=_H["max_nmaxima"])
 @click.option("--max-line-fit-mse", type=float, default=_D.max_line_fit_mse, show_default=True,
               help=_H["max_line_fit_mse"])
-@click.option("--critical-angle-deg", type=float, default=round(math.degrees(_D.critical_angle_rad), 9),
+@click.option("--critical-angle-deg", type=float, default=_D.critical_angle_deg,
               show_default=True,
               help=_H["critical_angle_deg"])
 @click.option("--min-white-black-diff", type=int, default=_D.min_white_black_diff, show_default=True,
@@ -171,7 +171,7 @@ def cli(images, detector, family, bits_corrected, quad_decimate, quad_sigma, ref
                                 quad_decimate=quad_decimate, quad_sigma=quad_sigma, refine_edges=refine_edges,
                                 decode_sharpening=decode_sharpening, nthreads=nthreads,
                                 min_cluster_pixels=min_cluster_pixels, max_nmaxima=max_nmaxima,
-                                max_line_fit_mse=max_line_fit_mse, critical_angle_rad=math.radians(critical_angle_deg),
+                                max_line_fit_mse=max_line_fit_mse, critical_angle_deg=critical_angle_deg,
                                 min_white_black_diff=min_white_black_diff, deglitch=deglitch,
                                 corner_refinement=corner_refinement, aruco_params=_aruco_params(aruco_param))
     except DeckmarkError as exc:

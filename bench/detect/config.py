@@ -24,6 +24,9 @@ CORNER_REFINEMENTS = ("none", "edges")
 RENAMED_FLAGS = {"--decimate": "--quad-decimate", "--sigma": "--quad-sigma", "--sharpening": "--decode-sharpening",
                  "--threads": "--nthreads"}
 CONFIG_SOURCE = "detector config"
+#: Settings that had another name: old name -> (new name, what changed). A scenario or config
+#: file with the old name is refused, naming the new one, so nothing is read in the wrong unit.
+RENAMED_SETTINGS = {"critical_angle_rad": ("critical_angle_deg", "in degrees, like every angle a user gives")}
 # The thesis's detector (Nicholson 2022, section 3.6): only the four tagCustom48h12 codes
 # printed on the 24-inch recursive array were loaded ("the other 42,207 markers were
 # commented out ... only four code words were loaded in memory", 432 Kb), at a maximum
@@ -100,10 +103,11 @@ class DetectorConfig:
         ``aruco_params['errorCorrectionRate']``).
     quad_decimate, quad_sigma, refine_edges, decode_sharpening, nthreads
         libapriltag's detector fields (quad_sigma in pixels).
-    min_cluster_pixels, max_nmaxima, critical_angle_rad, max_line_fit_mse,
+    min_cluster_pixels, max_nmaxima, critical_angle_deg, max_line_fit_mse,
     min_white_black_diff, deglitch
         libapriltag's quad threshold parameters (``apriltag_quad_thresh_params``);
-        critical_angle_rad in radians (the library default is 10 degrees).
+        critical_angle_deg in degrees, like every angle a user gives (the library holds it in
+        radians; its default is 10 degrees).
     corner_refinement : str
         ``"none"`` (the detector's own corners) or ``"edges"``: every detection's corners
         re-estimated from sub-pixel border edges (:func:`refine_corners_edges`), the
@@ -131,7 +135,7 @@ class DetectorConfig:
     nthreads: int = 1
     min_cluster_pixels: int = 5
     max_nmaxima: int = 10
-    critical_angle_rad: float = math.radians(10.0)
+    critical_angle_deg: float = 10.0
     max_line_fit_mse: float = 10.0
     min_white_black_diff: int = 5
     deglitch: bool = False
@@ -154,7 +158,7 @@ class DetectorConfig:
         _check_number(self.nthreads, "nthreads", integer=True, low=1, high=256)
         _check_number(self.min_cluster_pixels, "min_cluster_pixels", integer=True, low=0)
         _check_number(self.max_nmaxima, "max_nmaxima", integer=True, low=1)
-        _check_number(self.critical_angle_rad, "critical_angle_rad", low=0.0, high=math.pi / 2)
+        _check_number(self.critical_angle_deg, "critical_angle_deg", low=0.0, high=90.0)
         _check_number(self.max_line_fit_mse, "max_line_fit_mse", low=0.0)
         _check_number(self.min_white_black_diff, "min_white_black_diff", integer=True, low=0, high=255)
         for name in ("refine_edges", "deglitch"):
@@ -181,7 +185,7 @@ class DetectorConfig:
             params = params + tuple((k, v) for k, v in ARUCO_BEST_PRACTICE.items() if k not in given)
         object.__setattr__(self, "aruco_params", tuple(sorted(params)))
         object.__setattr__(self, "family", self.family.strip())
-        for name in ("quad_decimate", "quad_sigma", "decode_sharpening", "critical_angle_rad", "max_line_fit_mse"):
+        for name in ("quad_decimate", "quad_sigma", "decode_sharpening", "critical_angle_deg", "max_line_fit_mse"):
             object.__setattr__(self, name, float(getattr(self, name)))
         for name in ("bits_corrected", "nthreads", "min_cluster_pixels", "max_nmaxima", "min_white_black_diff"):
             object.__setattr__(self, name, int(getattr(self, name)))
@@ -207,6 +211,11 @@ class DetectorConfig:
         if not isinstance(data, dict):
             raise DeckmarkError(f"expected a mapping of detector settings, got {type(data).__name__}",
                                 source=source or CONFIG_SOURCE)
+        for name in data:
+            if name in RENAMED_SETTINGS:
+                new_name, why = RENAMED_SETTINGS[name]
+                raise DeckmarkError(f"{name} was renamed {new_name} ({why}); expected {new_name}",
+                                    source=source or CONFIG_SOURCE, field=name)
         known = [f.name for f in fields(cls)]
         unknown = sorted(set(data) - set(known))
         if unknown:

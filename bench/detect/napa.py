@@ -37,7 +37,7 @@ Settings, from :class:`~deckmark.bench.detect.config.DetectorConfig`
     22), ``max_detections`` (tags reported per frame, default 64). ``nthreads`` must be 1 (Napa
     starts no threads); ``corner_refinement="edges"`` refines the corners afterwards as for
     every detector. No meaning here: ``quad_decimate``, ``quad_sigma``, ``refine_edges``,
-    ``min_cluster_pixels``, ``max_nmaxima``, ``critical_angle_rad``, ``max_line_fit_mse``,
+    ``min_cluster_pixels``, ``max_nmaxima``, ``critical_angle_deg``, ``max_line_fit_mse``,
     ``min_white_black_diff`` (Napa's nearest, ``min_contrast``, gates a different test),
     ``deglitch`` and ``max_decode_table_mb``.
 """

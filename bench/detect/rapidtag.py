@@ -52,7 +52,7 @@ Settings, from :class:`~deckmark.bench.detect.config.DetectorConfig`
     ``corner_refinement="edges"`` refines the corners afterwards as for every detector.
     No meaning here: ``bits_corrected`` (see ``errorCorrectionRate``), ``quad_decimate``,
     ``quad_sigma``, ``refine_edges``, ``decode_sharpening``, ``min_cluster_pixels``,
-    ``max_nmaxima``, ``critical_angle_rad``, ``max_line_fit_mse``, ``min_white_black_diff``,
+    ``max_nmaxima``, ``critical_angle_deg``, ``max_line_fit_mse``, ``min_white_black_diff``,
     ``deglitch`` (libapriltag's; the AprilTag mode's own are ``aprilTag*`` fields of
     ``aruco_params``) and ``max_decode_table_mb``.
 """

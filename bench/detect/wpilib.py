@@ -39,7 +39,7 @@ Settings, from :class:`~deckmark.bench.detect.config.DetectorConfig`
     ``refine_edges`` -> ``refineEdges``; ``decode_sharpening`` -> ``decodeSharpening``;
     ``nthreads`` -> ``numThreads``; ``debug`` is always off (it writes images into the
     working directory). ``min_cluster_pixels`` -> ``QuadThresholdParameters.minClusterPixels``;
-    ``max_nmaxima`` -> ``maxNumMaxima``; ``critical_angle_rad`` -> ``criticalAngle``
+    ``max_nmaxima`` -> ``maxNumMaxima``; ``critical_angle_deg`` -> ``criticalAngle`` (radians)
     (radians); ``max_line_fit_mse`` -> ``maxLineFitMSE`` (pixels^2);
     ``min_white_black_diff`` -> ``minWhiteBlackDiff``; ``deglitch`` -> ``deglitch``.
     Every field is written, so WPILib's own defaults (300 cluster pixels, 45 degrees) never
@@ -185,7 +185,7 @@ class WpilibAprilTagDetector:
             quads = detector.getQuadThresholdParameters()
             quads.minClusterPixels = config.min_cluster_pixels
             quads.maxNumMaxima = config.max_nmaxima
-            quads.criticalAngle = config.critical_angle_rad
+            quads.criticalAngle = math.radians(config.critical_angle_deg)
             quads.maxLineFitMSE = config.max_line_fit_mse
             quads.minWhiteBlackDiff = config.min_white_black_diff
             quads.deglitch = config.deglitch

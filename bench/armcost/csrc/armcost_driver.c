@@ -4,7 +4,7 @@
  *     -d quad_decimate  -s quad_sigma  -r refine_edges(0/1)  -k decode_sharpening
  *     -t nthreads  -b bits_corrected  -m heap_cap_mb
  *   the quad threshold parameters (apriltag_quad_thresh_params):
- *     -c min_cluster_pixels  -n max_nmaxima  -a critical_angle_rad  -e max_line_fit_mse
+ *     -c min_cluster_pixels  -n max_nmaxima  -a critical_angle_deg  -e max_line_fit_mse
  *     -w min_white_black_diff  -g deglitch(0/1)
  *   Options not given keep apriltag_detector_create's defaults. deckmark passes every one,
  *   so the ARM run is set up field for field as the host detector (bench/detect/apriltag.py).
@@ -191,8 +191,9 @@ int main(int argc, char **argv)
         case 'c': td->qtp.min_cluster_pixels = parse_int(o, v); break;
         case 'n': td->qtp.max_nmaxima = parse_int(o, v); break;
         case 'a':
-            /* as the host sets it: the cosine of the double angle, both stored as float */
-            critical = parse_double(o, v);
+            /* degrees, as the user gives it; converted as the host's math.radians does
+             * (x * (pi / 180) in double), then the angle and its cosine stored as float */
+            critical = parse_double(o, v) * (M_PI / 180.0);
             td->qtp.critical_rad = (float) critical;
             td->qtp.cos_critical_rad = (float) cos(critical);
             break;
