@@ -296,7 +296,6 @@ def render_frame(scene: str | Path | dict | SceneSpec, out_dir: str | Path | Non
     >>> frame.image_u8.shape, frame.image_u8.dtype, round(frame.truth["range_m"], 3)
     ((120, 160), dtype('uint8'), 2.0)
     """
-    import deckmark.render  # noqa: F401  (first: it points Dr.Jit at a usable LLVM)
     from deckmark.render.frame import render_frame as render
     from deckmark.render.output import read_exr
     from deckmark.render.scene import SceneSpec
@@ -360,7 +359,6 @@ def render_folder(scenes: str | Path | dict | SceneSpec | Iterable, out_dir: str
     >>> [r.rendered for r in dm.render_folder(scene, out, grid={"pose.range_m": [1.5, 3.0]})]
     [False, False]
     """
-    import deckmark.render  # noqa: F401  (first: it points Dr.Jit at a usable LLVM)
     from deckmark.render.batch import render_batch
     from deckmark.render.scene import SceneSpec
 
@@ -822,8 +820,9 @@ def range_extent(data: BenchData | pd.DataFrame | str | Path, min_recall: float 
         raise DeckmarkError(f"{min_recall!r}; expected a fraction in (0, 1]", source="range_extent",
                             field="min_recall")
     if (range_min_m is None) != (range_max_m is None):
-        raise DeckmarkError("expected both ends of the range envelope or neither", source="range_extent",
-                            field="range_min_m" if range_max_m is None else "range_max_m")
+        missing = "range_max_m" if range_max_m is None else "range_min_m"
+        raise DeckmarkError(f"{missing} is not given; expected both ends of the range envelope (metres) or neither",
+                            source="range_extent", field=missing)
     envelope = None if range_min_m is None else (float(range_min_m), float(range_max_m))
     return measure.range_extent(_frames(data, "range_extent"), min_recall, list(by), envelope)
 

@@ -17,9 +17,13 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 # folder -> package name, as pyproject.toml maps them
 PACKAGES = {"deckmark": "deckmark", "families": "deckmark.families", "markers": "deckmark.markers",
-            "render": "deckmark.render", "bench": "deckmark.bench", "reports": "deckmark.reports"}
-# An area may import the spine, itself, and the areas before it here.
-AREAS = ("deckmark.families", "deckmark.markers", "deckmark.render", "deckmark.bench", "deckmark.reports")
+            "render": "deckmark.render", "bench": "deckmark.bench", "reports": "deckmark.reports",
+            "api": "deckmark.api"}
+# An area may import the spine, itself, and the areas before it here. The Python API is the last
+# layer: it imports every area and nothing imports it (the spine resolves its names by string
+# when they are used, as the command line its sub-commands: deckmark.API_MODULE).
+AREAS = ("deckmark.families", "deckmark.markers", "deckmark.render", "deckmark.bench", "deckmark.reports",
+         "deckmark.api")
 # Inside bench, a room may import the rooms before it; the rest of bench is the sweep engine,
 # above these two; the speed scripts sit on top and nothing imports them.
 BENCH = "deckmark.bench"
@@ -130,6 +134,18 @@ def test_the_package_imports_one_way():
     assert any("deckmark.bench.detect.registry" in t for t in graph.values())
     assert find_cycles(graph) == []
     assert order_violations(graph) == []
+    assert "deckmark.api" in graph and not [m for m, ts in graph.items() if "deckmark.api" in ts]
+
+
+def test_the_spine_names_the_api_by_string_only():
+    """The spine's lazy names resolve from one module, named by a string, and the API really
+    imports the areas (it is the top layer, not a part of the spine)."""
+    import deckmark
+
+    graph = import_graph(ROOT, PACKAGES)
+    assert deckmark.API_MODULE == "deckmark.api" and "deckmark.api" not in graph["deckmark"]
+    assert {a for a in AREAS[:-1] if any(_within(t, a) for t in graph["deckmark.api"])} >= {
+        "deckmark.families", "deckmark.render", "deckmark.bench", "deckmark.reports"}
 
 
 def test_rooms_import_only_what_architecture_says():
@@ -173,13 +189,15 @@ def test_checker_finds_a_circle_hidden_in_a_function(tmp_path):
     ("bench/detect/apriltag.py", "from deckmark.bench.armcost import cost\n", "may not import"),
     ("bench/sweep.py", "from .detect.apriltag import X\n", "not a detector's module"),
     ("reports/html.py", "from deckmark.bench.speed import detect_speed\n", "not part of the package"),
+    ("reports/html.py", "from deckmark.api import load_results\n", "comes after it"),
+    ("deckmark/store.py", "def f():\n    import deckmark.api\n", "the spine imports no area"),
 ])
 def test_checker_refuses_an_import_against_the_order(tmp_path, src, text, why):
     files = {f: "" for f in ("deckmark/__init__.py", "deckmark/store.py", "families/__init__.py",
                              "families/codes.py", "render/__init__.py", "render/scene.py", "bench/__init__.py",
                              "bench/sweep.py", "bench/detect/__init__.py", "bench/detect/apriltag.py",
                              "bench/armcost/__init__.py", "bench/armcost/cost.py", "bench/speed/detect_speed.py",
-                             "reports/__init__.py", "reports/html.py")}
+                             "reports/__init__.py", "reports/html.py", "api/__init__.py")}
     files[src] = text
     graph = import_graph(_tree(tmp_path, files), PACKAGES)
     bad = order_violations(graph)
