@@ -225,3 +225,26 @@ def test_bad_input_names_the_argument(tmp_path):
     with pytest.raises(DeckmarkError) as exc:
         api.load_scene({"pose": {"range_m": "far"}})
     assert exc.value.field == "pose.range_m"
+
+
+@pytest.mark.slow
+def test_make_report_builds_every_kind_with_its_options(tmp_path):
+    run = api.run_bench(api.SCENARIOS_DIR / "tiny-test.yaml", tmp_path / "run")
+    data = api.load_results(run.out_dir)
+    pages = {
+        "layout": api.make_report("layout", data, tmp_path / "reports", range_min_m=1.0, range_max_m=8.0,
+                                  budget_hz=30.0, min_recall=0.9),
+        "sweep": api.make_report("sweep", [run.out_dir], tmp_path / "reports" / "sweep.html"),
+        "lens": api.make_report("lens", run.out_dir, tmp_path / "reports", cameras=["jevois-60deg"],
+                                cell_m=0.6096 / 10, marker_width_m=0.6096),
+        "thesis": api.make_report("thesis", run.out_dir, tmp_path / "reports"),
+    }
+    assert sorted(pages) == sorted(api.REPORT_KINDS)
+    assert pages["sweep"] == tmp_path / "reports" / "sweep.html"
+    for kind, page in pages.items():
+        if kind != "sweep":
+            assert page == tmp_path / "reports" / f"report-{kind}.html"
+        assert "</html>" in page.read_text() and list(page.parent.glob(f"{page.stem}.*.csv")), kind
+    layout = pages["layout"].read_text()
+    assert "1 – 8 m" in layout and "30 Hz" in layout  # the options reached the report, in their units
+    assert "jevois-60deg" in pages["lens"].read_text()

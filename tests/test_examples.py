@@ -113,3 +113,18 @@ def test_family_theory_example(tmp_path):
     assert int(rows[2][3]) == 442_560  # the thesis's "432 Kb" (section 3.6)
     other = run_example("family_theory.py", tmp_path, "tag36h11")
     assert "tag36h11: 587 codes of 36 bits, minimum Hamming distance 11" in other
+
+
+@pytest.mark.slow
+def test_readme_python_api_snippet(tmp_path):
+    """The README's Python API example runs as printed (a 640x480 render and the tiny bench)."""
+    readme = (ROOT / "README.md").read_text()
+    section = readme[readme.index("## Python API"):]
+    code = section[section.index("```python\n") + len("```python\n"):section.index("```\n", 10)]
+    assert len(code.strip().splitlines()) <= 12
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert re.search(r"(?m)^2\s+2\s+1\.672618e-09\s+0\.442560$", proc.stdout), proc.stdout
+    assert proc.stdout.strip().endswith("out/tiny-test/report-sweep.html")
+    assert (tmp_path / "out/tiny-test/report-sweep.html").is_file()
+    assert len(list((tmp_path / "out/api/frames").glob("*.exr"))) == 1
