@@ -134,9 +134,10 @@ def family_theory(family: str | Family, bits_corrected: Iterable[int] | None = N
         One row per bits corrected: ``family``, ``nbits``, ``ncodes``, ``bits_corrected``,
         ``fp_rate_pct`` (chance in percent that a random word decodes, the thesis's Table
         3.1), ``fp_rate_4rot_pct`` (the 4 rotations the detector tries, an upper bound),
-        ``table_bytes`` and ``table_mb`` (the decode table, bytes and 10^6 bytes),
+        ``capacity``, ``nentries`` and ``entries_inserted`` (the library's table sizing,
+        counts), ``table_bytes`` and ``table_mb`` (the decode table, bytes and 10^6 bytes),
         ``status`` and ``note`` (where the library's 32-bit arithmetic wraps), and with
-        ``measure`` ``measured_rss_growth_mb`` and ``build_s``.
+        ``measure`` ``measured_rss_growth_mb``, ``build_s`` (seconds) and ``has_table``.
 
     Examples
     --------
