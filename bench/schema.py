@@ -47,7 +47,7 @@ FRAME_CONDITIONS = {
 
 # The detector configuration: the parameters a sweep varies.
 CONFIG = {
-    "detector": ("string", "'apriltag' or 'aruco'"),
+    "detector": ("string", "the detector (bench.detect.registry: apriltag, aruco, charuco, wpilib, rapidtag, napa)"),
     "family": ("string", "family (or OpenCV dictionary) searched for"),
     "bits_corrected": ("int64", "maximum Hamming distance corrected (AprilTag)"),
     "quad_decimate": ("float64", "AprilTag quad_decimate"),
@@ -55,6 +55,14 @@ CONFIG = {
     "refine_edges": ("bool", "AprilTag refine_edges"),
     "decode_sharpening": ("float64", "AprilTag decode_sharpening"),
     "nthreads": ("int64", "detector threads"),
+    # the quad threshold settings too, so that a sweep over any of them is told apart by its
+    # columns, not only by config_id
+    "min_cluster_pixels": ("int64", "AprilTag min_cluster_pixels, pixels"),
+    "max_nmaxima": ("int64", "AprilTag max_nmaxima"),
+    "critical_angle_deg": ("float64", "AprilTag critical angle, degrees"),
+    "max_line_fit_mse": ("float64", "AprilTag max_line_fit_mse, pixels squared"),
+    "min_white_black_diff": ("int64", "AprilTag min_white_black_diff, grey levels"),
+    "deglitch": ("bool", "AprilTag deglitch"),
     "corner_refinement": ("string", "'none' (the detector's own corners) or 'edges' (deckmark's sub-pixel edge refit)"),
     "aruco_params": ("string", "OpenCV DetectorParameters set (JSON; ArUco gets CORNER_REFINE_SUBPIX unless told); '' for AprilTag"),
 }

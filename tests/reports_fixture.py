@@ -31,6 +31,7 @@ import numpy as np
 import pandas as pd
 
 from deckmark.bench import schema
+from deckmark.bench.detect.config import DetectorConfig
 from deckmark.camera import PRESETS
 from deckmark.store import content_hash
 
@@ -48,8 +49,11 @@ LAYOUTS = {
                        pose_k=0.010, fps_base=90.0),
 }
 
+#: libapriltag's quad threshold settings at the detector's defaults: columns of every frames row
+QUAD_THRESHOLD_DEFAULTS = {name: getattr(DetectorConfig(), name) for name in (
+    "min_cluster_pixels", "max_nmaxima", "critical_angle_deg", "max_line_fit_mse", "min_white_black_diff", "deglitch")}
 BASE_CONFIG = dict(bits_corrected=2, quad_decimate=1.0, quad_sigma=0.0, refine_edges=True,
-                   decode_sharpening=0.25, nthreads=4)
+                   decode_sharpening=0.25, nthreads=4, **QUAD_THRESHOLD_DEFAULTS)
 
 
 def fp_per_quad(bits_corrected: int) -> float:

@@ -9,6 +9,7 @@ import pytest
 from deckmark.frames import euler321_to_matrix, make_T
 from deckmark.bench import metrics
 from deckmark.bench.results import to_table
+from reports_fixture import QUAD_THRESHOLD_DEFAULTS
 
 
 def _quad(cx, cy, side):
@@ -130,7 +131,7 @@ def _frames_table(detected_by_range, negatives_fp=(), quads=100, emulated_fps=No
         k += 1
     for row in rows:
         row.update(detector="apriltag", family=family, bits_corrected=bits, quad_decimate=2.0, quad_sigma=0.0,
-                   refine_edges=True, decode_sharpening=0.25, nthreads=1)
+                   refine_edges=True, decode_sharpening=0.25, nthreads=1, **QUAD_THRESHOLD_DEFAULTS)
         row["emulated"] = emulated_fps is not None
         row["emulated_fps"] = emulated_fps if emulated_fps is not None else math.nan
         row["emulated_time_s"] = 1 / emulated_fps if emulated_fps else math.nan
@@ -230,7 +231,8 @@ def test_pose_by_wave_joins_the_reference():
                          is_negative=False, array_detected=True, tags_detected=1, false_positives=0, wrong_ids=0,
                          quads_found=10, host_time_s=0.01, spray_density_m3=0.0, shadow_fraction=0.0,
                          detector="apriltag", family="tag36h11", bits_corrected=2, quad_decimate=2.0, quad_sigma=0.0,
-                         refine_edges=True, decode_sharpening=0.25, nthreads=1, emulated=False,
+                         refine_edges=True, decode_sharpening=0.25, nthreads=1, **QUAD_THRESHOLD_DEFAULTS,
+                         emulated=False,
                          emulated_fps=math.nan, emulated_time_s=math.nan, fits_budget=pd.NA, wave_kind=kind,
                          wave_amplitude_m=amp, motion_time_s=1.0, deck_roll_deg=0.0, deck_pitch_deg=0.0,
                          deck_heave_m=0.0, **FILL))
