@@ -16,7 +16,7 @@ import click
 from deckmark.errors import DeckmarkError
 from deckmark.units import parse_length
 
-from .printout import FORMATS, write_print_files
+from .printout import FORMATS
 from .spec import SUFFIX, ArraySpec, load_array_spec, spec_path, validate_spec
 
 _UNITS = "with a unit: mm, cm, m, in"
@@ -68,15 +68,13 @@ def _out_stem(output: str) -> tuple[Path, str]:
     return p.with_name(name), name
 
 
-def _label(label: str | None, spec: ArraySpec) -> str | None:
-    """``auto``: the array's name, family, ids and printed size, short enough for one line."""
-    if label != "auto":
-        return label
-    families = sorted({t.family for t in spec.tags})
-    ids = [t.id for t in spec.tags]
-    id_text = ",".join(map(str, ids)) if len(ids) <= 6 else f"{min(ids)}-{max(ids)}"
-    return (f"{spec.name}: {'/'.join(families)} ids {id_text}, "
-            f"{spec.width_m * 1000:.6g} x {spec.height_m * 1000:.6g} mm")
+def _label(label: str | None, spec: ArraySpec) -> list[str]:
+    """``auto``: the array's name, families, ids, and its tag and marker sizes; ``none``: no label."""
+    from .sheets import marker_label
+
+    if label is None or label.strip().lower() == "none":
+        return []
+    return marker_label(spec) if label.strip().lower() == "auto" else [label]
 
 
 def _as_option(exc: DeckmarkError, options: dict[str, str]) -> DeckmarkError:
@@ -86,32 +84,73 @@ def _as_option(exc: DeckmarkError, options: dict[str, str]) -> DeckmarkError:
     return DeckmarkError(exc.message, source="command line", field=options.get(exc.field, exc.field))
 
 
-def _write(spec: ArraySpec, stem: Path, formats: tuple[str, ...], dpi: float, label: str | None,
-           scale_bar: bool) -> None:
+def _write(spec: ArraySpec, stem: Path, formats: tuple[str, ...], page: dict) -> None:
     from deckmark.store import write_json
+
+    from .paper import parse_paper
+    from .printout import write_sheet_files
+    from .sheets import layout_sheets
 
     validate_spec(spec)
     target = spec_path(spec, stem.with_name(stem.name + SUFFIX))
-    try:  # builds every print file in memory before writing the first
-        paths = write_print_files(spec, stem, formats, dpi=dpi, label=_label(label, spec), scale_bar=scale_bar)
+    options = {"dpi": "--dpi", "px_per_m": "--dpi", "format": "--format", "paper": "--paper",
+               "orientation": "--orientation", "margin": "--page-margin", "overlap": "--overlap", "label": "--label"}
+    try:  # lays out and builds every print file in memory before writing the first
+        paper, named = (None, True) if page["paper"] is None else parse_paper(page["paper"], field="paper")
+        sheets = layout_sheets(spec, paper, named=named, orientation=page["orientation"],
+                               margin_m=_length(page["page_margin"], "--page-margin", allow_zero=True),
+                               overlap_m=_length(page["overlap"], "--overlap", allow_zero=True),
+                               label=_label(page["label"], spec), scale_bar=page["scale_bar"])
+        paths = write_sheet_files(sheets, stem, formats, dpi=page["dpi"], title=spec.name)
     except DeckmarkError as exc:
-        # the PNG raster's size follows from --dpi
-        raise _as_option(exc, {"dpi": "--dpi", "px_per_m": "--dpi", "format": "--format"}) from None
+        raise _as_option(exc, options) from None
+    if sheets.paper is not None:
+        p = sheets.paper
+        how = "one sheet" if len(sheets.sheets) == 1 else (
+            f"{len(sheets.sheets)} sheets ({sheets.rows} rows x {sheets.cols} columns, overlap "
+            f"{sheets.overlap_m * 1000:g} mm; assembly map last)")
+        click.echo(f"{spec.name}: {spec.width_m * 1000:g} x {spec.height_m * 1000:g} mm on {how} of {p.describe()}, "
+                   f"margins {sheets.margin_m * 1000:g} mm")
     for path in paths:
         click.echo(f"wrote {path}")
     write_json(target, spec.to_dict())
     click.echo(f"wrote {target}")
 
 
+_PAGE = ("paper", "orientation", "page_margin", "overlap", "dpi", "label", "scale_bar")
+
+
 def _print_options(f):
-    f = click.option("--scale-bar", is_flag=True, help="Add a scale bar below the array.")(f)
-    f = click.option("--label", default=None, help="Text printed below the array ('auto': name, layout and size).")(f)
-    f = click.option("--dpi", type=float, default=300.0, show_default=True, help="PNG resolution, dots (pixels) per inch.")(f)
-    f = click.option("--format", "formats", default="svg,pdf,png", show_default=True,
-                     help="Print files to write (comma-separated: svg, pdf, png).")(f)
-    f = click.option("-o", "--output", required=True,
-                     help="Output name (a path without extension): writes NAME.svg/.pdf/.png and NAME.array.json.")(f)
-    return f
+    """The print options every writing command takes; they reach it as one ``page`` dict."""
+    import functools
+
+    @functools.wraps(f)
+    def wrapper(**kw):
+        return f(page={k: kw.pop(k) for k in _PAGE}, **kw)
+
+    g = wrapper
+    g = click.option("--scale-bar", is_flag=True, help="Add a scale bar to the label strip.")(g)
+    g = click.option("--label", default="auto", show_default=True,
+                     help="Label under the marker: 'auto' (name, family, ids, tag size at border and in total, "
+                          "marker size), 'none', or your own text.")(g)
+    g = click.option("--dpi", type=float, default=300.0, show_default=True,
+                     help="PNG resolution, dots (pixels) per inch.")(g)
+    g = click.option("--overlap", default="10mm", show_default=True,
+                     help=f"Where a marker is tiled over several sheets, how far neighbouring sheets overlap, {_UNITS}.")(g)
+    g = click.option("--page-margin", default="10mm", show_default=True,
+                     help=f"Kept clear on every side of each sheet (most printers leave 3-6 mm unprinted), {_UNITS}.")(g)
+    g = click.option("--orientation", default="auto",
+                     show_default=True, help="Sheet orientation; auto picks the one that needs fewer sheets.")(g)
+    g = click.option("--paper", default=None,
+                     help="A4, A3, A2, A1, A0, A5, Letter, Legal, Tabloid, or WxH with a unit (600x900mm); the "
+                          "marker is printed at exact scale, centred, and tiled over several sheets where it does "
+                          "not fit. Default: one page fitted to the marker and its margins.")(g)
+    g = click.option("--format", "formats", default="svg,pdf,png", show_default=True,
+                     help="Print files to write (comma-separated: svg, pdf, png).")(g)
+    g = click.option("-o", "--output", required=True,
+                     help="Output name (a path without extension): writes NAME.svg/.pdf/.png and NAME.array.json; "
+                          "tiled: NAME.pdf (every sheet) and NAME.r<row>c<col>.svg/.png.")(g)
+    return g
 
 
 @click.group()
@@ -129,7 +168,7 @@ def cli() -> None:
 @click.option("--size-at-border", default=None, help=f"Width at the black/white border (AprilTag's tag size), {_UNITS}.")
 @click.option("--quiet-zone", default="0mm", show_default=True, help=f"White margin around the tag, {_UNITS}.")
 @_print_options
-def tag_cmd(family, tag_id, size, size_at_border, quiet_zone, output, formats, dpi, label, scale_bar):
+def tag_cmd(family, tag_id, size, size_at_border, quiet_zone, output, formats, page):
     """One tag of FAMILY (a libapriltag family, a generated one, a family JSON, or aruco:DICT_...)."""
     from .boards import single_tag
 
@@ -138,7 +177,7 @@ def tag_cmd(family, tag_id, size, size_at_border, quiet_zone, output, formats, d
     total = _total_size(family, size, size_at_border)
     spec = single_tag(family, tag_id, total, name=name,
                       quiet_zone_m=_length(quiet_zone, "--quiet-zone", allow_zero=True), source="command line")
-    _write(spec, stem, formats, dpi, label, scale_bar)
+    _write(spec, stem, formats, page)
 
 
 def _total_size(family: str, size: str | None, size_at_border: str | None) -> float:
@@ -178,7 +217,7 @@ def array_group() -> None:
 @click.option("--size-at-border", default=None, help=f"Border width of the outermost tag, {_UNITS}.")
 @click.option("--quiet-zone", default="0mm", show_default=True, help=f"White margin around the array, {_UNITS}.")
 @_print_options
-def recursive_cmd(family, ids, size, size_at_border, quiet_zone, output, formats, dpi, label, scale_bar):
+def recursive_cmd(family, ids, size, size_at_border, quiet_zone, output, formats, page):
     """Tags nested in each other's empty centre, each level its own id."""
     from .recursive import recursive_array
 
@@ -186,7 +225,7 @@ def recursive_cmd(family, ids, size, size_at_border, quiet_zone, output, formats
     stem, name = _out_stem(output)
     spec = recursive_array(family, _ids(ids), _total_size(family, size, size_at_border), name=name,
                            quiet_zone_m=_length(quiet_zone, "--quiet-zone", allow_zero=True), source="command line")
-    _write(spec, stem, formats, dpi, label, scale_bar)
+    _write(spec, stem, formats, page)
 
 
 @array_group.command("grid")
@@ -198,7 +237,7 @@ def recursive_cmd(family, ids, size, size_at_border, quiet_zone, output, formats
 @click.option("--gap", default="0mm", show_default=True, help=f"Space between tags, {_UNITS}.")
 @click.option("--margin", default="0mm", show_default=True, help=f"White margin around the grid, {_UNITS}.")
 @_print_options
-def grid_cmd(family, ids, rows, cols, tag_size, gap, margin, output, formats, dpi, label, scale_bar):
+def grid_cmd(family, ids, rows, cols, tag_size, gap, margin, output, formats, page):
     """Tags on a regular grid."""
     from .boards import grid_array
 
@@ -207,7 +246,7 @@ def grid_cmd(family, ids, rows, cols, tag_size, gap, margin, output, formats, dp
     spec = grid_array(family, _ids(ids), rows, cols, _length(tag_size, "--tag-size"),
                       _length(gap, "--gap", allow_zero=True), margin_m=_length(margin, "--margin", allow_zero=True),
                       name=name, source="command line")
-    _write(spec, stem, formats, dpi, label, scale_bar)
+    _write(spec, stem, formats, page)
 
 
 @array_group.command("bundle")
@@ -218,7 +257,7 @@ def grid_cmd(family, ids, rows, cols, tag_size, gap, margin, output, formats, dp
 @click.option("--width", required=True, help=f"Sheet width, {_UNITS}.")
 @click.option("--height", required=True, help=f"Sheet height, {_UNITS}.")
 @_print_options
-def bundle_cmd(family, tags, width, height, output, formats, dpi, label, scale_bar):
+def bundle_cmd(family, tags, width, height, output, formats, page):
     """Tags at given positions on one plane (a tag bundle)."""
     from .boards import bundle_array
 
@@ -235,7 +274,7 @@ def bundle_cmd(family, tags, width, height, output, formats, dpi, label, scale_b
                            parse_length(parts[3], field=f"--tag[{k}].size", source="command line")))
     spec = bundle_array(family, placements, _length(width, "--width"), _length(height, "--height"), name=name,
                         source="command line")
-    _write(spec, stem, formats, dpi, label, scale_bar)
+    _write(spec, stem, formats, page)
 
 
 @array_group.command("aruco-grid")
@@ -246,8 +285,7 @@ def bundle_cmd(family, tags, width, height, output, formats, dpi, label, scale_b
 @click.option("--margin", default="0mm", show_default=True, help=f"White margin around the grid, {_UNITS}.")
 @click.option("--first-id", type=int, default=0, show_default=True, help="Id of the first marker; the others follow row by row.")
 @_print_options
-def aruco_grid_cmd(dictionary, markers, marker_length, separation, margin, first_id, output, formats, dpi, label,
-                   scale_bar):
+def aruco_grid_cmd(dictionary, markers, marker_length, separation, margin, first_id, output, formats, page):
     """An OpenCV ArUco GridBoard."""
     from .boards import aruco_grid_board
 
@@ -258,7 +296,7 @@ def aruco_grid_cmd(dictionary, markers, marker_length, separation, margin, first
                             _length(separation, "--separation", allow_zero=True),
                             margin_m=_length(margin, "--margin", allow_zero=True), first_id=first_id, name=name,
                             source="command line")
-    _write(spec, stem, formats, dpi, label, scale_bar)
+    _write(spec, stem, formats, page)
 
 
 @array_group.command("charuco")
@@ -269,8 +307,8 @@ def aruco_grid_cmd(dictionary, markers, marker_length, separation, margin, first
 @click.option("--margin", default="0mm", show_default=True, help=f"White margin around the board, {_UNITS}.")
 @click.option("--legacy-pattern", is_flag=True, help="OpenCV's pre-4.6 pattern for even row counts.")
 @_print_options
-def charuco_cmd(dictionary, squares, square_length, marker_length, margin, legacy_pattern, output, formats, dpi,
-                label, scale_bar):
+def charuco_cmd(dictionary, squares, square_length, marker_length, margin, legacy_pattern, output, formats,
+                page):
     """An OpenCV ChArUco board (the thesis calibrated with an 8x5 board on A4)."""
     from .boards import charuco_board
 
@@ -281,7 +319,7 @@ def charuco_cmd(dictionary, squares, square_length, marker_length, margin, legac
                          _length(marker_length, "--marker-length"),
                          margin_m=_length(margin, "--margin", allow_zero=True), legacy_pattern=legacy_pattern,
                          name=name, source="command line")
-    _write(spec, stem, formats, dpi, label, scale_bar)
+    _write(spec, stem, formats, page)
 
 
 @cli.command("show")

@@ -82,7 +82,8 @@ def test_bad_inputs_give_one_line(scene, tmp_path, capsys):
     cv2.imwrite(str(small), np.full((120, 160), 128, np.uint8))
     cases = [
         # the edges refinement undistorts with the camera: it must be the images' camera
-        ([str(small), "--corner-refinement", "edges"], "image is 160x120 but camera jevois-ar0135-125deg is 640x480"),
+        ([str(small), "--corner-refinement", "edges", "--camera", "jevois-ar0135-125deg"],
+         "image is 160x120 but camera jevois-ar0135-125deg is 640x480"),
         ([str(small), "--detector", "charuco", "--family", "DICT_4X4_50"], "field '--array'"),
         ([str(tmp_path / "missing.png")], "no such image"),
         ([str(deep)], "8-bit"),

@@ -60,11 +60,6 @@ def test_vector_files_have_the_physical_size(spec):
     w_mm, h_mm = spec.width_m * 1000, spec.height_m * 1000
     assert _svg_size_mm(array_svg(spec)) == pytest.approx((w_mm, h_mm), abs=1e-4)
     assert _pdf_size_mm(array_pdf(spec)) == pytest.approx((w_mm, h_mm), abs=1e-3)
-    # a label and scale bar go below the array: same width, a taller page
-    sw, sh = _svg_size_mm(array_svg(spec, label="x", scale_bar=True))
-    pw, ph = _pdf_size_mm(array_pdf(spec, label="x", scale_bar=True))
-    assert sw == pytest.approx(w_mm, abs=1e-4) and pw == pytest.approx(w_mm, abs=1e-3)
-    assert sh > h_mm and ph == pytest.approx(sh, abs=1e-3)
 
 
 def _cell_centres(spec):
@@ -284,8 +279,21 @@ def test_cli_writes_print_files_and_spec(tmp_path, capsys):
       "--marker-length", "26mm"], "unknown OpenCV ArUco dictionary"),
     (["markers", "tag", "tag36h11", "5", "--size", "10cm", "--format", "jpg"], "unknown print format"),
     (["markers", "tag", "tag36h11", "5", "--size", "10cm", "--dpi", "0"], "field '--dpi': expected a positive DPI"),
-    # the PNG raster follows from --dpi, so its size limit names --dpi
-    (["markers", "tag", "tag36h11", "5", "--size", "10cm", "--dpi", "1e9"], "field '--dpi': a 3937007875 x"),
+    # the PNG raster follows from --dpi, so its size limit names --dpi (the 100 mm tag and 10 mm margins)
+    (["markers", "tag", "tag36h11", "5", "--size", "10cm", "--dpi", "1e9"], "field '--dpi': a 4724409449 x"),
+    (["markers", "tag", "tag36h11", "5", "--size", "10cm", "--paper", "B5"], "field '--paper': unknown paper 'B5'"),
+    (["markers", "tag", "tag36h11", "5", "--size", "10cm", "--paper", "A4x"], "expected one of A0, A1"),
+    (["markers", "tag", "tag36h11", "5", "--size", "10cm", "--paper", "200x300"], "field '--paper': unknown paper '200x300'"),
+    (["markers", "tag", "tag36h11", "5", "--size", "10cm", "--paper", "0x300mm"], "field '--paper': expected a positive"),
+    (["markers", "tag", "tag36h11", "5", "--size", "10cm", "--paper", "A4", "--page-margin", "105mm"],
+     "field '--page-margin': a margin of 105 mm leaves no printable area on a 210 x 297 mm sheet"),
+    # a marker that must be tiled, on a sheet whose margins leave no more than the overlap
+    (["markers", "tag", "tag36h11", "5", "--size", "1m", "--paper", "A4", "--page-margin", "95mm"],
+     "field '--page-margin': a 210 x 297 mm sheet with 95 mm margins leaves 4 mm for a tile"),
+    (["markers", "tag", "tag36h11", "5", "--size", "10cm", "--page-margin", "-1mm"], "field '--page-margin'"),
+    (["markers", "tag", "tag36h11", "5", "--size", "10cm", "--overlap", "5"], "field '--overlap': expected a length"),
+    (["markers", "tag", "tag36h11", "5", "--size", "10cm", "--label", "caf\u00e9"], "field '--label': expected a label"),
+    (["markers", "tag", "tag36h11", "5", "--size", "10cm", "--orientation", "sideways"], "sideways"),
 ])
 def test_cli_bad_input_one_line_nothing_written(tmp_path, capsys, args, words):
     target = tmp_path / "out"

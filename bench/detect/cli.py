@@ -46,6 +46,21 @@ def read_image(path: str) -> np.ndarray:
     return as_image_u8(img, source=path)
 
 
+def _page_scales(frames, cam, dpi: float | None) -> dict:
+    """Images that are not the camera's size, each with its dpi (``--dpi``, else a PNG's own, else None).
+
+    Where any image is not the default camera's size, all are taken as images of a print.
+    """
+    from deckmark.markers.printout import png_dpi
+
+    if all(img.shape == (cam.height_px, cam.width_px) for _, img in frames):
+        return {}
+    if dpi is not None and not (math.isfinite(dpi) and dpi > 0):
+        raise DeckmarkError(f"expected a positive number of pixels per inch, got {dpi:g}", source="command line",
+                            field="--dpi")
+    return {path: dpi or (png_dpi(path) if Path(path).suffix.lower() == ".png" else None) for path, _ in frames}
+
+
 def _parse_value(text: str):
     low = text.strip().lower()
     if low in ("true", "false"):
@@ -104,6 +119,7 @@ _OPTION_OF = {"detector": "--detector", "family": "--family", "bits_corrected": 
               "max_nmaxima": "--max-nmaxima", "max_line_fit_mse": "--max-line-fit-mse",
               "critical_angle_deg": "--critical-angle-deg", "min_white_black_diff": "--min-white-black-diff",
               "deglitch": "--deglitch", "corner_refinement": "--corner-refinement"}
+DEFAULT_CAMERA = "jevois-ar0135-125deg"
 _D = DetectorConfig()          # the defaults: the thesis's detector (bench.detect)
 _H = PARAMETER_HELP
 
@@ -139,11 +155,15 @@ _H = PARAMETER_HELP
               help="OpenCV aruco/charuco only: a cv2.aruco.DetectorParameters field as NAME=VALUE, in that "
                    "field's own unit (repeatable); constants by name (cornerRefinementMethod=CORNER_REFINE_SUBPIX).")
 @click.option("--array", "array_spec", default=None,
-              help="Array spec (*.array.json, tag corners in metres) for the array pose; the images must be the "
-                   "camera's size.")
-@click.option("--camera", default="jevois-ar0135-125deg", show_default=True,
+              help="Array spec (*.array.json, tag corners in metres) for the array pose (images of the camera's "
+                   "size) and the ChArUco board.")
+@click.option("--camera", default=None,
               help="Camera preset or YAML/JSON file (size and fx fy cx cy in pixels, k1 k2 p1 p2 k3); corners are "
-                   "undistorted with it for the pose and the edges refinement.")
+                   f"undistorted with it for the pose and the edges refinement. Default {DEFAULT_CAMERA}; without "
+                   "--camera, images of another size (a print's own PNG) are measured on the page, without pose.")
+@click.option("--dpi", type=float, default=None,
+              help="Pixels per inch of an image of a print, for tag sizes in mm on the page; default the PNG's own "
+                   "resolution (pHYs).")
 @click.option("--pose", "pose_methods", multiple=True, type=click.Choice(ARRAY_METHODS),
               help="Array pose method (repeatable); default largest_tag and joint. joint_tracked uses the previous "
                    "image's pose.")
@@ -157,7 +177,7 @@ _H = PARAMETER_HELP
 @refuse_renamed(RENAMED_FLAGS)
 def cli(images, detector, family, bits_corrected, quad_decimate, quad_sigma, refine_edges, decode_sharpening,
         nthreads, min_cluster_pixels, max_nmaxima, max_line_fit_mse, critical_angle_deg, min_white_black_diff,
-        deglitch, corner_refinement, aruco_param, array_spec, camera, pose_methods, tag_pose, mount, json_path):
+        deglitch, corner_refinement, aruco_param, array_spec, camera, dpi, pose_methods, tag_pose, mount, json_path):
     """Detect tags in IMAGES; with --array, estimate the array pose per image."""
     from deckmark.camera import load_camera
 
@@ -180,7 +200,7 @@ def cli(images, detector, family, bits_corrected, quad_decimate, quad_sigma, ref
             raise DeckmarkError(exc.message, source="command line",
                                 field=f"{_OPTION_OF[exc.field]} ({exc.field})") from None
         raise
-    cam = load_camera(camera)
+    cam = load_camera(camera or DEFAULT_CAMERA)
     spec = None
     if array_spec is not None:
         from deckmark.markers.spec import load_array_spec
@@ -190,8 +210,15 @@ def cli(images, detector, family, bits_corrected, quad_decimate, quad_sigma, ref
         raise DeckmarkError("the charuco detector needs the board; expected --array BOARD.array.json of a ChArUco "
                             "board", source="command line", field="--array")
     frames = [(path, read_image(path)) for path in images]
+    # images of a print (no --camera, not the camera's size) are measured on the page: no camera model, no pose
+    on_page = {} if camera else _page_scales(frames, cam, dpi)
+    if on_page:
+        cam = None
+    elif dpi is not None:
+        raise DeckmarkError("--dpi is for images of a print, measured on the page; these are camera frames (give "
+                            "no --camera, or leave --dpi out)", source="command line", field="--dpi")
     # the camera model is used on the pixels for the pose and for the edges refinement
-    if spec is not None or corner_refinement == "edges":
+    if cam is not None and (spec is not None or corner_refinement == "edges"):
         for path, img in frames:
             if img.shape != (cam.height_px, cam.width_px):
                 raise DeckmarkError(f"image is {img.shape[1]}x{img.shape[0]} but camera {cam.name} is "
@@ -207,8 +234,14 @@ def cli(images, detector, family, bits_corrected, quad_decimate, quad_sigma, ref
                 det_rows.append({"image": path, "family": d.family, "id": d.id, "hamming": d.hamming,
                                  "margin": d.decision_margin, "u_px": d.center_px[0], "v_px": d.center_px[1],
                                  "side_px": d.side_px})
+                if on_page.get(path):
+                    px_per_mm = on_page[path] / 25.4
+                    det_rows[-1].update({"u_mm": d.center_px[0] / px_per_mm, "v_mm": d.center_px[1] / px_per_mm,
+                                         "side_mm": d.side_px / px_per_mm})
             entry = {"image": path, **fr.to_dict(), "poses": {}}
-            if spec is not None:
+            if path in on_page:
+                entry["page_dpi"] = on_page[path]
+            if spec is not None and cam is not None:
                 for m in methods:
                     pose = estimate_array_pose(fr, spec, cam, method=m, previous=previous, tag_method=tag_pose)
                     row = _pose_row(path, m, pose, mount)
@@ -219,10 +252,15 @@ def cli(images, detector, family, bits_corrected, quad_decimate, quad_sigma, ref
             out_images.append(entry)
     click.echo(_table(det_rows, [("image", "image", ""), ("family", "family", ""), ("id", "id", "d"),
                                  ("hamming", "hamming", "d"), ("margin", "margin", ".1f"), ("u_px", "u_px", ".2f"),
-                                 ("v_px", "v_px", ".2f"), ("side_px", "side_px", ".1f")]))
+                                 ("v_px", "v_px", ".2f"), ("side_px", "side_px", ".1f")]
+                        + ([("side_mm", "side_mm", ".2f")] if any(on_page.values()) else [])))
+    for path, d in on_page.items():
+        click.echo(f"{path}: not a frame of the {DEFAULT_CAMERA} camera and no --camera given: measured on the page"
+                   + (f" at {d:g} dpi (side_mm: tag size at the border)" if d else " (no dpi: pixels only)")
+                   + ", no pose")
     if spec is None and not det_rows:
         click.echo("(no detections)")
-    if spec is not None:
+    if pose_rows:
         click.echo("")
         click.echo(_table(pose_rows, [("image", "image", ""), ("method", "method", ""), ("x_m", "x_m", ".4f"),
                                       ("y_m", "y_m", ".4f"), ("z_m", "z_m", ".4f"), ("range_m", "range_m", ".4f"),
@@ -232,6 +270,7 @@ def cli(images, detector, family, bits_corrected, quad_decimate, quad_sigma, ref
     if json_path:
         from deckmark.store import write_json
 
-        write_json(json_path, {"config": config.to_dict(), "config_id": config.config_id, "camera": cam.to_dict(),
+        write_json(json_path, {"config": config.to_dict(), "config_id": config.config_id,
+                               "camera": None if cam is None else cam.to_dict(),
                                "array": None if spec is None else spec.name, "mount": mount, "images": out_images})
         click.echo(f"wrote {json_path}")
