@@ -26,38 +26,12 @@ from deckmark.errors import DeckmarkError
 from deckmark.store import atomic_write_bytes
 from deckmark.units import INCH_M
 
-from .draw import BLACK, EMPTY, cell_runs, tag_cells
+from .pages import Fill, Lines, Page, Ring, Text, marker_fills, vector_rects
 from .spec import ArraySpec
-from .texture import board_black_rects, rasterize
+from .texture import rasterize
 
 PT_PER_M = 72.0 / INCH_M
 FORMATS = ("svg", "pdf", "png")
-
-
-def vector_rects(spec: ArraySpec) -> tuple[list[tuple[float, float, float, float]], list[tuple[float, float, float, float]]]:
-    """(white, black) rectangles (x, y, w, h) in metres from the array's top-left corner.
-
-    One rectangle per horizontal run of cells of one colour in a tag; white runs cover every
-    printed cell (black ones too) so the black path drawn over them meets white, not paper.
-    """
-    ox, oy = -spec.width_m / 2, -spec.height_m / 2
-    white, black = [], []
-    if spec.background == "white":
-        white.append((0.0, 0.0, spec.width_m, spec.height_m))
-    for x0, y0, x1, y1 in board_black_rects(spec):
-        black.append((x0 - ox, y0 - oy, x1 - x0, y1 - y0))
-    for t in sorted(spec.tags, key=lambda t: t.level):
-        cells = tag_cells(t.family, t.id)
-        n = cells.shape[0]
-        cell = t.total_size_m / n
-        tx0, ty0, _, _ = t.extent_m
-        printed = (cells != EMPTY).astype(np.int8)
-        if spec.background != "white":
-            for r, c, k in cell_runs(printed, 1):
-                white.append((tx0 - ox + c * cell, ty0 - oy + r * cell, k * cell, cell))
-        for r, c, k in cell_runs(cells, BLACK):
-            black.append((tx0 - ox + c * cell, ty0 - oy + r * cell, k * cell, cell))
-    return white, black
 
 
 def _mm(v: float) -> str:
@@ -100,17 +74,13 @@ def _pt(v: float) -> str:
 
 def array_pdf(spec: ArraySpec) -> bytes:
     """The bare array as a one-page vector PDF whose MediaBox is the physical size (points, 1/72 in)."""
-    from .sheets import Page, _marker_fills
-
     window = (-spec.width_m / 2, -spec.height_m / 2, spec.width_m / 2, spec.height_m / 2)
-    page = Page(spec.width_m, spec.height_m, tuple(_marker_fills(spec, (spec.width_m / 2, spec.height_m / 2), window)))
+    page = Page(spec.width_m, spec.height_m, tuple(marker_fills(spec, (spec.width_m / 2, spec.height_m / 2), window)))
     return pages_pdf([page], title=spec.name)
 
 
 def _pdf_page_content(page) -> str:
     """A page's items as PDF operators (y up from the bottom edge, points)."""
-    from .sheets import Fill, Lines, Ring, Text
-
     H = page.height_m
     out = []
     for it in page.items:
@@ -170,8 +140,6 @@ def pages_pdf(pages, *, title: str) -> bytes:
 
 def page_svg(page, *, title: str) -> str:
     """One page as SVG in millimetres; text is stretched to its Helvetica width (``textLength``)."""
-    from .sheets import Fill, Lines, Ring, Text
-
     w, h = _mm(page.width_m), _mm(page.height_m)
     out = ['<?xml version="1.0" encoding="UTF-8"?>\n',
            f'<svg xmlns="http://www.w3.org/2000/svg" version="1.1" width="{w}mm" height="{h}mm" '
@@ -201,8 +169,6 @@ def _check_raster(w: int, h: int) -> None:
 def page_png_image(page, dpi: float) -> np.ndarray:
     """One page as a uint8 raster at ``dpi``: each filled pixel the colour under its centre, marks anti-aliased."""
     import cv2
-
-    from .sheets import Fill, Lines, Ring, Text
 
     _check_dpi(dpi)
     ppm = dpi / INCH_M

@@ -1,7 +1,8 @@
 """Print sheets: a marker laid out on paper at exact scale, tiled over several sheets where it is larger.
 
-A sheet is a :class:`Page` of drawing items in page coordinates (metres from the page's top-left
-corner, y down); ``printout`` writes pages as SVG, PDF and PNG. Nothing is drawn in the margins.
+A sheet is a :class:`~deckmark.markers.pages.Page` of drawing items in page coordinates (metres
+from the page's top-left corner, y down); ``printout`` writes pages as SVG, PDF and PNG. Nothing
+is drawn in the margins.
 
 One sheet
     The marker is centred on the page (pushed up where the label needs the room below it),
@@ -20,11 +21,11 @@ Tiles
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from functools import lru_cache
+from dataclasses import dataclass
 
 from deckmark.errors import DeckmarkError
 
+from .pages import STROKE_M, Fill, Lines, Page, Ring, Text, marker_fills, text_width_m
 from .paper import Paper, oriented
 from .spec import ArraySpec
 
@@ -35,54 +36,9 @@ GAP_M = 0.002           # between the marker (or its band) and the label strip
 TEXT_M = 0.0035         # label text size (about 10 pt)
 MIN_TEXT_M = 0.002      # smallest text a label may shrink to (under 6 pt)
 ROW = 1.4               # label rows, in text sizes: room for Helvetica's ascent (0.93) and descent (0.23)
-STROKE_M = 0.0002       # marks' line width
 CROP_GAP_M = 0.001      # crop marks start this far from the edge they mark
 CROP_LEN_M = 0.006
 TARGET_R_M = 0.002      # registration cross: a ring and two arms of CROP_LEN_M / 2 each way
-
-
-@dataclass(frozen=True)
-class Fill:
-    """Rectangles (x, y, w, h) filled with one grey (0 black, 255 white), as one path."""
-    rects: tuple
-    grey: int
-
-
-@dataclass(frozen=True)
-class Lines:
-    """Line segments (x0, y0, x1, y1) stroked black."""
-    segments: tuple
-    width_m: float = STROKE_M
-
-
-@dataclass(frozen=True)
-class Ring:
-    cx: float
-    cy: float
-    r: float
-    width_m: float = STROKE_M
-
-
-@dataclass(frozen=True)
-class Text:
-    """Helvetica at ``size_m`` (em), left end of its baseline at (x, y); ``width_m`` its advance."""
-    x: float
-    y: float
-    size_m: float
-    text: str
-
-    @property
-    def width_m(self) -> float:
-        return text_width_m(self.text, self.size_m)
-
-
-@dataclass(frozen=True)
-class Page:
-    """One page: its size and what is drawn on it, in page metres (top-left origin, y down)."""
-    width_m: float
-    height_m: float
-    items: tuple
-    name: str = ""
 
 
 @dataclass(frozen=True)
@@ -116,7 +72,6 @@ class SheetSet:
     overlap_m: float
     sheets: list
     assembly: Page | None = None
-    notes: list = field(default_factory=list)
 
     @property
     def pages(self) -> list:
@@ -124,31 +79,6 @@ class SheetSet:
 
 
 # --- text ------------------------------------------------------------------------------------
-
-@lru_cache(maxsize=1)
-def _helvetica_advances() -> dict[int, float]:
-    """Helvetica's advance widths (em) by character code, read from matplotlib's copy of its AFM."""
-    from pathlib import Path
-
-    import matplotlib
-
-    afm = Path(matplotlib.get_data_path()) / "fonts" / "afm" / "phvr8a.afm"
-    widths = {}
-    for line in afm.read_text(encoding="latin-1").splitlines():
-        if not line.startswith("C "):
-            continue
-        parts = dict(p.strip().split(" ", 1) for p in line.split(";") if p.strip())
-        code = int(parts["C"])
-        if code >= 0:
-            widths[code] = float(parts["WX"]) / 1000
-    return widths
-
-
-def text_width_m(text: str, size_m: float) -> float:
-    """The advance of ``text`` set in Helvetica at ``size_m``, metres."""
-    w = _helvetica_advances()
-    return size_m * sum(w.get(ord(ch), 0.667) for ch in text)
-
 
 def check_label(text: str, *, source: str | None = None, field: str = "label") -> str:
     """A label as printed: one line of printable ASCII (what the PDF's standard font can show)."""
@@ -227,26 +157,6 @@ def _strip_height(n_lines: int, bar: bool, size: float) -> float:
 
 # --- the marker on a page ----------------------------------------------------------------------
 
-def _marker_fills(spec: ArraySpec, origin, window) -> list:
-    """The marker's white and black paths, clipped to ``window`` (array frame), on the page at ``origin``."""
-    from .printout import vector_rects
-
-    white, black = vector_rects(spec)
-    sx, sy = origin[0] - spec.width_m / 2, origin[1] - spec.height_m / 2
-    wx0, wy0, wx1, wy1 = window
-    out = []
-    for rects, grey in ((white, 255), (black, 0)):
-        clipped = []
-        for x, y, w, h in rects:
-            x0, y0 = max(x - spec.width_m / 2, wx0), max(y - spec.height_m / 2, wy0)
-            x1, y1 = min(x + w - spec.width_m / 2, wx1), min(y + h - spec.height_m / 2, wy1)
-            if x1 > x0 and y1 > y0:
-                clipped.append((x0 + spec.width_m / 2 + sx, y0 + spec.height_m / 2 + sy, x1 - x0, y1 - y0))
-        if clipped:
-            out.append(Fill(tuple(clipped), grey))
-    return out
-
-
 def _corner_marks(x0, y0, x1, y1, room) -> Lines | None:
     """Crop marks pointing out from the corners of (x0, y0, x1, y1); room: (left, top, right) free space."""
     left, top, right = room
@@ -285,7 +195,7 @@ def _single_sheet(spec, W, H, margin, lines, scale_bar, name="") -> Sheet | None
     y = max(margin, min((H - spec.height_m) / 2, H - margin - strip - spec.height_m))
     origin = (x + spec.width_m / 2, y + spec.height_m / 2)
     window = (-spec.width_m / 2, -spec.height_m / 2, spec.width_m / 2, spec.height_m / 2)
-    items = _marker_fills(spec, origin, window)
+    items = marker_fills(spec, origin, window)
     marks = _corner_marks(x, y, x + spec.width_m, y + spec.height_m, (x - margin, y - margin, x - margin))
     if marks:
         items.append(marks)
@@ -336,7 +246,7 @@ def _tiled(spec, W, H, margin, overlap, lines, scale_bar, source) -> SheetSet:
             wx0, wy0 = ax + c * (tw - overlap), ay + r * (th - overlap)
             window = (wx0, wy0, wx0 + tw, wy0 + th)
             origin = (x_win - wx0, y_win - wy0)
-            items = _marker_fills(spec, origin, window)
+            items = marker_fills(spec, origin, window)
             left, right = (ax + v + origin[0] for v in cut(c, nc, tw - overlap, spec.width_m))
             top, bottom = (ay + v + origin[1] for v in cut(r, nr, th - overlap, spec.height_m))
             segs, rings = [], []
