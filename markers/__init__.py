@@ -11,6 +11,11 @@ One stage per module:
 ``boards``     single tags, grids, bundles, OpenCV ArUco GridBoards and ChArUco boards.
 ``texture``    rasters of a whole array and the pixel-to-metres matrix (``array_texture``,
                ``array_texture_at``, ``rasterize``).
-``printout``   SVG and PDF (vectors) and PNG (at a DPI) at an exact physical size.
+``paper``      paper sizes: ISO 216 A0-A5, Letter, Legal, Tabloid, custom ``WxH<unit>``.
+``pages``      what a printed page holds (paths, marks, Helvetica text), in page metres.
+``sheets``     the marker on paper: margins, label, crop marks, tiles with overlap and
+               registration crosses, the assembly map (``layout_sheets``).
+``printout``   SVG and PDF (vectors) and PNG (at a DPI) at an exact physical size: the bare
+               array, and the pages of ``sheets``.
 ``cli``        ``deckmark markers tag | array ... | show | texture``.
 """
