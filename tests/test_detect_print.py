@@ -39,9 +39,10 @@ def test_thesis_array_print_every_id_found_at_its_size(tmp_path, capsys):
     spec = load_array_spec(spec_file)
     found = {d["id"]: d for d in entry["detections"]}
     assert sorted(found) == [0, 1, 2, 3] and data["camera"] is None and entry["poses"] == {}
-    assert entry["page_dpi"] == pytest.approx(200, abs=0.01)
+    assert entry["page"]["dpi"] == pytest.approx(200, abs=0.01)
     assert "measured on the page at 200" in text and "side_mm" in text
-    side_mm = {int(r[2]): float(r[-1]) for r in _rows(text, png)}
+    side_mm = {t["id"]: t["side_mm"] for t in entry["page"]["tags"]}
+    assert side_mm == {int(r[2]): pytest.approx(float(r[-1]), abs=0.005) for r in _rows(text, png)}  # table = JSON
     for t in spec.tags:
         # the quad's side at the border, from the dpi: within 1.5 px (0.19 mm) of the spec's size at border
         assert side_mm[t.id] == pytest.approx(t.size_at_border_m * 1000, abs=0.19), t.id
@@ -79,6 +80,7 @@ def test_print_dpi_from_the_option_or_none(tmp_path, capsys):
     assert png_dpi(bare) is None
     data = _detect([str(bare), "--family", "tag36h11"], tmp_path / "c.json")
     assert [d["id"] for d in data["images"][0]["detections"]] == [7]
+    assert data["images"][0]["page"] == {"dpi": None, "tags": []}
     assert "(no dpi: pixels only)" in capsys.readouterr().out
 
 

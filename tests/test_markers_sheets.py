@@ -337,3 +337,33 @@ def test_layout_refuses_bad_sizes():
         layout_sheets(single_tag("tag36h11", 3, 1.0), a4, overlap_m=0.18)
     with pytest.raises(DeckmarkError, match="field 'label'"):
         layout_sheets(spec, a4, label=["two\nlines"])
+
+
+def test_print_job_files_one_pdf_and_a_page_each(tmp_path, capsys):
+    import xml.etree.ElementTree as ET
+
+    from deckmark.cli import main
+
+    assert main(["markers", "array", "recursive", "--family", "tagCustom48h12", "--ids", "0-1", "--size", "24in",
+                 "--paper", "Tabloid", "--dpi", "20", "-o", str(tmp_path / "big")]) == 0
+    out = capsys.readouterr().out
+    # 609.6 mm over 243.4 mm windows (279.4 less margins and bands) with 10 mm overlaps: 3 across, 2 down
+    assert "on 6 sheets (2 rows x 3 columns" in out and "Tabloid portrait (279.4 x 431.8 mm)" in out
+    names = sorted(p.name for p in tmp_path.iterdir())
+    pages = [f"r{r}c{c}" for r in (1, 2) for c in (1, 2, 3)] + ["assembly"]
+    assert names == sorted(["big.pdf", "big.array.json"] + [f"big.{p}.{e}" for p in pages for e in ("svg", "png")])
+    doc, pdf_pages = _pdf_pages((tmp_path / "big.pdf").read_bytes())
+    try:
+        assert len(pdf_pages) == 7
+        assert all(_page_size_mm(p) == pytest.approx((279.4, 431.8), abs=1e-3) for p in pdf_pages)
+    finally:
+        doc.close()
+    for p in pages:
+        root = ET.parse(tmp_path / f"big.{p}.svg").getroot()
+        assert (root.get("width"), root.get("height")) == ("279.4mm", "431.8mm")
+    # one sheet: NAME.svg/.pdf/.png, the page the paper
+    assert main(["markers", "tag", "tag36h11", "1", "--size", "5cm", "--paper", "A5", "--format", "svg,pdf",
+                 "-o", str(tmp_path / "small")]) == 0
+    root = ET.parse(tmp_path / "small.svg").getroot()
+    assert (root.get("width"), root.get("height")) == ("148mm", "210mm")
+    assert (tmp_path / "small.pdf").exists() and not (tmp_path / "small.png").exists()

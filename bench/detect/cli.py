@@ -239,8 +239,10 @@ def cli(images, detector, family, bits_corrected, quad_decimate, quad_sigma, ref
                     det_rows[-1].update({"u_mm": d.center_px[0] / px_per_mm, "v_mm": d.center_px[1] / px_per_mm,
                                          "side_mm": d.side_px / px_per_mm})
             entry = {"image": path, **fr.to_dict(), "poses": {}}
-            if path in on_page:
-                entry["page_dpi"] = on_page[path]
+            if path in on_page:  # the mm columns of this image's rows: where each tag lies on the page
+                entry["page"] = {"dpi": on_page[path], "tags": [
+                    {k: r[k] for k in ("family", "id", "u_mm", "v_mm", "side_mm")}
+                    for r in det_rows if r["image"] == path and "side_mm" in r]}
             if spec is not None and cam is not None:
                 for m in methods:
                     pose = estimate_array_pose(fr, spec, cam, method=m, previous=previous, tag_method=tag_pose)
