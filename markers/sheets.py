@@ -355,9 +355,12 @@ def layout_sheets(spec: ArraySpec, paper: Paper | None = None, *, named: bool = 
             raise DeckmarkError(f"expected a length >= 0, got {value!r}", source=source, field=name)
     oriented(Paper("check", 1.0, 1.0), orientation, source=source)  # refused even where no paper is given
     if paper is None:
+        # room for the crop marks around the marker, and for a label of full-size text under it
         extra = bool(lines or scale_bar)
-        w = max(spec.width_m, 0.09 if extra else 0.0) + 2 * margin_m
-        h = spec.height_m + 2 * margin_m + ((_strip_height(len(lines), scale_bar, TEXT_M) + GAP_M) if extra else 0)
+        crop = CROP_GAP_M + CROP_LEN_M + 0.0005
+        w = max(spec.width_m + 2 * crop, 0.09 if extra else 0.0) + 2 * margin_m
+        h = spec.height_m + 2 * margin_m + crop + ((_strip_height(len(lines), scale_bar, TEXT_M) + GAP_M) if extra
+                                                   else crop)
         return SheetSet(None, 1, 1, margin_m, overlap_m, [_single_sheet(spec, w, h, margin_m, lines, scale_bar)])
     candidates = [oriented(paper, orientation, source=source)]
     if named and orientation == "auto":

@@ -279,8 +279,9 @@ def test_cli_writes_print_files_and_spec(tmp_path, capsys):
       "--marker-length", "26mm"], "unknown OpenCV ArUco dictionary"),
     (["markers", "tag", "tag36h11", "5", "--size", "10cm", "--format", "jpg"], "unknown print format"),
     (["markers", "tag", "tag36h11", "5", "--size", "10cm", "--dpi", "0"], "field '--dpi': expected a positive DPI"),
-    # the PNG raster follows from --dpi, so its size limit names --dpi (the 100 mm tag and 10 mm margins)
-    (["markers", "tag", "tag36h11", "5", "--size", "10cm", "--dpi", "1e9"], "field '--dpi': a 4724409449 x"),
+    # the PNG raster follows from --dpi, so its size limit names --dpi (the 100 mm tag, 7.5 mm for crop marks
+    # and 10 mm margins on each side: 135 mm)
+    (["markers", "tag", "tag36h11", "5", "--size", "10cm", "--dpi", "1e9"], "field '--dpi': a 5314960630 x"),
     (["markers", "tag", "tag36h11", "5", "--size", "10cm", "--paper", "B5"], "field '--paper': unknown paper 'B5'"),
     (["markers", "tag", "tag36h11", "5", "--size", "10cm", "--paper", "A4x"], "expected one of A0, A1"),
     (["markers", "tag", "tag36h11", "5", "--size", "10cm", "--paper", "200x300"], "field '--paper': unknown paper '200x300'"),
