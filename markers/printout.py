@@ -181,7 +181,9 @@ def page_png_image(page, dpi: float) -> np.ndarray:
         return slice(max(0, int(math.ceil(a * ppm - 0.5))), min(n, int(math.ceil(b * ppm - 0.5))))
 
     shift = 4  # OpenCV's sub-pixel drawing: coordinates in 1/16 px
+
     def q(v: float) -> int:
+        """A page position in OpenCV's 1/16 px, whose pixel (0, 0) is centred half a pixel in."""
         return int(round((v * ppm - 0.5) * (1 << shift)))
 
     for it in page.items:
@@ -193,8 +195,8 @@ def page_png_image(page, dpi: float) -> np.ndarray:
             for x0, y0, x1, y1 in it.segments:
                 cv2.line(img, (q(x0), q(y0)), (q(x1), q(y1)), 0, t, cv2.LINE_AA, shift)
         elif isinstance(it, Ring):
-            cv2.circle(img, (q(it.cx), q(it.cy)), q(it.r + 0.5 / ppm), 0, max(1, int(round(it.width_m * ppm))),
-                       cv2.LINE_AA, shift)
+            cv2.circle(img, (q(it.cx), q(it.cy)), int(round(it.r * ppm * (1 << shift))), 0,
+                       max(1, int(round(it.width_m * ppm))), cv2.LINE_AA, shift)
         elif isinstance(it, Text):
             cap = 0.718 * it.size_m * ppm  # Helvetica's cap height, 718/1000 em
             (_, hershey_cap), _ = cv2.getTextSize("H", cv2.FONT_HERSHEY_SIMPLEX, 1.0, 1)

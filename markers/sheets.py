@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from deckmark.errors import DeckmarkError
 
 from .pages import STROKE_M, Fill, Lines, Page, Ring, Text, marker_fills, text_width_m
-from .paper import Paper, oriented
+from .paper import ORIENTATIONS, Paper, oriented
 from .spec import ArraySpec
 
 MARGIN_M = 0.010        # kept clear on every side: more than the 3-6 mm common printers leave unprinted
@@ -353,7 +353,9 @@ def layout_sheets(spec: ArraySpec, paper: Paper | None = None, *, named: bool = 
     for value, name in ((margin_m, "margin"), (overlap_m, "overlap")):
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not (value >= 0 and math.isfinite(value)):
             raise DeckmarkError(f"expected a length >= 0, got {value!r}", source=source, field=name)
-    oriented(Paper("check", 1.0, 1.0), orientation, source=source)  # refused even where no paper is given
+    if orientation not in ORIENTATIONS:  # refused even where no paper is given
+        raise DeckmarkError(f"unknown orientation {orientation!r}; expected one of {', '.join(ORIENTATIONS)}",
+                            source=source, field="orientation")
     if paper is None:
         # room for the crop marks around the marker, and for a label of full-size text under it
         extra = bool(lines or scale_bar)

@@ -367,3 +367,24 @@ def test_print_job_files_one_pdf_and_a_page_each(tmp_path, capsys):
     root = ET.parse(tmp_path / "small.svg").getroot()
     assert (root.get("width"), root.get("height")) == ("148mm", "210mm")
     assert (tmp_path / "small.pdf").exists() and not (tmp_path / "small.png").exists()
+
+
+def test_a_long_label_shrinks_to_stay_inside_the_margins():
+    # 'W' is Helvetica's widest capital (0.944 em): 80 of them at 3.5 mm would run 264 mm, past A5's 128 mm
+    spec = single_tag("tag36h11", 3, 0.05, name="t")
+    label = ["W" * 80, "m" * 60 + " 50 mm at border"]
+    sheets = layout_sheets(spec, parse_paper("A5")[0], label=label, scale_bar=True)
+    doc, (page,) = _pdf_pages(pages_pdf(sheets.pages, title="t"))
+    try:
+        w, h = _page_size_mm(page)
+        texts = [o for o in _objects_mm(page, h) if o[0] == pdfium.raw.FPDF_PAGEOBJ_TEXT]
+        assert len(texts) == 3
+        assert max(x1 for _, x0, y0, x1, y1 in texts) > w - 10 - 2  # the long lines use the room they have
+        for _, x0, y0, x1, y1 in texts:
+            assert 10 - 1e-6 <= x0 and x1 <= w - 10 + 1e-6 and y1 <= h - 10 + 1e-6
+    finally:
+        doc.close()
+    png = page_png_image(sheets.sheets[0].page, 200)
+    m = int(10 / 25.4 * 200)
+    assert png[:m].min() == png[-m:].min() == png[:, :m].min() == png[:, -m:].min() == 255  # margins blank
+    assert png[m:-m, m:-m].min() == 0
