@@ -85,6 +85,7 @@ def _as_option(exc: DeckmarkError, options: dict[str, str]) -> DeckmarkError:
 
 
 def _write(spec: ArraySpec, stem: Path, formats: tuple[str, ...], page: dict) -> None:
+    """Lay the marker out on its paper, then write its print files and its spec (``page``: the print options)."""
     from deckmark.store import write_json
 
     from .paper import parse_paper
@@ -140,7 +141,8 @@ def _print_options(f):
     g = click.option("--page-margin", default="10mm", show_default=True,
                      help=f"Kept clear on every side of each sheet (most printers leave 3-6 mm unprinted), {_UNITS}.")(g)
     g = click.option("--orientation", default="auto",
-                     show_default=True, help="Sheet orientation; auto picks the one that needs fewer sheets.")(g)
+                     show_default=True, help="Sheet orientation: auto (the one that needs fewer sheets, portrait on a tie), portrait or "
+                          "landscape.")(g)
     g = click.option("--paper", default=None,
                      help="A4, A3, A2, A1, A0, A5, Letter, Legal, Tabloid, or WxH with a unit (600x900mm); the "
                           "marker is printed at exact scale, centred, and tiled over several sheets where it does "
