@@ -85,6 +85,7 @@ def _helvetica_advances() -> dict[int, float]:
 def text_width_m(text: str, size_m: float) -> float:
     """The advance of ``text`` set in Helvetica at ``size_m``, metres."""
     w = _helvetica_advances()
+    # labels are printable ASCII (sheets.check_label), all in the AFM; 0.667 em is its median capital
     return size_m * sum(w.get(ord(ch), 0.667) for ch in text)
 
 
@@ -115,7 +116,16 @@ def vector_rects(spec: ArraySpec) -> tuple[list[tuple[float, float, float, float
 
 
 def marker_fills(spec: ArraySpec, origin, window) -> list:
-    """The marker's white and black paths, clipped to ``window`` (array frame), on the page at ``origin``."""
+    """The marker's white and black paths on a page, clipped to a window.
+
+    Parameters
+    ----------
+    spec : ArraySpec
+    origin : (x, y)
+        Page position of the array frame's origin, metres from the page's top-left corner.
+    window : (x0, y0, x1, y1)
+        The part of the marker to draw, array frame, metres.
+    """
     white, black = vector_rects(spec)
     sx, sy = origin[0] - spec.width_m / 2, origin[1] - spec.height_m / 2
     wx0, wy0, wx1, wy1 = window

@@ -92,7 +92,7 @@ def _fit(x: float, y: float, size: float, text: str, room: float) -> Text:
     return Text(x, y, min(size, room / max(text_width_m(text, 1.0), 1e-9)), text)
 
 
-def _mm(v: float) -> str:
+def _mm_text(v: float) -> str:
     return f"{v * 1000:.2f}".rstrip("0").rstrip(".")
 
 
@@ -126,14 +126,14 @@ def marker_label(spec: ArraySpec) -> list[str]:
         which = "each tag"
     else:
         which = "outer tag" if spec.kind == "recursive" else "largest tag"
-    sizes = f"{which} {_mm(big.size_at_border_m)} mm at border, {_mm(big.total_size_m)} mm total"
+    sizes = f"{which} {_mm_text(big.size_at_border_m)} mm at border, {_mm_text(big.total_size_m)} mm total"
     if spec.kind == "recursive" and len(spec.tags) > 1:
         inner = min(spec.tags, key=lambda t: t.total_size_m)
-        sizes += f" (innermost {_mm(inner.size_at_border_m)} mm at border)"
+        sizes += f" (innermost {_mm_text(inner.size_at_border_m)} mm at border)"
     b = spec.board or {}
     if b.get("type") == "charuco":
-        sizes += f"; squares {_mm(b['square_length_m'])} mm"
-    sizes += f"; marker {_mm(spec.width_m)} x {_mm(spec.height_m)} mm"
+        sizes += f"; squares {_mm_text(b['square_length_m'])} mm"
+    sizes += f"; marker {_mm_text(spec.width_m)} x {_mm_text(spec.height_m)} mm"
     return [f"{spec.name}: {'/'.join(families)} ids {id_text}", sizes]
 
 
@@ -173,9 +173,9 @@ def _corner_marks(x0, y0, x1, y1, room) -> Lines | None:
 def _printable(paper_w, paper_h, margin, source) -> tuple[float, float]:
     pw, ph = paper_w - 2 * margin, paper_h - 2 * margin
     if pw <= 0 or ph <= 0:
-        raise DeckmarkError(f"a margin of {_mm(margin)} mm leaves no printable area on a "
-                            f"{_mm(paper_w)} x {_mm(paper_h)} mm sheet; expected a margin under "
-                            f"{_mm(min(paper_w, paper_h) / 2)} mm", source=source, field="margin")
+        raise DeckmarkError(f"a margin of {_mm_text(margin)} mm leaves no printable area on a "
+                            f"{_mm_text(paper_w)} x {_mm_text(paper_h)} mm sheet; expected a margin under "
+                            f"{_mm_text(min(paper_w, paper_h) / 2)} mm", source=source, field="margin")
     return pw, ph
 
 
@@ -218,8 +218,8 @@ def _tile_room(W, H, margin, overlap, n_lines, scale_bar, source) -> tuple[float
     strip = _strip_height(n_lines, scale_bar, TEXT_M) + GAP_M
     cw, ch = pw - 2 * BAND_M, ph - 2 * BAND_M - strip
     if min(cw, ch) <= overlap:
-        raise DeckmarkError(f"a {_mm(W)} x {_mm(H)} mm sheet with {_mm(margin)} mm margins leaves "
-                            f"{_mm(max(min(cw, ch), 0))} mm for a tile, no more than the {_mm(overlap)} mm "
+        raise DeckmarkError(f"a {_mm_text(W)} x {_mm_text(H)} mm sheet with {_mm_text(margin)} mm margins leaves "
+                            f"{_mm_text(max(min(cw, ch), 0))} mm for a tile, no more than the {_mm_text(overlap)} mm "
                             "overlap; expected smaller margins or overlap, or a larger paper", source=source,
                             field="margin")
     return cw, ch, strip
@@ -269,7 +269,7 @@ def _tiled(spec, W, H, margin, overlap, lines, scale_bar, source) -> SheetSet:
             items += rings
             k = r * nc + c + 1
             sheet_line = (f"sheet {k} of {nr * nc}: row {r + 1} of {nr}, column {c + 1} of {nc}; overlap "
-                          f"{_mm(overlap)} mm; print at 100 % (actual size); assembly map on the last page")
+                          f"{_mm_text(overlap)} mm; print at 100 % (actual size); assembly map on the last page")
             bar = nice_length(0.4 * pw) if scale_bar else None
             items += _strip(margin, H - margin - strip + GAP_M, pw, lines + [sheet_line], TEXT_M, bar)
             sheets.append(Sheet(Page(W, H, tuple(items), f"r{r + 1}c{c + 1}"), r, c, window, origin))
@@ -282,7 +282,7 @@ def _assembly(spec: ArraySpec, paper: Paper, tiles: SheetSet, lines: list[str], 
     pw = W - 2 * m
     bar = length_text(nice_length(0.4 * pw))
     steps = [f"Assembly of {spec.name}: {tiles.rows} x {tiles.cols} sheets of {paper.describe()}, "
-             f"overlap {_mm(tiles.overlap_m)} mm.",
+             f"overlap {_mm_text(tiles.overlap_m)} mm.",
              "1. Print every sheet at 100 % (actual size, no fit to page)"
              + (f"; check that each scale bar measures {bar}." if scale_bar else "."),
              "2. In each row, left to right: cut every sheet but the first along its left crop line, through",
