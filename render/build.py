@@ -7,6 +7,7 @@ import json
 import numpy as np
 
 from . import environment as env
+from . import water
 from .camera_sensor import sensor_dict
 from .geometry import Geometry, Rect
 from .scene import SceneSpec
@@ -109,7 +110,11 @@ def scene_dict(spec: SceneSpec, geo: Geometry, *, force_plugin: bool = False) ->
     # Sea: a horizontal plane at sea level, facing up.
     half = env.haze_box_half_extent(spec) if haze is not None else 2000.0
     sea = Rect(np.array([0.0, 0.0, spec.deck.freeboard_m]), np.array([1.0, 0, 0]), np.array([0, -1.0, 0]), half, half)
-    d["sea"] = _rect_shape(sea, env.surface_bsdf(spec.deck.sea_reflectance), **ext)
+    if spec.sea.surface == "water":
+        sea_bsdf = water.sea_bsdf(spec, water.sea_state_description(spec, geo), half)
+    else:
+        sea_bsdf = env.surface_bsdf(spec.deck.sea_reflectance)
+    d["sea"] = _rect_shape(sea, sea_bsdf, **ext)
 
     if spec.marker is not None and geo.array is not None:
         bitmap, (Ht, Wt), A = _marker_bitmap(spec, geo.array)

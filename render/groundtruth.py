@@ -112,6 +112,15 @@ def _fractions(geo: Geometry, pts_array: np.ndarray, dome_mask: np.ndarray) -> t
     return float(visible.mean()), float(shadow.mean())
 
 
+def _glint(spec: SceneSpec, geo: Geometry) -> dict | None:
+    if spec.sea.surface != "water":
+        return None
+    from .environment import sun_beam_transmittance
+    from .water import glint_truth, sea_state_description
+
+    return glint_truth(spec, geo, sea_state_description(spec, geo), spec.sun.irradiance_w_m2 * sun_beam_transmittance(spec))
+
+
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
     c = float(np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b)))
     return math.degrees(math.acos(max(-1.0, min(1.0, c))))
@@ -154,6 +163,8 @@ def ground_truth(spec: SceneSpec, geo: Geometry, exposure: Exposure | None = Non
         "spray_drops": int(len(geo.drops.radii_m)) if geo.drops is not None else 0,
         "dome_drops": int(len(geo.dome_drops)),
         "haze_visibility_m": spec.haze.visibility_m if spec.haze is not None else None,
+        # the sun's glint off the water, predicted from the mean sea plane (``water.glint_truth``)
+        "glint": _glint(spec, geo),
         "sun_elevation_deg": spec.sun.elevation_deg,
         "sun_azimuth_deg": spec.sun.azimuth_deg,
         # where the sun came from: angles given, or time, place and heading through solar.py,

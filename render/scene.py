@@ -190,6 +190,22 @@ class DeckSpec(_Model):
     random_textures: int = Field(0, ge=0, le=50)
 
 
+class SeaSpec(_Model):
+    """The sea around the deck (``water.py``).
+
+    ``surface: water`` (default) is a rough dielectric (n = 1.33) over the water body's
+    ``deck.sea_reflectance``, normal-mapped with waves from the motion's spectrum
+    (``waves``), roughened by Cox-Munk slopes for ``wind_speed_mps``: the sun glints and the
+    sky's reflection brightens toward the horizon. ``diffuse`` is a matte plane of
+    ``deck.sea_reflectance`` (no glint), as before.
+    """
+
+    surface: Literal["water", "diffuse"] = "water"
+    # wind at 12.5 m above the sea (m/s); None: the middle of the sea state's WMO wind range, else 5
+    wind_speed_mps: float | None = Field(None, ge=0.0, le=60.0)
+    waves: bool = True      # draw the motion's waves as surface slopes (a normal map)
+
+
 class MarkerSpec(_Model):
     array: str                                     # a *.array.json path, or a name in scenarios/markers/
     black_reflectance: Fraction = 0.04
@@ -515,6 +531,7 @@ class SceneSpec(_Model):
     camera: CameraSpec = CameraSpec()
     sensor: SensorSpec = SensorSpec()
     deck: DeckSpec = DeckSpec()
+    sea: SeaSpec = SeaSpec()
     marker: MarkerSpec | None = None
     pose: PoseSpec = PoseSpec()
     motion: MotionSpec = MotionSpec()
