@@ -6,10 +6,12 @@ import json
 
 import numpy as np
 
+from . import deck as deck_surface
 from . import environment as env
 from . import water
 from .camera_sensor import sensor_dict
 from .geometry import Geometry, Rect
+from .images import marker_image
 from .scene import SceneSpec
 
 
@@ -107,6 +109,15 @@ def scene_dict(spec: SceneSpec, geo: Geometry, *, force_plugin: bool = False) ->
     T_slab = geo.T_L_deck @ np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, depth / 2], [0, 0, 0, 1.0]])
     d["deck"] = _box(T_slab, (Lx / 2, Ly / 2, depth / 2), env.surface_bsdf(spec.deck.reflectance, wet=spec.deck.wet), **ext)
 
+    if deck_surface.has_surface(spec.deck):
+        # paint, markings, wear, rust, the user's image: a map on the deck's top (``deck.py``);
+        # its rows run along the deck's y and the rectangle's v along -y, so they are flipped
+        refl = np.ascontiguousarray(np.flipud(deck_surface.deck_reflectance_map(spec))[:, :, None])
+        tex = {"type": "bitmap", "bitmap": mi.Bitmap(refl), "raw": True, "filter_type": "bilinear",
+               "wrap_mode": "clamp"}
+        d["deck_top"] = _rect_shape(deck_surface.deck_top_rect(spec, geo), env.surface_bsdf(tex, wet=spec.deck.wet),
+                                    **ext)
+
     # Sea: a horizontal plane at sea level, facing up.
     half = env.haze_box_half_extent(spec) if haze is not None else 2000.0
     sea = Rect(np.array([0.0, 0.0, spec.deck.freeboard_m]), np.array([1.0, 0, 0]), np.array([0, -1.0, 0]), half, half)
@@ -117,7 +128,11 @@ def scene_dict(spec: SceneSpec, geo: Geometry, *, force_plugin: bool = False) ->
     d["sea"] = _rect_shape(sea, sea_bsdf, **ext)
 
     if spec.marker is not None and geo.array is not None:
-        bitmap, (Ht, Wt), A = _marker_bitmap(spec, geo.array)
+        if spec.marker.image is not None:   # the user's own print (``images.py``)
+            refl, A = marker_image(spec, geo.array)
+            bitmap, (Ht, Wt) = mi.Bitmap(np.ascontiguousarray(refl[:, :, None])), refl.shape
+        else:
+            bitmap, (Ht, Wt), A = _marker_bitmap(spec, geo.array)
         s_x, s_y = A[0, 0], A[1, 1]
         x0, y0 = A[0, 2] - 0.5 * s_x, A[1, 2] - 0.5 * s_y
         Wm, Hm = Wt * s_x, Ht * s_y
@@ -150,6 +165,10 @@ def scene_dict(spec: SceneSpec, geo: Geometry, *, force_plugin: bool = False) ->
             T = np.eye(4)
             T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = rect.axis_u, -rect.axis_v, np.cross(rect.axis_u, -rect.axis_v), rect.center
             d[f"clutter{i}"] = _box(T, (rect.half_u, rect.half_v, height / 2), bsdf, **ext)
+
+    lying = deck_surface.marker_occluder(spec, geo)
+    if lying is not None:   # a chain or fitting on the print
+        d["marker_occluder"] = _rect_shape(lying, env.surface_bsdf(spec.marker.occlusion.reflectance), **ext)
 
     if geo.occluder is not None:
         # two-sided so its underside (seen from the deck or camera) is the vehicle's dark belly

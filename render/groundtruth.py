@@ -15,6 +15,7 @@ import numpy as np
 
 from deckmark.frames import invert_T, transform_points
 
+from .deck import marker_occluder, occluded_fraction
 from .environment import dome_drop_mask
 from .geometry import Geometry, Rect
 from .scene import SceneSpec
@@ -90,8 +91,10 @@ def _sample_square(center: np.ndarray, half: float, n: int = GRID) -> np.ndarray
     return np.stack([center[0] + X.ravel(), center[1] + Y.ravel(), np.full(X.size, center[2])], axis=1)
 
 
-def _fractions(geo: Geometry, pts_array: np.ndarray, dome_mask: np.ndarray) -> tuple[float, float]:
-    """(visible fraction, shadowed fraction) of array-frame sample points."""
+def _fractions(geo: Geometry, pts_array: np.ndarray, dome_mask: np.ndarray,
+               lying: Rect | None = None) -> tuple[float, float]:
+    """(visible fraction, shadowed fraction) of array-frame sample points; ``lying``: a chain or
+    fitting on the print, which hides what is under it from the camera."""
     pts_L = transform_points(geo.T_L_array, pts_array)
     uv, ok = project_L(geo, pts_L)
     cam_o = geo.T_L_cam[:3, 3]
@@ -102,6 +105,10 @@ def _fractions(geo: Geometry, pts_array: np.ndarray, dome_mask: np.ndarray) -> t
         d = pts_L - cam_o
         dist = np.linalg.norm(d, axis=1)
         visible &= ~_rays_hit_rect(np.broadcast_to(cam_o, pts_L.shape), d / dist[:, None], geo.occluder, dist)
+    if lying is not None:
+        d = pts_L - cam_o
+        dist = np.linalg.norm(d, axis=1)
+        visible &= ~_rays_hit_rect(np.broadcast_to(cam_o, pts_L.shape), d / dist[:, None], lying, dist)
     if dome_mask.any():
         iu = np.clip(np.round(np.nan_to_num(uv[:, 0])).astype(int), 0, dome_mask.shape[1] - 1)
         iv = np.clip(np.round(np.nan_to_num(uv[:, 1])).astype(int), 0, dome_mask.shape[0] - 1)
@@ -184,19 +191,28 @@ def ground_truth(spec: SceneSpec, geo: Geometry, exposure: Exposure | None = Non
     X, Y = np.meshgrid(gx * arr.width_m, gx * arr.height_m)
     pts = np.stack([X.ravel(), Y.ravel(), np.zeros(X.size)], axis=1)
     truth["shadow_fraction"] = _fractions(geo, pts, np.zeros_like(dome))[1]
+    lying = marker_occluder(spec, geo)
+    if lying is not None:
+        o = spec.marker.occlusion
+        truth["marker_occlusion"] = {"kind": o.kind, "fraction_requested": o.fraction, "height_m": o.height_m,
+                                     "occluded_fraction": occluded_fraction(geo, lying, (0.0, 0.0), arr.width_m / 2,
+                                                                            arr.height_m / 2, n=200)}
     for tag in arr.tags:
         corners_L = transform_points(T_L_array, np.asarray(tag.corners_m, float))
         uv, ok = project_L(geo, corners_L)
         geom = family_geometry(tag.family)
         sides = np.linalg.norm(uv - np.roll(uv, -1, axis=0), axis=1)
         side_px = float(np.nanmean(sides)) if np.all(np.isfinite(sides)) else float("nan")
-        vis, shad = _fractions(geo, _sample_square(np.asarray(tag.center_m, float), tag.total_size_m / 2), dome)
+        vis, shad = _fractions(geo, _sample_square(np.asarray(tag.center_m, float), tag.total_size_m / 2), dome, lying)
         truth["tags"].append({
             "family": tag.family, "id": int(tag.id), "level": int(tag.level),
             "size_at_border_m": float(tag.size_at_border_m), "total_size_m": float(tag.total_size_m),
             "corners_px": [[float(a), float(b)] for a, b in uv],
             "corners_in_image": [bool(x) for x in ok],
             "visible_fraction": vis, "shadow_fraction": shad,
+            # share of the tag under a chain or fitting on the print (0 without one)
+            "occluded_fraction": (occluded_fraction(geo, lying, tag.center_m, tag.total_size_m / 2,
+                                                    tag.total_size_m / 2, n=GRID) if lying is not None else 0.0),
             "px_per_cell": side_px / geom.width_at_border if math.isfinite(side_px) else None,
         })
     return truth

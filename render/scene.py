@@ -177,6 +177,22 @@ class WetSpec(_Model):
     ior: float = Field(1.33, gt=1.0)
 
 
+class ImageSpec(_Model):
+    """A user's image (PNG or EXR, ``images.py``) and the physical size it covers."""
+
+    file: str                                              # a path, relative to the scene file or the working folder
+    size_m: tuple[PositiveLength, PositiveLength]          # width (columns) and height (rows) it covers, m
+
+
+class OcclusionSpec(_Model):
+    """Something lying on the marker (``deck.py``): a chain (a strip across it) or a deck fitting (a block)."""
+
+    kind: Literal["chain", "fitting"] = "chain"
+    fraction: float = Field(0.1, gt=0.0, le=0.9)   # share of the array's area it hides (dimensionless)
+    height_m: PositiveLength = 0.01                # its top above the print
+    reflectance: Fraction = 0.08                   # dark, dirty steel
+
+
 class DeckSpec(_Model):
     size_m: tuple[PositiveLength, PositiveLength] = (3.0, 1.5)   # thesis 5.3.2.1: flat deck about 3 m long, 1.5 m wide
     reflectance: Fraction = 0.25                  # grey non-skid paint
@@ -188,6 +204,14 @@ class DeckSpec(_Model):
     # ring: every quad a detector finds there holds random bits, the harshest false-positive
     # test (the thesis saw false detections from quads "fit to noise", section 4.2).
     random_textures: int = Field(0, ge=0, le=50)
+    # the deck's top (``deck.py``): plain paint of ``reflectance``, or non-skid (its grit: +-12 %, 3 mm grain)
+    material: Literal["plain", "non-skid"] = "plain"
+    # white painted landing markings: any of circle (touchdown ring), lines (edges, centre line), H
+    markings: tuple[Literal["circle", "lines", "H"], ...] = ()
+    marking_reflectance: Fraction = 0.75
+    wear: Fraction = 0.0      # share of the markings worn off (dimensionless)
+    rust: Fraction = 0.0      # share of the deck rusted, most at its edges (dimensionless)
+    texture: ImageSpec | None = None   # the user's own deck image (reflectances), centred on the deck
 
 
 class SeaSpec(_Model):
@@ -216,6 +240,8 @@ class MarkerSpec(_Model):
     offset_m: tuple[Length, Length] = (0.0, 0.0)   # array centre in the deck frame
     thickness_m: PositiveLength = 0.003175         # thesis 5.3.2.1: laminated to 1/8 inch plywood
     texture_max_px: int = Field(4096, ge=256, le=8192)
+    image: ImageSpec | None = None            # the user's own print of the array, at the array's size
+    occlusion: OcclusionSpec | None = None    # a chain or fitting lying on the print
 
 
 class PoseSpec(_Model):
@@ -558,6 +584,15 @@ class SceneSpec(_Model):
                 raise ValueError(f"render: {w} x {h} pixels x {self.render.spp} spp = {samples:,} samples a frame; "
                                  f"expected at most {MAX_SAMPLES_PER_FRAME:,} (about 3.5 minutes a frame at the "
                                  f"5 million samples a second measured on 2 cores)")
+        return self
+
+    @model_validator(mode="after")
+    def _images(self):
+        # the user's images: read and checked here, so a scene that validates renders (images.py)
+        if self.deck.texture is not None or (self.marker is not None and self.marker.image is not None):
+            from .images import check_images
+
+            check_images(self, load_marker(self) if self.marker is not None and self.marker.image is not None else None)
         return self
 
     def to_dict(self) -> dict:

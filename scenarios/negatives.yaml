@@ -16,6 +16,8 @@ spp: 16
 scene:
   camera: {preset: jevois-ar0135-125deg}
   marker: null
+  # a worn non-skid deck with its landing markings (ring, lines, an "H"); the sea glints
+  deck: {material: non-skid, markings: [circle, lines, H], wear: 0.2, rust: 0.03}
   pose: {range_m: 3.0, azimuth_deg: 180.0, elevation_deg: 60.0}
   sun: {elevation_deg: 55.0, azimuth_deg: 135.0}
 layouts:

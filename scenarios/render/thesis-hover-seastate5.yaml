@@ -10,4 +10,5 @@ marker: {array: thesis_48h12_24in}
 pose: {range_m: 3.0, azimuth_deg: 180, elevation_deg: 45, camera_pitch_deg: -45}
 motion: {sea_state: 5, time_s: 0.4}
 sun: {elevation_deg: 55, azimuth_deg: 135}
+deck: {material: non-skid, markings: [circle, lines], wear: 0.15}   # a working deck, its paint worn
 render: {spp: 16}

@@ -1,0 +1,166 @@
+"""Decks and markers as users have them: deck paint, markings, wear and rust, their own images,
+and things lying on the marker.
+
+- The deck's top is one reflectance map (``deck_reflectance_map``), ``TEXEL_M`` per texel, in
+  the deck frame (columns along x, the bow; rows along y, starboard; as seen from above):
+  ``material: non-skid`` adds the grit of non-skid paint (a +-12 % (1 sigma) grain of about
+  3 mm); ``markings`` paints a circle, edge and centre lines and an "H" in white deck paint
+  (``marking_reflectance``); ``wear`` wears that share of the markings away (and scuffs the
+  deck there); ``rust`` rusts that share of the deck, most near its edges; ``texture`` lays
+  the user's image (PNG or EXR, ``size_m`` across) over the middle of the deck.
+- ``marker.image``: the user's own print of the array (PNG or EXR) at the array's size, in
+  place of the print drawn from the array spec; the array spec still gives the ground truth.
+- ``marker.occlusion``: a chain (a strip across the marker) or a deck fitting (a block) lying
+  on the print, hiding the requested share of its area; the truth records the share hidden,
+  and each tag's visible fraction counts it.
+
+The user's images are read and checked by ``images.py``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from deckmark.errors import DeckmarkError
+from deckmark.frames import transform_points
+
+from .geometry import Rect
+from .images import read_image
+
+TEXEL_M = 0.004                 # deck map resolution (m per texel): a 4 cm line is 10 texels
+NONSKID_GRAIN_M = 0.003
+NONSKID_SIGMA = 0.12
+RUST_REFLECTANCE = 0.10         # in-band (400-700 nm) reflectance of red-brown iron oxide, about
+WORN_FACTOR = 0.8               # scuffed deck paint where markings wore off
+MARKING_WIDTH_M = 0.04
+
+
+def has_surface(deck) -> bool:
+    """Whether the deck's top needs a map (anything beyond uniform paint)."""
+    return (deck.material != "plain" or bool(deck.markings) or deck.rust > 0 or deck.texture is not None)
+
+
+def _smooth_noise(rng, shape, scale_px: float) -> np.ndarray:
+    import cv2
+
+    n = rng.standard_normal(shape).astype(np.float32)
+    n = cv2.GaussianBlur(n, (0, 0), sigmaX=max(scale_px, 0.3), borderType=cv2.BORDER_REFLECT)
+    return (n - n.mean()) / max(float(n.std()), 1e-12)
+
+
+def _markings(kinds, X: np.ndarray, Y: np.ndarray, Lx: float, Ly: float) -> np.ndarray:
+    w = MARKING_WIDTH_M
+    paint = np.zeros(X.shape, bool)
+    if "circle" in kinds:   # a touchdown ring
+        r = 0.45 * min(Lx, Ly)
+        paint |= np.abs(np.hypot(X, Y) - r) <= w / 2
+    if "lines" in kinds:    # edge lines 5 cm in, and a centre line fore and aft
+        inset = 0.05 + w / 2
+        paint |= (np.abs(np.abs(X) - (Lx / 2 - inset)) <= w / 2) & (np.abs(Y) <= Ly / 2 - inset + w / 2)
+        paint |= (np.abs(np.abs(Y) - (Ly / 2 - inset)) <= w / 2) & (np.abs(X) <= Lx / 2 - inset + w / 2)
+        paint |= (np.abs(Y) <= w / 4) & (np.abs(X) >= 0.5 * min(Lx, Ly)) & (np.abs(X) <= Lx / 2 - inset)
+    if "H" in kinds:        # an "H" read from astern: its bars fore and aft
+        h, b = 0.4 * min(Lx, Ly), 1.5 * w
+        paint |= (np.abs(np.abs(Y) - h / 3) <= b / 2) & (np.abs(X) <= h / 2)
+        paint |= (np.abs(X) <= b / 2) & (np.abs(Y) <= h / 3)
+    return paint
+
+
+def deck_reflectance_map(spec) -> np.ndarray:
+    """(rows along y, columns along x) reflectance of the deck's top, ``TEXEL_M`` a texel."""
+    d = spec.deck
+    Lx, Ly = d.size_m
+    nx, ny = max(2, round(Lx / TEXEL_M)), max(2, round(Ly / TEXEL_M))
+    x = -Lx / 2 + (np.arange(nx) + 0.5) * Lx / nx
+    y = -Ly / 2 + (np.arange(ny) + 0.5) * Ly / ny
+    X, Y = np.meshgrid(x, y)
+    rng = np.random.default_rng([int(spec.seed), 20])
+    refl = np.full(X.shape, d.reflectance, np.float32)
+    if d.texture is not None:
+        import cv2
+
+        tex = read_image(d.texture.file, d.texture.size_m, source=spec.source, field="deck.texture")
+        tw, th = d.texture.size_m
+        inside = (np.abs(X) <= tw / 2) & (np.abs(Y) <= th / 2)
+        i0, i1 = np.flatnonzero(inside.any(axis=1))[[0, -1]]
+        j0, j1 = np.flatnonzero(inside.any(axis=0))[[0, -1]]
+        refl[i0:i1 + 1, j0:j1 + 1] = cv2.resize(tex, (j1 - j0 + 1, i1 - i0 + 1), interpolation=cv2.INTER_AREA)
+    if d.material == "non-skid":
+        refl *= 1.0 + NONSKID_SIGMA * _smooth_noise(rng, X.shape, NONSKID_GRAIN_M / TEXEL_M / 2)
+    if d.markings:
+        paint = _markings(d.markings, X, Y, Lx, Ly)
+        if d.wear > 0 and paint.any():
+            noise = _smooth_noise(rng, X.shape, 0.03 / TEXEL_M)
+            worn = noise >= np.quantile(noise[paint], 1.0 - d.wear)
+            refl = np.where(paint & worn, refl * WORN_FACTOR, refl)
+            paint &= ~worn
+        refl = np.where(paint, d.marking_reflectance, refl)
+    if d.rust > 0:
+        edge = np.minimum(Lx / 2 - np.abs(X), Ly / 2 - np.abs(Y))
+        score = _smooth_noise(rng, X.shape, 0.06 / TEXEL_M) - 2.0 * edge / min(Lx, Ly)
+        refl = np.where(score >= np.quantile(score, 1.0 - d.rust), RUST_REFLECTANCE, refl)
+    return np.clip(refl, 0.0, 1.0).astype(np.float32)
+
+
+def deck_top_rect(spec, geo) -> Rect:
+    """The deck map's rectangle: the deck's top, 0.1 mm above it (under clutter, at 0.5 mm and up);
+    its v axis is the deck's -y, so the map's rows are flipped onto it."""
+    R = geo.T_L_deck[:3, :3]
+    c = transform_points(geo.T_L_deck, np.array([[0.0, 0.0, -1e-4]]))[0]
+    return Rect(c, R[:, 0], -R[:, 1], spec.deck.size_m[0] / 2, spec.deck.size_m[1] / 2)
+
+
+def marker_occluder(spec, geo) -> Rect | None:
+    """The chain or fitting lying on the print (level frame), sized to hide ``fraction`` of it."""
+    m = spec.marker
+    if m is None or m.occlusion is None or geo.array is None:
+        return None
+    o = m.occlusion
+    W, H = geo.array.width_m, geo.array.height_m
+    rng = np.random.default_rng([int(spec.seed), 21])
+    if o.kind == "chain":
+        # a strip across the print at a random angle, through a point near its middle; its
+        # width is the share of the area over the chord it cuts
+        phi = float(rng.uniform(0, math.pi))
+        c = np.array([rng.uniform(-0.15, 0.15) * W, rng.uniform(-0.15, 0.15) * H, 0.0])
+        u = np.array([math.cos(phi), math.sin(phi), 0.0])
+        chord = _chord(c[:2], u[:2], W, H)
+        half_u, half_v = math.hypot(W, H), o.fraction * W * H / chord / 2
+    else:
+        side = math.sqrt(o.fraction * W * H)
+        if side > min(W, H):
+            raise DeckmarkError(f"a square fitting hiding {o.fraction} of the {W:.3f} x {H:.3f} m array would be "
+                                f"{side:.3f} m across, wider than the array; expected a smaller fraction or a chain",
+                                source=spec.source or "scene", field="marker.occlusion.fraction")
+        c = np.array([rng.uniform(-1, 1) * (W - side) / 2, rng.uniform(-1, 1) * (H - side) / 2, 0.0])
+        phi = 0.0
+        u = np.array([1.0, 0.0, 0.0])
+        half_u = half_v = side / 2
+    v = np.array([-math.sin(phi), math.cos(phi), 0.0])
+    # on the print (array z is into it): lifted by its height, normal up (toward -z of the array)
+    c[2] = -o.height_m
+    T = geo.T_L_array
+    return Rect(transform_points(T, c[None])[0], T[:3, :3] @ v, T[:3, :3] @ u, half_v, half_u)
+
+
+def _chord(c: np.ndarray, u: np.ndarray, W: float, H: float) -> float:
+    """Length of the line through ``c`` along ``u`` inside the rectangle [-W/2, W/2] x [-H/2, H/2]."""
+    ts = []
+    for k, half in ((0, W / 2), (1, H / 2)):
+        if abs(u[k]) > 1e-12:
+            ts += [(half - c[k]) / u[k], (-half - c[k]) / u[k]]
+    ts = sorted(ts)
+    lo, hi = ts[len(ts) // 2 - 1], ts[len(ts) // 2]
+    return float(hi - lo)
+
+
+def occluded_fraction(geo, rect: Rect, center_m, half_x: float, half_y: float, n: int = 100) -> float:
+    """Share of an array-frame rectangle (centre, half sizes, m) that lies under the occluder's footprint."""
+    g = (np.arange(n) + 0.5) / n * 2 - 1
+    X, Y = np.meshgrid(center_m[0] + g * half_x, center_m[1] + g * half_y)
+    pts = transform_points(geo.T_L_array, np.stack([X.ravel(), Y.ravel(), np.zeros(X.size)], 1))
+    rel = pts - rect.center
+    inside = (np.abs(rel @ rect.axis_u) <= rect.half_u) & (np.abs(rel @ rect.axis_v) <= rect.half_v)
+    return float(inside.mean())

@@ -1,0 +1,142 @@
+"""Decks and markers as users have them: paint, markings, wear, rust, the user's images (checked),
+and a chain or fitting on the marker with its share in the ground truth."""
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from deckmark.errors import DeckmarkError
+from deckmark.markers.texture import array_texture
+from deckmark.render import deck
+from deckmark.render.frame import render_frame
+from deckmark.render.geometry import scene_geometry
+from deckmark.render.load import load_scene
+from deckmark.render.output import read_exr
+from deckmark.render.scene import load_marker
+
+SMALL = {"width_px": 160, "height_px": 120}
+# overhead, undistorted, no noise, uniform light: radiance = rho (E sin(e) + E_sky) / pi
+TOP = {"seed": 5, "camera": {"preset": "jevois-60deg", **SMALL}, "sensor": {"noise": False},
+       "pose": {"range_m": 1.2, "azimuth_deg": 180, "elevation_deg": 90}, "sea": {"surface": "diffuse"},
+       "sun": {"elevation_deg": 60, "azimuth_deg": 90}, "render": {"spp": 8, "max_depth": 2}}
+
+
+def _png(path, img):
+    cv2.imwrite(str(path), img)
+    return str(path)
+
+
+def test_markings_wear_rust_and_non_skid_are_what_was_asked():
+    base = load_scene({"deck": {"markings": ["circle", "lines", "H"], "marking_reflectance": 0.75}, "marker": None})
+    m = deck.deck_reflectance_map(base)
+    Ly, Lx = base.deck.size_m[1], base.deck.size_m[0]
+    assert m.shape == (round(Ly / deck.TEXEL_M), round(Lx / deck.TEXEL_M))
+    painted = m == np.float32(0.75)
+    # the ring (radius 0.45 * 1.5 m, 4 cm wide) alone covers 2 pi r w of the deck
+    ring = load_scene({"deck": {"markings": ["circle"]}, "marker": None})
+    ring_area = float(np.mean(deck.deck_reflectance_map(ring) == np.float32(0.75))) * Lx * Ly
+    assert ring_area == pytest.approx(2 * math.pi * 0.675 * 0.04, rel=0.03)
+    # the H's cross bar sits on the deck's centre, the ring does not
+    assert painted[m.shape[0] // 2, m.shape[1] // 2] and not painted[m.shape[0] // 2, m.shape[1] // 2 + 100]
+    worn = deck.deck_reflectance_map(load_scene({"deck": {"markings": ["circle", "lines", "H"], "wear": 0.3},
+                                                 "marker": None}))
+    assert np.mean(worn == np.float32(0.75)) == pytest.approx(0.7 * painted.mean(), rel=0.02)
+    rusty = deck.deck_reflectance_map(load_scene({"deck": {"rust": 0.1}, "marker": None}))
+    rust = rusty == np.float32(deck.RUST_REFLECTANCE)
+    assert rust.mean() == pytest.approx(0.1, abs=0.005)
+    edge = np.zeros_like(rust)
+    edge[:20], edge[-20:], edge[:, :20], edge[:, -20:] = True, True, True, True
+    assert rust[edge].mean() > 2 * rust[~edge].mean()   # rust gathers at the edges
+    grit = deck.deck_reflectance_map(load_scene({"deck": {"material": "non-skid", "reflectance": 0.3},
+                                                 "marker": None}))
+    assert grit.mean() == pytest.approx(0.3, rel=0.01)
+    assert grit.std() / 0.3 == pytest.approx(deck.NONSKID_SIGMA, rel=0.05)
+
+
+def test_user_deck_texture_renders_at_its_reflectance(tmp_path):
+    img = np.full((100, 200), 128, np.uint8)
+    img[:, :100] = 255
+    f = _png(tmp_path / "deck.png", img)
+    s = load_scene({**TOP, "marker": None, "deck": {"texture": {"file": f, "size_m": ["1m", "50cm"]}}})
+    plain = load_scene({**TOP, "marker": None})
+    L = read_exr(render_frame(s, tmp_path).exr_path).astype(np.float64)
+    L0 = read_exr(render_frame(plain, tmp_path).exr_path).astype(np.float64)
+    geo = scene_geometry(s)
+    cam = geo.camera
+    # the image's left half (deck x < 0: aft, the image's bottom from overhead with the bow up) is
+    # white; sRGB 128 decodes to 0.2158 (IEC 61966-2-1)
+    p_aft = cam.project((np.linalg.inv(geo.T_L_cam) @ np.array([-0.2, 0.0, -1e-4, 1.0]))[:3][None])[0]
+    p_fore = cam.project((np.linalg.inv(geo.T_L_cam) @ np.array([0.2, 0.0, -1e-4, 1.0]))[:3][None])[0]
+    for (u, v), rho in ((p_aft, 1.0), (p_fore, 0.2158)):
+        ratio = np.median(L[int(v) - 2:int(v) + 3, int(u) - 2:int(u) + 3]) / np.median(L0[int(v) - 2:int(v) + 3,
+                                                                                       int(u) - 2:int(u) + 3])
+        assert ratio == pytest.approx(rho / s.deck.reflectance, rel=0.03)
+
+
+def test_user_marker_image_of_the_print_renders_as_the_drawn_print(tmp_path):
+    arr = load_marker(load_scene({"marker": {"array": "tag36h11_24in"}}))
+    raster, A = array_texture(arr, 4)
+    f = _png(tmp_path / "print.png", raster.astype(np.uint8))
+    drawn = load_scene({**TOP, "marker": {"array": "tag36h11_24in"}})
+    mine = load_scene({**TOP, "marker": {"array": "tag36h11_24in",
+                                         "image": {"file": f, "size_m": [arr.width_m, arr.height_m]}}})
+    a = read_exr(render_frame(drawn, tmp_path).exr_path).astype(np.float64)
+    b = read_exr(render_frame(mine, tmp_path).exr_path).astype(np.float64)
+    assert np.mean(np.abs(a - b)) < 0.02 * a.mean()
+
+
+@pytest.mark.parametrize("case,field", [
+    ("missing", "deck.texture.file"), ("jpeg", "deck.texture.file"), ("garbage", "deck.texture.file"),
+    ("aspect", "deck.texture.size_m"), ("too-big", "deck.texture.size_m"), ("marker-size", "marker.image.size_m"),
+    ("exr-range", "marker.image.file")])
+def test_bad_images_give_one_clear_error(tmp_path, case, field):
+    good = _png(tmp_path / "ok.png", np.full((50, 100), 200, np.uint8))
+    tex = {"file": good, "size_m": [1.0, 0.5]}
+    data = {"marker": None, "deck": {"texture": tex}}
+    if case == "missing":
+        tex["file"] = str(tmp_path / "nope.png")
+    elif case == "jpeg":
+        tex["file"] = str(tmp_path / "deck.jpg")
+    elif case == "garbage":
+        (tmp_path / "bad.png").write_bytes(b"not a png at all")
+        tex["file"] = str(tmp_path / "bad.png")
+    elif case == "aspect":
+        tex["size_m"] = [1.0, 1.0]
+    elif case == "too-big":
+        tex["size_m"] = [4.0, 2.0]
+    elif case == "marker-size":
+        sq = _png(tmp_path / "sq.png", np.full((64, 64), 255, np.uint8))
+        data = {"marker": {"array": "tag36h11_24in", "image": {"file": sq, "size_m": ["12in", "12in"]}}}
+    elif case == "exr-range":
+        import OpenEXR
+        p = str(tmp_path / "hot.exr")
+        with OpenEXR.File({"type": OpenEXR.scanlineimage}, {"Y": np.full((64, 64), 3.0, np.float32)}) as f:
+            f.write(p)
+        data = {"marker": {"array": "tag36h11_24in", "image": {"file": p, "size_m": ["24in", "24in"]}}}
+    with pytest.raises(DeckmarkError) as exc:
+        load_scene(data, source="my-scene.yaml")
+    assert exc.value.field == field and exc.value.source == "my-scene.yaml"
+
+
+@pytest.mark.parametrize("kind", ["chain", "fitting"])
+def test_occluded_share_is_in_the_truth_and_hides_the_tags_under_it(tmp_path, kind):
+    s = load_scene({**TOP, "marker": {"array": "thesis_48h12_24in", "occlusion": {"kind": kind, "fraction": 0.2}}})
+    rec = render_frame(s, tmp_path)
+    t = rec.truth
+    assert t["marker_occlusion"]["occluded_fraction"] == pytest.approx(0.2, abs=0.01)
+    tags = t["tags"]
+    # seen from overhead, a tag's hidden share is what lies under the occluder
+    for tag in tags:
+        assert tag["visible_fraction"] == pytest.approx(1.0 - tag["occluded_fraction"], abs=0.08)
+    assert any(tag["occluded_fraction"] > 0.3 for tag in tags)
+    # the outermost tag spans almost the whole print: it loses about the print's share
+    assert tags[0]["occluded_fraction"] == pytest.approx(0.2, abs=0.05)
+    # and the render shows the dark occluder there: its footprint is darker than the print's white
+    geo = scene_geometry(s)
+    rect = deck.marker_occluder(s, geo)
+    uv = geo.camera.project((np.linalg.inv(geo.T_L_cam) @ np.r_[rect.center, 1.0])[:3][None])[0]
+    L = read_exr(rec.exr_path)
+    E = s.sun.irradiance_w_m2 * math.sin(math.radians(60)) + s.sun.sky_irradiance_w_m2
+    assert L[int(round(uv[1])), int(round(uv[0]))] == pytest.approx(0.08 * E / math.pi, rel=0.15)
