@@ -1,0 +1,41 @@
+"""Haze contrast follows Koschmieder's law: C / C0 = exp(-3.912 d / V) (V: meteorological
+visibility, where contrast falls to 2 %; Koschmieder 1924, WMO No. 8)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from deckmark.render.frame import render_frame
+from deckmark.render.load import load_scene
+from deckmark.render.output import read_exr
+
+V = 15.0
+D1, D2 = 2.0, 6.0
+HALF_WIDTH_M = 0.6        # the ground half-width both cameras see: the same point in every pixel
+
+
+def _scene(range_m: float, haze: dict | None):
+    fov = 2 * math.degrees(math.atan(HALF_WIDTH_M / range_m))
+    return load_scene({
+        "seed": 4, "camera": {"width_px": 160, "height_px": 120, "fov_x_deg": fov}, "sensor": {"noise": False},
+        "marker": {"array": "tag36h11_24in"}, "pose": {"range_m": range_m, "azimuth_deg": 180, "elevation_deg": 90},
+        "sun": {"elevation_deg": 70, "azimuth_deg": 90}, "sea": {"surface": "diffuse"}, "haze": haze,
+        "render": {"spp": 64, "max_depth": 4}})
+
+
+@pytest.mark.parametrize("model,tol", [("volume", 0.05), ("koschmieder", 0.01)])
+def test_print_contrast_falls_with_distance_as_koschmieder_says(tmp_path, model, tol):
+    haze = {"visibility_m": V, "model": model, "layer_height_m": 10.0}
+    clear = read_exr(render_frame(_scene(D1, None), tmp_path).exr_path).astype(np.float64)
+    # the print's white and black, from the haze-free view (the same ground point in every pixel)
+    lo, hi = np.quantile(clear, [0.2, 0.8])
+    white, black = clear >= 0.9 * hi, clear <= 1.1 * lo
+    assert white.sum() > 500 and black.sum() > 500
+    contrast = []
+    for d in (D1, D2):
+        L = read_exr(render_frame(_scene(d, haze), tmp_path).exr_path).astype(np.float64)
+        contrast.append(L[white].mean() - L[black].mean())
+    # the airlight adds the same to both patches; the difference is carried by the transmittance
+    expected = math.exp(-3.912 * (D2 - D1) / V)
+    assert contrast[1] / contrast[0] == pytest.approx(expected, rel=tol)
