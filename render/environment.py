@@ -1,9 +1,9 @@
 """Sun, sky, cast shadow, spray, haze and wet surfaces as Mitsuba scene pieces, and the
 sky-view factor the shadow physics check needs.
 
-- Sun: a ``directional`` emitter (irradiance normal to the beam); sky: a uniform
-  ``constant`` emitter whose radiance E_sky / pi gives ``sky_irradiance_w_m2`` on a
-  horizontal plane. The sea below the horizon hides the lower half.
+- Sun: a ``directional`` emitter (irradiance normal to the beam); sky: an ``envmap`` of a clear
+  (Perez) or overcast (CIE) sky, or a uniform ``constant`` emitter, giving
+  ``sky_irradiance_w_m2`` on a horizontal plane (``sky.py``). The sea hides the lower half.
 - Cast shadow: an opaque rectangle parallel to the deck (``geometry._occluder``).
 - Spray: every droplet is a small icosphere of water (dielectric, n = 1.33), all merged in
   one mesh (instancing is very slow on the LLVM variants).
@@ -22,6 +22,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from .sky import sky_emitter
 
 WATER_BSDF = {"type": "dielectric", "int_ior": 1.33, "ext_ior": 1.000277}
 KOSCHMIEDER = -math.log(0.02)   # 3.912: visibility is where contrast falls to 2 %
@@ -56,9 +58,9 @@ def emitters(spec, sun_dir_L: np.ndarray) -> dict:
     """Sun and sky. The path tracer picks one emitter per bounce; picking the sun or the sky at
     random would add a sun-or-nothing Bernoulli noise of about the sun's whole contribution per
     sample. So the sun takes nearly all the emitter samples, and the sky is found by BSDF
-    sampling (cosine-weighted, which is exact for a uniform sky over an unoccluded diffuse surface)."""
-    out = {"sky": {"type": "constant", "radiance": {"type": "uniform", "value": spec.sun.sky_irradiance_w_m2 / math.pi},
-                   "sampling_weight": 1.0}}
+    sampling (cosine-weighted, which is exact for a uniform sky over an unoccluded diffuse surface,
+and smooth for the others)."""
+    out = {"sky": sky_emitter(spec, sun_dir_L)}
     beam = spec.sun.irradiance_w_m2
     if spec.haze is not None and spec.haze.model == "koschmieder":
         beam *= sun_beam_transmittance(spec)   # the volume model attenuates it by tracing

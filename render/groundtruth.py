@@ -20,6 +20,7 @@ from .environment import dome_drop_mask
 from .geometry import Geometry, Rect
 from .scene import SceneSpec
 from .sensor import Exposure, exposure_record
+from .sky import sky_model
 
 GRID = 16   # points per side sampled on each tag for the visible and shadowed fractions
 
@@ -177,6 +178,8 @@ def ground_truth(spec: SceneSpec, geo: Geometry, exposure: Exposure | None = Non
         # where the sun came from: angles given, or time, place and heading through solar.py,
         # and the irradiance model (``SunSpec.record``)
         "sun": spec.sun.record(),
+        # how the sky's light is spread (``sky.py``)
+        "sky": {"model": sky_model(spec), "turbidity": spec.sky.turbidity},
         "sea_state": int(geo.deck_motion["sea_state"]),
         "deck_motion": geo.deck_motion,
         "array_name": geo.array.name if geo.array is not None else None,

@@ -509,6 +509,19 @@ class SunSpec(_Model):
         return out
 
 
+class SkySpec(_Model):
+    """How the sky's light is spread over the hemisphere (``sky.py``); its total is the sun's
+    ``sky_irradiance_w_m2`` on a horizontal plane whatever the model.
+
+    ``auto``: the CIE overcast sky under ``sun.irradiance_model: overcast``, else ``perez``
+    (clear sky: Perez's distribution, Preetham's coefficients for ``turbidity``);
+    ``cie-overcast``; ``uniform`` (one radiance everywhere).
+    """
+
+    model: Literal["auto", "perez", "cie-overcast", "uniform"] = "auto"
+    turbidity: float = Field(3.0, ge=1.7, le=10.0)   # Preetham's turbidity (dimensionless): 2 very clear, 3 clear
+
+
 class ShadowSpec(_Model):
     """An occluder (e.g. the vehicle) between the sun and the deck, placed to shade part of the array."""
 
@@ -562,6 +575,7 @@ class SceneSpec(_Model):
     pose: PoseSpec = PoseSpec()
     motion: MotionSpec = MotionSpec()
     sun: SunSpec = SunSpec()
+    sky: SkySpec = SkySpec()
     shadow: ShadowSpec | None = None
     spray: SprayGeometry | None = None
     haze: HazeSpec | None = None

@@ -51,6 +51,8 @@ def _patch_scene(sensor: dict):
                        "pose": {"range_m": 1.0, "elevation_deg": 90.0},
                        "sun": {"elevation_deg": SUN_ELEV, "azimuth_deg": 135.0, "irradiance_w_m2": E_SUN,
                                "sky_irradiance_w_m2": E_SKY},
+                       # a uniform sky: cosine sampling finds it without noise, so 4 spp give flat patches
+                       "sky": {"model": "uniform"},
                        "sensor": {"noise": False, **sensor}, "render": {"spp": 4, "max_depth": 2}})
 
 

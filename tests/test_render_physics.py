@@ -41,6 +41,7 @@ def test_shadowed_white_print_is_darker_by_the_sun_sky_ratio(out):
         # camera on the port side, sun and occluder on the starboard side: the occluder is out of view
         "pose": {"range_m": 1.3, "azimuth_deg": 270, "elevation_deg": 65},
         "sun": {"elevation_deg": elev, "azimuth_deg": 90, "irradiance_w_m2": E_sun, "sky_irradiance_w_m2": E_sky},
+        "sky": {"model": "uniform"},   # the view factor below blocks a uniform sky's share
         "shadow": {"size_m": [1.2, 1.2], "height_m": 0.5, "cover_fraction": 0.5, "from_azimuth_deg": 90},
         "render": {"spp": 32, "max_depth": 2},   # direct light only: no bounces from the deck
     })

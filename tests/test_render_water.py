@@ -82,7 +82,8 @@ def test_glint_peak_sits_at_the_suns_mirror_image_and_has_cox_munk_radiance(tmp_
 
 def test_water_brightens_toward_the_horizon_and_diffuse_does_not(tmp_path):
     # the sun behind the camera, no glint in view: the sky's reflection follows Fresnel's law
-    s = _glint_scene(5.0, **{"sun": {"elevation_deg": 40, "azimuth_deg": 180}})
+    # a uniform sky: the brightening is the water's (Fresnel), not the sky's own horizon
+    s = _glint_scene(5.0, **{"sun": {"elevation_deg": 40, "azimuth_deg": 180}, "sky": {"model": "uniform"}})
     s = s.model_copy(update={"pose": s.pose.model_copy(update={"camera_pitch_deg": -20.0})})
     L = read_exr(render_frame(s, tmp_path).exr_path).astype(np.float64)
     geo = scene_geometry(s)
