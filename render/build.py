@@ -122,7 +122,7 @@ def scene_dict(spec: SceneSpec, geo: Geometry, *, force_plugin: bool = False) ->
     half = env.haze_box_half_extent(spec) if haze is not None else 2000.0
     sea = Rect(np.array([0.0, 0.0, spec.deck.freeboard_m]), np.array([1.0, 0, 0]), np.array([0, -1.0, 0]), half, half)
     if spec.sea.surface == "water":
-        sea_bsdf = water.sea_bsdf(spec, water.sea_state_description(spec, geo), half)
+        sea_bsdf = water.sea_bsdf(spec, water.sea_state_description(spec), half)
     else:
         sea_bsdf = env.surface_bsdf(spec.deck.sea_reflectance)
     d["sea"] = _rect_shape(sea, sea_bsdf, **ext)

@@ -21,6 +21,7 @@ from .camera_sensor import RayModel, rodrigues
 from .environment import sun_direction_L
 from .scene import SceneSpec, load_marker
 from .sensor import exposure_for
+from .spray import drop_density_m3
 
 # Separate random streams per purpose, so adding clutter does not move the spray.
 _STREAM = {"spray": 1, "dome": 2, "clutter": 3, "waves": 4, "sensor": 5, "random_textures": 6}
@@ -167,9 +168,10 @@ def _drops(spec: SceneSpec, camera: CameraModel, T_L_cam: np.ndarray, depth_to_a
     tx, ty = frustum_extent(camera)
     volume = (far ** 3 - s.near_m ** 3) / 3.0 * (2 * tx) * (2 * ty)
     rng = rng_for(spec.seed, "spray")
-    n = int(rng.poisson(s.density_m3 * volume)) if s.density_m3 > 0 else 0
+    density = drop_density_m3(spec)   # as given, or from the wind (spray.py)
+    n = int(rng.poisson(density * volume)) if density > 0 else 0
     if n > s.max_drops:
-        raise DeckmarkError(f"{s.density_m3} drops/m^3 over the {volume:.2f} m^3 in view gives {n} drops, more than "
+        raise DeckmarkError(f"{density:.4g} drops/m^3 over the {volume:.2f} m^3 in view gives {n} drops, more than "
                             f"max_drops {s.max_drops}", source=spec.source, field="spray.density_m3")
     u = rng.random((n, 3))
     z = (s.near_m ** 3 + u[:, 0] * (far ** 3 - s.near_m ** 3)) ** (1.0 / 3.0)

@@ -21,6 +21,8 @@ from .geometry import Geometry, Rect
 from .scene import SceneSpec
 from .sensor import Exposure, exposure_record
 from .sky import sky_model
+from .spray import drop_density_m3
+from .spray import record as spray_record
 
 GRID = 16   # points per side sampled on each tag for the visible and shadowed fractions
 
@@ -126,7 +128,7 @@ def _glint(spec: SceneSpec, geo: Geometry) -> dict | None:
     from .environment import sun_beam_transmittance
     from .water import glint_truth, sea_state_description
 
-    return glint_truth(spec, geo, sea_state_description(spec, geo), spec.sun.irradiance_w_m2 * sun_beam_transmittance(spec))
+    return glint_truth(spec, geo, sea_state_description(spec), spec.sun.irradiance_w_m2 * sun_beam_transmittance(spec))
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
@@ -167,7 +169,9 @@ def ground_truth(spec: SceneSpec, geo: Geometry, exposure: Exposure | None = Non
         "height_m": float(-transform_points(invert_T(T_L_array), cam_o[None])[0, 2]),
         "view_angle_deg": _angle_deg(cam_o - arr_c, up_arr),
         "tilt_deg": _angle_deg(geo.T_L_cam[:3, 2], T_L_array[:3, 2]),
-        "spray_density_m3": spec.spray.density_m3 if spec.spray is not None else 0.0,
+        "spray_density_m3": drop_density_m3(spec),
+        # the spray's physics: wind, whitecaps, extinction and visibility (``spray.py``)
+        "spray": spray_record(spec) if spec.spray is not None else None,
         "spray_drops": int(len(geo.drops.radii_m)) if geo.drops is not None else 0,
         "dome_drops": int(len(geo.dome_drops)),
         "haze_visibility_m": spec.haze.visibility_m if spec.haze is not None else None,

@@ -533,7 +533,13 @@ class ShadowSpec(_Model):
 
 
 class SprayGeometry(_Model):
-    density_m3: float = Field(0.0, ge=0)
+    """Drops between the camera and the deck (``spray.py``): ``source: given`` takes
+    ``density_m3``; ``whitecap`` scales it from ``reference_wind_mps`` to the sea's wind by
+    the whitecap coverage (Monahan & O'Muircheartaigh 1980)."""
+
+    density_m3: float = Field(0.0, ge=0)           # drops per m^3 (at reference_wind_mps for whitecap)
+    source: Literal["given", "whitecap"] = "given"
+    reference_wind_mps: float = Field(15.0, gt=0, le=60.0)   # m/s at 10 m, where density_m3 holds
     diameter_median_m: PositiveLength = 0.0015
     diameter_gsd: float = Field(1.6, ge=1.0)    # geometric standard deviation of a log-normal
     near_m: NonNegativeLength = 0.3             # from the camera, along its axis

@@ -25,7 +25,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .seastate import WMO_SEA_STATES, thesis_condition, wave_spectrum
+from .seastate import WMO_SEA_STATES, froude_scale, sea_state_code, thesis_condition, wave_spectrum
 
 G = 9.81                       # m/s^2
 WATER_IOR = 1.33
@@ -50,6 +50,16 @@ def wind_speed_mps(spec, sea_state: int) -> float:
         lo, hi = WMO_SEA_STATES[sea_state]["wind_mps"]
         return 0.5 * (lo + hi)
     return DEFAULT_WIND_MPS
+
+
+def scene_sea_state(spec) -> int:
+    """The scene's WMO sea state code: ``motion.sea_state``, its wave's at full scale, or -1 (none)."""
+    m = spec.motion
+    if m.sea_state is not None:
+        return int(m.sea_state)
+    if m.wave is not None:
+        return sea_state_code(froude_scale(m.wave.amplitude_m, m.wave.frequency_hz)[0])
+    return -1
 
 
 def wave_field(wave: dict | None, direction_deg: float, time_s: float, seed: int):
@@ -146,13 +156,13 @@ def scene_wave(spec) -> tuple[dict | None, float]:
     return None, 0.0
 
 
-def sea_state_description(spec, geo) -> dict:
+def sea_state_description(spec) -> dict:
     """The sea surface's parameters for the scene and the truth: wind, slopes, roughness, map."""
     m = spec.motion
     wave, direction = scene_wave(spec)
     field = wave_field(wave, direction, m.time_s, spec.seed) if spec.sea.waves else None
     slopes, side = (field if field is not None else (None, 0.0))
-    wind = wind_speed_mps(spec, int(geo.deck_motion["sea_state"]))
+    wind = wind_speed_mps(spec, scene_sea_state(spec))
     return {"surface": spec.sea.surface, "wind_speed_mps": wind, "cox_munk_mss": cox_munk_mss(wind),
             "resolved_mss": resolved_mss(slopes), "alpha": surface_alpha(wind, slopes),
             "tile_m": side, "slopes": slopes, "wave_direction_deg": direction}
