@@ -9,13 +9,13 @@ the field (``deck.texture.file``, ``marker.image.size_m``).
 
 from __future__ import annotations
 
-import os
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
 from deckmark.errors import DeckmarkError
+from deckmark.store import file_digest
 
 SIZE_TOLERANCE = 0.01           # a size or aspect ratio within 1 % of what is expected
 IMAGE_SUFFIXES = (".png", ".exr")
@@ -33,7 +33,7 @@ def resolve_image(name: str, source: str | None) -> Path:
 
 
 @lru_cache(maxsize=8)
-def _read(path: str, mtime: float) -> np.ndarray:
+def _read(path: str, sha256: str) -> np.ndarray:
     suffix = Path(path).suffix.lower()
     if suffix == ".png":
         import cv2
@@ -82,7 +82,7 @@ def read_image(name: str, size_m: tuple[float, float], *, source: str | None, fi
     if not p.is_file():
         raise DeckmarkError(f"no such image file {str(p)!r}", source=src, field=f"{field}.file")
     try:
-        v = _read(str(p.resolve()), os.path.getmtime(p))
+        v = _read(str(p.resolve()), file_digest(p)["sha256"])   # keyed by content: an edited file is read again
     except ValueError as exc:
         raise DeckmarkError(f"{str(p)!r}: {exc}", source=src, field=f"{field}.file") from None
     if not np.all(np.isfinite(v)) or v.min() < 0.0 or v.max() > 1.0:
@@ -123,3 +123,13 @@ def marker_image(spec, array) -> tuple[np.ndarray, np.ndarray]:
     sx, sy = array.width_m / w, array.height_m / h
     A = np.array([[sx, 0.0, -array.width_m / 2 + 0.5 * sx], [0.0, sy, -array.height_m / 2 + 0.5 * sy], [0, 0, 1.0]])
     return refl, A
+
+
+def image_digests(spec) -> dict:
+    """SHA-256 of each user image a scene names, by field: a changed image makes a new frame id."""
+    out = {}
+    if spec.deck.texture is not None:
+        out["deck.texture"] = file_digest(resolve_image(spec.deck.texture.file, spec.source))["sha256"]
+    if spec.marker is not None and spec.marker.image is not None:
+        out["marker.image"] = file_digest(resolve_image(spec.marker.image.file, spec.source))["sha256"]
+    return out

@@ -69,6 +69,11 @@ def test_user_deck_texture_renders_at_its_reflectance(tmp_path):
     # white; sRGB 128 decodes to 0.2158 (IEC 61966-2-1)
     p_aft = cam.project((np.linalg.inv(geo.T_L_cam) @ np.array([-0.2, 0.0, -1e-4, 1.0]))[:3][None])[0]
     p_fore = cam.project((np.linalg.inv(geo.T_L_cam) @ np.array([0.2, 0.0, -1e-4, 1.0]))[:3][None])[0]
+    # a changed image is a new frame, not the cached one
+    first = render_frame(s, tmp_path).frame_id
+    _png(tmp_path / "deck.png", 255 - img)
+    assert render_frame(s, tmp_path).frame_id != first
+    _png(tmp_path / "deck.png", img)
     for (u, v), rho in ((p_aft, 1.0), (p_fore, 0.2158)):
         ratio = np.median(L[int(v) - 2:int(v) + 3, int(u) - 2:int(u) + 3]) / np.median(L0[int(v) - 2:int(v) + 3,
                                                                                        int(u) - 2:int(u) + 3])
