@@ -59,7 +59,7 @@ def emitters(spec, sun_dir_L: np.ndarray) -> dict:
     random would add a sun-or-nothing Bernoulli noise of about the sun's whole contribution per
     sample. So the sun takes nearly all the emitter samples, and the sky is found by BSDF
     sampling (cosine-weighted, which is exact for a uniform sky over an unoccluded diffuse surface,
-and smooth for the others)."""
+    and smooth for the others)."""
     out = {"sky": sky_emitter(spec, sun_dir_L)}
     beam = spec.sun.irradiance_w_m2
     if spec.haze is not None and spec.haze.model == "koschmieder":

@@ -62,10 +62,10 @@ def frame_id(scene: SceneSpec, spp: int, variant: str, array=None) -> str:
         array = load_marker(scene)
     from .images import image_digests
 
-    # the user's images by content too, not only by file name
+    images = image_digests(scene)   # the user's images by content too, not only by file name
     return content_hash({"scene": scene.to_dict(), "array": array.to_dict() if array is not None else None,
                          "spp": spp, "variant": variant, "mitsuba": mi.__version__, "code": code_version(),
-                         **({"images": image_digests(scene)} if image_digests(scene) else {})})
+                         **({"images": images} if images else {})})
 
 
 def render_radiance(scene: SceneSpec, geo, spp: int, *, force_plugin: bool = False) -> tuple[np.ndarray, float]:

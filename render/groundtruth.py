@@ -16,13 +16,14 @@ import numpy as np
 from deckmark.frames import invert_T, transform_points
 
 from .deck import marker_occluder, occluded_fraction
-from .environment import dome_drop_mask
+from .environment import dome_drop_mask, sun_beam_transmittance
 from .geometry import Geometry, Rect
 from .scene import SceneSpec
 from .sensor import Exposure, exposure_record
 from .sky import sky_model
 from .spray import drop_density_m3
 from .spray import record as spray_record
+from .water import glint_truth, sea_state_description
 
 GRID = 16   # points per side sampled on each tag for the visible and shadowed fractions
 
@@ -104,14 +105,11 @@ def _fractions(geo: Geometry, pts_array: np.ndarray, dome_mask: np.ndarray,
     visible = ok.copy()
     if geo.drops is not None:
         visible &= ~_segment_blocked_by_drops(cam_o, pts_L, geo.drops.centers_L, geo.drops.radii_m)
-    if geo.occluder is not None:
-        d = pts_L - cam_o
-        dist = np.linalg.norm(d, axis=1)
-        visible &= ~_rays_hit_rect(np.broadcast_to(cam_o, pts_L.shape), d / dist[:, None], geo.occluder, dist)
-    if lying is not None:
-        d = pts_L - cam_o
-        dist = np.linalg.norm(d, axis=1)
-        visible &= ~_rays_hit_rect(np.broadcast_to(cam_o, pts_L.shape), d / dist[:, None], lying, dist)
+    for blocker in (geo.occluder, lying):
+        if blocker is not None:
+            d = pts_L - cam_o
+            dist = np.linalg.norm(d, axis=1)
+            visible &= ~_rays_hit_rect(np.broadcast_to(cam_o, pts_L.shape), d / dist[:, None], blocker, dist)
     if dome_mask.any():
         iu = np.clip(np.round(np.nan_to_num(uv[:, 0])).astype(int), 0, dome_mask.shape[1] - 1)
         iv = np.clip(np.round(np.nan_to_num(uv[:, 1])).astype(int), 0, dome_mask.shape[0] - 1)
@@ -125,9 +123,6 @@ def _fractions(geo: Geometry, pts_array: np.ndarray, dome_mask: np.ndarray,
 def _glint(spec: SceneSpec, geo: Geometry) -> dict | None:
     if spec.sea.surface != "water":
         return None
-    from .environment import sun_beam_transmittance
-    from .water import glint_truth, sea_state_description
-
     return glint_truth(spec, geo, sea_state_description(spec), spec.sun.irradiance_w_m2 * sun_beam_transmittance(spec))
 
 

@@ -5,7 +5,8 @@
   the whitecap method of sea-spray generation functions (Monahan, Spiel & Davidson 1986; de
   Leeuw et al. 2011): W = 3.84e-6 U^3.41 (Monahan & O'Muircheartaigh 1980, U at 10 m in m/s),
   so density(U) = density_m3 W(U) / W(U_ref). The wind is the sea's (``water.wind_speed_mps``:
-  ``sea.wind_speed_mps``, else the sea state's WMO wind).
+  ``sea.wind_speed_mps``, else the sea state's WMO wind), taken as the 10 m wind (Cox & Munk
+  measured theirs at 12.5 m: 1-2 % more in a neutral log profile).
 - Drop diameters are log-normal (median ``diameter_median_m``, geometric standard deviation
   ``diameter_gsd``), so the mean cross-section is pi (d_med / 2)^2 exp(2 ln^2 gsd).
 - Contrast through spray falls by Beer-Lambert with that geometric cross-section:

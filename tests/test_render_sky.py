@@ -44,6 +44,13 @@ def test_cie_overcast_is_three_times_brighter_at_the_zenith_than_the_horizon():
     assert zen == pytest.approx(9 * 120.0 / (7 * math.pi), rel=0.01)
 
 
+def test_auto_sky_follows_the_irradiance_model():
+    assert sky.sky_model(load_scene({"sun": {"irradiance_model": "overcast"}})) == "cie-overcast"
+    assert sky.sky_model(load_scene({"sun": {"irradiance_model": "clear-sky"}})) == "perez"
+    assert sky.sky_model(load_scene({})) == "perez"
+    assert sky.sky_model(load_scene({"sky": {"model": "uniform"}})) == "uniform"
+
+
 def test_perez_clear_sky_is_bright_near_the_sun_and_darkest_about_90_degrees_away():
     s = _sun(30)
     L = sky.sky_radiance_map("perez", s, 3.0, 100.0)
