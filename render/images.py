@@ -101,6 +101,9 @@ def check_images(spec, array) -> None:
     d, m = spec.deck, spec.marker
     if d.texture is not None:
         read_image(d.texture.file, d.texture.size_m, source=spec.source, field="deck.texture")
+        if min(d.texture.size_m) < 0.01:   # under 1 cm it would not cover a texel of the deck's map (4 mm)
+            raise DeckmarkError(f"a {list(d.texture.size_m)} m texture is too small to draw; expected at least 1 cm "
+                                f"on each side", source=spec.source or "scene", field="deck.texture.size_m")
         Lx, Ly = d.size_m
         if d.texture.size_m[0] > Lx + 1e-9 or d.texture.size_m[1] > Ly + 1e-9:
             raise DeckmarkError(f"a {list(d.texture.size_m)} m texture does not fit on the {Lx} x {Ly} m deck",

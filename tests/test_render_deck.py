@@ -94,7 +94,7 @@ def test_user_marker_image_of_the_print_renders_as_the_drawn_print(tmp_path):
 
 @pytest.mark.parametrize("case,field", [
     ("missing", "deck.texture.file"), ("jpeg", "deck.texture.file"), ("garbage", "deck.texture.file"),
-    ("aspect", "deck.texture.size_m"), ("too-big", "deck.texture.size_m"), ("marker-size", "marker.image.size_m"),
+    ("aspect", "deck.texture.size_m"), ("too-big", "deck.texture.size_m"), ("too-small", "deck.texture.size_m"), ("marker-size", "marker.image.size_m"),
     ("exr-range", "marker.image.file")])
 def test_bad_images_give_one_clear_error(tmp_path, case, field):
     good = _png(tmp_path / "ok.png", np.full((50, 100), 200, np.uint8))
@@ -111,6 +111,8 @@ def test_bad_images_give_one_clear_error(tmp_path, case, field):
         tex["size_m"] = [1.0, 1.0]
     elif case == "too-big":
         tex["size_m"] = [4.0, 2.0]
+    elif case == "too-small":
+        tex["size_m"] = ["8mm", "4mm"]
     elif case == "marker-size":
         sq = _png(tmp_path / "sq.png", np.full((64, 64), 255, np.uint8))
         data = {"marker": {"array": "tag36h11_24in", "image": {"file": sq, "size_m": ["12in", "12in"]}}}

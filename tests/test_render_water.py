@@ -165,3 +165,39 @@ def test_negatives_scenario_frames_contain_glint():
             counts.append(ground_truth(s, scene_geometry(s))["glint"]["fraction"] > 0.005)
     # the sun and camera drawn at random: a glint in view in a third or more of the 24 frames
     assert len(counts) == 24 and sum(counts) >= 8
+
+
+@pytest.mark.parametrize("direction_deg", [0.0, 45.0])
+def test_rendered_sea_carries_the_waves_wavelength_and_direction(tmp_path, direction_deg):
+    # a regular wave of 1 Hz travelling toward the bow (or 45 degrees to starboard of it):
+    # deep-water wavelength g / (2 pi f^2) = 1.56 m; seen obliquely under a uniform sky,
+    # Fresnel makes the radiance follow the slope along the view
+    f_hz = 1.0
+    s = load_scene({
+        "seed": 2, "camera": {"preset": "jevois-60deg", **SMALL}, "sensor": {"noise": False}, "marker": None,
+        "pose": {"range_m": 4.0, "azimuth_deg": 0, "elevation_deg": 30, "camera_pitch_deg": -30,
+                 "camera_yaw_deg": 180},
+        "motion": {"wave": {"amplitude_m": 0.03, "frequency_hz": f_hz, "direction_deg": direction_deg}},
+        "sun": {"elevation_deg": 50, "azimuth_deg": 180}, "sky": {"model": "uniform"},
+        "sea": {"wind_speed_mps": 0.0}, "render": {"spp": 8}})
+    L = read_exr(render_frame(s, tmp_path).exr_path).astype(np.float64).ravel()
+    geo = scene_geometry(s)
+    d = _pixel_rays_L(geo)
+    o = geo.T_L_cam[:3, 3]
+    t = (s.deck.freeboard_m - o[2]) / np.where(d[:, 2] > 1e-3, d[:, 2], np.nan)
+    x, y = o[0] + t * d[:, 0], o[1] + t * d[:, 1]
+    # the sea 2-7 m ahead of the camera (farther, a pixel spans more than half a wavelength)
+    sea = np.isfinite(t) & (x > s.deck.size_m[0] / 2 + 0.2) & (x < 12.0)
+    assert sea.sum() > 3000
+    k = (2 * math.pi * f_hz) ** 2 / water.G
+    xs, ys = x[sea], y[sea]
+    v = L[sea] - np.polyval(np.polyfit(xs, L[sea], 3), xs)   # less Fresnel's own rise toward the horizon
+
+    def amplitude(kx, ky=0.0):
+        return abs(np.mean(v * np.exp(-1j * (kx * xs + ky * ys))))
+    # the window is about 6.7 m long: the peak's half-width is about 0.25 k
+    c, sn = math.cos(math.radians(direction_deg)), math.sin(math.radians(direction_deg))
+    a = amplitude(k * c, k * sn)
+    others = [amplitude(0.6 * k * c, 0.6 * k * sn), amplitude(1.5 * k * c, 1.5 * k * sn),
+              amplitude(k * c, -k * sn) if sn else amplitude(0.0, k)]   # the mirror image: port, not starboard
+    assert a > 3 * max(others)
