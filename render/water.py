@@ -263,7 +263,9 @@ def glint_truth(spec, geo, sea: dict, beam_w_m2: float, step_px: int = 4) -> dic
     sea_px = down & ~hidden
     if not sea_px.any():
         return out
-    L = glint_radiance(d[sea_px], sun, beam_w_m2, sea["cox_munk_mss"])
+    # the whole surface's slopes: the map's and the microfacets' (Cox-Munk's unless the resolved
+    # waves alone are steeper)
+    L = glint_radiance(d[sea_px], sun, beam_w_m2, sea["resolved_mss"] + sea["alpha"] ** 2)
     paint = beam_w_m2 * (-sun[2]) * spec.deck.reflectance / math.pi
     out["fraction"] = float(np.sum(L > paint) / len(d))
     return out
