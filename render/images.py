@@ -43,8 +43,10 @@ def _read(path: str, sha256: str) -> np.ndarray:
             raise ValueError("it is not a readable PNG")
         scale = 65535.0 if img.dtype == np.uint16 else 255.0
         v = _srgb_to_linear(img.astype(np.float64) / scale)
-        if v.ndim == 3:
+        if v.ndim == 3 and v.shape[2] >= 3:
             v = v[:, :, :3] @ np.array([0.0722, 0.7152, 0.2126])   # OpenCV's BGR order
+        elif v.ndim == 3:
+            v = v[:, :, 0]                                          # grey with alpha
         return v.astype(np.float32)
     import OpenEXR
 
