@@ -21,11 +21,11 @@ import math
 
 from deckmark.errors import DeckmarkError
 
+from .environment import KOSCHMIEDER
 from .water import scene_sea_state, wind_speed_mps
 
 WHITECAP_COEFF = 3.84e-6        # Monahan & O'Muircheartaigh (1980): W = 3.84e-6 U^3.41
 WHITECAP_EXPONENT = 3.41
-KOSCHMIEDER = -math.log(0.02)   # 3.912: visibility at 2 % contrast
 
 
 def whitecap_fraction(wind_mps: float) -> float:
