@@ -15,10 +15,15 @@ import numpy as np
 
 from deckmark.frames import invert_T, transform_points
 
-from .environment import dome_drop_mask
+from .deck import marker_occluder, occluded_fraction
+from .environment import dome_drop_mask, sun_beam_transmittance
 from .geometry import Geometry, Rect
 from .scene import SceneSpec
 from .sensor import Exposure, exposure_record
+from .sky import sky_model
+from .spray import drop_density_m3
+from .spray import record as spray_record
+from .water import glint_truth, sea_state_description
 
 GRID = 16   # points per side sampled on each tag for the visible and shadowed fractions
 
@@ -90,18 +95,21 @@ def _sample_square(center: np.ndarray, half: float, n: int = GRID) -> np.ndarray
     return np.stack([center[0] + X.ravel(), center[1] + Y.ravel(), np.full(X.size, center[2])], axis=1)
 
 
-def _fractions(geo: Geometry, pts_array: np.ndarray, dome_mask: np.ndarray) -> tuple[float, float]:
-    """(visible fraction, shadowed fraction) of array-frame sample points."""
+def _fractions(geo: Geometry, pts_array: np.ndarray, dome_mask: np.ndarray,
+               lying: Rect | None = None) -> tuple[float, float]:
+    """(visible fraction, shadowed fraction) of array-frame sample points; ``lying``: a chain or
+    fitting on the print, which hides what is under it from the camera."""
     pts_L = transform_points(geo.T_L_array, pts_array)
     uv, ok = project_L(geo, pts_L)
     cam_o = geo.T_L_cam[:3, 3]
     visible = ok.copy()
     if geo.drops is not None:
         visible &= ~_segment_blocked_by_drops(cam_o, pts_L, geo.drops.centers_L, geo.drops.radii_m)
-    if geo.occluder is not None:
-        d = pts_L - cam_o
-        dist = np.linalg.norm(d, axis=1)
-        visible &= ~_rays_hit_rect(np.broadcast_to(cam_o, pts_L.shape), d / dist[:, None], geo.occluder, dist)
+    for blocker in (geo.occluder, lying):
+        if blocker is not None:
+            d = pts_L - cam_o
+            dist = np.linalg.norm(d, axis=1)
+            visible &= ~_rays_hit_rect(np.broadcast_to(cam_o, pts_L.shape), d / dist[:, None], blocker, dist)
     if dome_mask.any():
         iu = np.clip(np.round(np.nan_to_num(uv[:, 0])).astype(int), 0, dome_mask.shape[1] - 1)
         iv = np.clip(np.round(np.nan_to_num(uv[:, 1])).astype(int), 0, dome_mask.shape[0] - 1)
@@ -110,6 +118,12 @@ def _fractions(geo: Geometry, pts_array: np.ndarray, dome_mask: np.ndarray) -> t
     if geo.occluder is not None:
         shadow = _rays_hit_rect(pts_L, np.broadcast_to(geo.sun_dir_L, pts_L.shape), geo.occluder)
     return float(visible.mean()), float(shadow.mean())
+
+
+def _glint(spec: SceneSpec, geo: Geometry) -> dict | None:
+    if spec.sea.surface != "water":
+        return None
+    return glint_truth(spec, geo, sea_state_description(spec), spec.sun.irradiance_w_m2 * sun_beam_transmittance(spec))
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
@@ -150,15 +164,21 @@ def ground_truth(spec: SceneSpec, geo: Geometry, exposure: Exposure | None = Non
         "height_m": float(-transform_points(invert_T(T_L_array), cam_o[None])[0, 2]),
         "view_angle_deg": _angle_deg(cam_o - arr_c, up_arr),
         "tilt_deg": _angle_deg(geo.T_L_cam[:3, 2], T_L_array[:3, 2]),
-        "spray_density_m3": spec.spray.density_m3 if spec.spray is not None else 0.0,
+        "spray_density_m3": drop_density_m3(spec),
+        # the spray's physics: wind, whitecaps, extinction and visibility (``spray.py``)
+        "spray": spray_record(spec) if spec.spray is not None else None,
         "spray_drops": int(len(geo.drops.radii_m)) if geo.drops is not None else 0,
         "dome_drops": int(len(geo.dome_drops)),
         "haze_visibility_m": spec.haze.visibility_m if spec.haze is not None else None,
+        # the sun's glint off the water, predicted from the mean sea plane (``water.glint_truth``)
+        "glint": _glint(spec, geo),
         "sun_elevation_deg": spec.sun.elevation_deg,
         "sun_azimuth_deg": spec.sun.azimuth_deg,
         # where the sun came from: angles given, or time, place and heading through solar.py,
         # and the irradiance model (``SunSpec.record``)
         "sun": spec.sun.record(),
+        # how the sky's light is spread (``sky.py``)
+        "sky": {"model": sky_model(spec), "turbidity": spec.sky.turbidity},
         "sea_state": int(geo.deck_motion["sea_state"]),
         "deck_motion": geo.deck_motion,
         "array_name": geo.array.name if geo.array is not None else None,
@@ -173,19 +193,28 @@ def ground_truth(spec: SceneSpec, geo: Geometry, exposure: Exposure | None = Non
     X, Y = np.meshgrid(gx * arr.width_m, gx * arr.height_m)
     pts = np.stack([X.ravel(), Y.ravel(), np.zeros(X.size)], axis=1)
     truth["shadow_fraction"] = _fractions(geo, pts, np.zeros_like(dome))[1]
+    lying = marker_occluder(spec, geo)
+    if lying is not None:
+        o = spec.marker.occlusion
+        truth["marker_occlusion"] = {"kind": o.kind, "fraction_requested": o.fraction, "height_m": o.height_m,
+                                     "occluded_fraction": occluded_fraction(geo, lying, (0.0, 0.0), arr.width_m / 2,
+                                                                            arr.height_m / 2, n=200)}
     for tag in arr.tags:
         corners_L = transform_points(T_L_array, np.asarray(tag.corners_m, float))
         uv, ok = project_L(geo, corners_L)
         geom = family_geometry(tag.family)
         sides = np.linalg.norm(uv - np.roll(uv, -1, axis=0), axis=1)
         side_px = float(np.nanmean(sides)) if np.all(np.isfinite(sides)) else float("nan")
-        vis, shad = _fractions(geo, _sample_square(np.asarray(tag.center_m, float), tag.total_size_m / 2), dome)
+        vis, shad = _fractions(geo, _sample_square(np.asarray(tag.center_m, float), tag.total_size_m / 2), dome, lying)
         truth["tags"].append({
             "family": tag.family, "id": int(tag.id), "level": int(tag.level),
             "size_at_border_m": float(tag.size_at_border_m), "total_size_m": float(tag.total_size_m),
             "corners_px": [[float(a), float(b)] for a, b in uv],
             "corners_in_image": [bool(x) for x in ok],
             "visible_fraction": vis, "shadow_fraction": shad,
+            # share of the tag under a chain or fitting on the print (0 without one)
+            "occluded_fraction": (occluded_fraction(geo, lying, tag.center_m, tag.total_size_m / 2,
+                                                    tag.total_size_m / 2, n=GRID) if lying is not None else 0.0),
             "px_per_cell": side_px / geom.width_at_border if math.isfinite(side_px) else None,
         })
     return truth

@@ -177,6 +177,22 @@ class WetSpec(_Model):
     ior: float = Field(1.33, gt=1.0)
 
 
+class ImageSpec(_Model):
+    """A user's image (PNG or EXR, ``images.py``) and the physical size it covers."""
+
+    file: str                                              # a path, relative to the scene file or the working folder
+    size_m: tuple[PositiveLength, PositiveLength]          # width (columns) and height (rows) it covers, m
+
+
+class OcclusionSpec(_Model):
+    """Something lying on the marker (``deck.py``): a chain (a strip across it) or a deck fitting (a block)."""
+
+    kind: Literal["chain", "fitting"] = "chain"
+    fraction: float = Field(0.1, gt=0.0, le=0.9)   # share of the array's area it hides (dimensionless)
+    height_m: PositiveLength = 0.01                # its top above the print
+    reflectance: Fraction = 0.08                   # dark, dirty steel
+
+
 class DeckSpec(_Model):
     size_m: tuple[PositiveLength, PositiveLength] = (3.0, 1.5)   # thesis 5.3.2.1: flat deck about 3 m long, 1.5 m wide
     reflectance: Fraction = 0.25                  # grey non-skid paint
@@ -188,6 +204,30 @@ class DeckSpec(_Model):
     # ring: every quad a detector finds there holds random bits, the harshest false-positive
     # test (the thesis saw false detections from quads "fit to noise", section 4.2).
     random_textures: int = Field(0, ge=0, le=50)
+    # the deck's top (``deck.py``): plain paint of ``reflectance``, or non-skid (its grit: +-12 %, 3 mm grain)
+    material: Literal["plain", "non-skid"] = "plain"
+    # white painted landing markings: any of circle (touchdown ring), lines (edges, centre line), H
+    markings: tuple[Literal["circle", "lines", "H"], ...] = ()
+    marking_reflectance: Fraction = 0.75
+    wear: Fraction = 0.0      # share of the markings worn off (dimensionless)
+    rust: Fraction = 0.0      # share of the deck rusted, most at its edges (dimensionless)
+    texture: ImageSpec | None = None   # the user's own deck image (reflectances), centred on the deck
+
+
+class SeaSpec(_Model):
+    """The sea around the deck (``water.py``).
+
+    ``surface: water`` (default) is a rough dielectric (n = 1.33) over the water body's
+    ``deck.sea_reflectance``, normal-mapped with waves from the motion's spectrum
+    (``waves``), roughened by Cox-Munk slopes for ``wind_speed_mps``: the sun glints and the
+    sky's reflection brightens toward the horizon. ``diffuse`` is a matte plane of
+    ``deck.sea_reflectance`` (no glint), as before.
+    """
+
+    surface: Literal["water", "diffuse"] = "water"
+    # wind at 12.5 m above the sea (m/s); None: the middle of the sea state's WMO wind range, else 5
+    wind_speed_mps: float | None = Field(None, ge=0.0, le=60.0)
+    waves: bool = True      # draw the motion's waves as surface slopes (a normal map)
 
 
 class MarkerSpec(_Model):
@@ -200,6 +240,8 @@ class MarkerSpec(_Model):
     offset_m: tuple[Length, Length] = (0.0, 0.0)   # array centre in the deck frame
     thickness_m: PositiveLength = 0.003175         # thesis 5.3.2.1: laminated to 1/8 inch plywood
     texture_max_px: int = Field(4096, ge=256, le=8192)
+    image: ImageSpec | None = None            # the user's own print of the array, at the array's size
+    occlusion: OcclusionSpec | None = None    # a chain or fitting lying on the print
 
 
 class PoseSpec(_Model):
@@ -467,6 +509,19 @@ class SunSpec(_Model):
         return out
 
 
+class SkySpec(_Model):
+    """How the sky's light is spread over the hemisphere (``sky.py``); its total is the sun's
+    ``sky_irradiance_w_m2`` on a horizontal plane whatever the model.
+
+    ``auto``: the CIE overcast sky under ``sun.irradiance_model: overcast``, else ``perez``
+    (clear sky: Perez's distribution, Preetham's coefficients for ``turbidity``);
+    ``cie-overcast``; ``uniform`` (one radiance everywhere).
+    """
+
+    model: Literal["auto", "perez", "cie-overcast", "uniform"] = "auto"
+    turbidity: float = Field(3.0, ge=1.7, le=10.0)   # Preetham's turbidity (dimensionless): 2 very clear, 3 clear
+
+
 class ShadowSpec(_Model):
     """An occluder (e.g. the vehicle) between the sun and the deck, placed to shade part of the array."""
 
@@ -478,7 +533,13 @@ class ShadowSpec(_Model):
 
 
 class SprayGeometry(_Model):
-    density_m3: float = Field(0.0, ge=0)
+    """Drops between the camera and the deck (``spray.py``): ``source: given`` takes
+    ``density_m3``; ``whitecap`` scales it from ``reference_wind_mps`` to the sea's wind by
+    the whitecap coverage (Monahan & O'Muircheartaigh 1980)."""
+
+    density_m3: float = Field(0.0, ge=0)           # drops per m^3 (at reference_wind_mps for whitecap)
+    source: Literal["given", "whitecap"] = "given"
+    reference_wind_mps: float = Field(15.0, gt=0, le=60.0)   # m/s at 10 m, where density_m3 holds
     diameter_median_m: PositiveLength = 0.0015
     diameter_gsd: float = Field(1.6, ge=1.0)    # geometric standard deviation of a log-normal
     near_m: NonNegativeLength = 0.3             # from the camera, along its axis
@@ -515,10 +576,12 @@ class SceneSpec(_Model):
     camera: CameraSpec = CameraSpec()
     sensor: SensorSpec = SensorSpec()
     deck: DeckSpec = DeckSpec()
+    sea: SeaSpec = SeaSpec()
     marker: MarkerSpec | None = None
     pose: PoseSpec = PoseSpec()
     motion: MotionSpec = MotionSpec()
     sun: SunSpec = SunSpec()
+    sky: SkySpec = SkySpec()
     shadow: ShadowSpec | None = None
     spray: SprayGeometry | None = None
     haze: HazeSpec | None = None
@@ -541,6 +604,15 @@ class SceneSpec(_Model):
                 raise ValueError(f"render: {w} x {h} pixels x {self.render.spp} spp = {samples:,} samples a frame; "
                                  f"expected at most {MAX_SAMPLES_PER_FRAME:,} (about 3.5 minutes a frame at the "
                                  f"5 million samples a second measured on 2 cores)")
+        return self
+
+    @model_validator(mode="after")
+    def _images(self):
+        # the user's images: read and checked here, so a scene that validates renders (images.py)
+        if self.deck.texture is not None or (self.marker is not None and self.marker.image is not None):
+            from .images import check_images
+
+            check_images(self, load_marker(self) if self.marker is not None and self.marker.image is not None else None)
         return self
 
     def to_dict(self) -> dict:
