@@ -154,10 +154,15 @@ _H = PARAMETER_HELP
                    "(thesis: eq. 4.6-4.7).")
 @click.option("--json", "json_path", default=None,
               help="Write everything found (pixels, metres, degrees) to this JSON file, atomically.")
+@click.option("--overlay", "overlay_dir", default=None, metavar="DIR",
+              help="Write each image with its detections drawn on it (corners, ids, corner error in pixels) to "
+                   "DIR/<image name>.overlay.png; with a rendered frame's truth JSON beside the image "
+                   "(frames/<id>.json) the true corners and ids too, missed tags and false detections marked.")
 @refuse_renamed(RENAMED_FLAGS)
 def cli(images, detector, family, bits_corrected, quad_decimate, quad_sigma, refine_edges, decode_sharpening,
         nthreads, min_cluster_pixels, max_nmaxima, max_line_fit_mse, critical_angle_deg, min_white_black_diff,
-        deglitch, corner_refinement, aruco_param, array_spec, camera, pose_methods, tag_pose, mount, json_path):
+        deglitch, corner_refinement, aruco_param, array_spec, camera, pose_methods, tag_pose, mount, json_path,
+        overlay_dir):
     """Detect tags in IMAGES; with --array, estimate the array pose per image."""
     from deckmark.camera import load_camera
 
@@ -190,6 +195,11 @@ def cli(images, detector, family, bits_corrected, quad_decimate, quad_sigma, ref
         raise DeckmarkError("the charuco detector needs the board; expected --array BOARD.array.json of a ChArUco "
                             "board", source="command line", field="--array")
     frames = [(path, read_image(path)) for path in images]
+    if overlay_dir is not None:
+        from . import overlay
+
+        overlay_paths = overlay.check_overlay_folder(overlay_dir, images)
+        truths = {path: overlay.read_truth_beside(path) for path in images}
     # the camera model is used on the pixels for the pose and for the edges refinement
     if spec is not None or corner_refinement == "edges":
         for path, img in frames:
@@ -217,6 +227,9 @@ def cli(images, detector, family, bits_corrected, quad_decimate, quad_sigma, ref
                     if m == "joint_tracked" and pose is not None:
                         previous = pose
             out_images.append(entry)
+            if overlay_dir is not None:
+                overlay.write_overlay(overlay_paths[path], overlay.draw_overlay(img, fr.detections, truths[path],
+                                                                                title=Path(path).name))
     click.echo(_table(det_rows, [("image", "image", ""), ("family", "family", ""), ("id", "id", "d"),
                                  ("hamming", "hamming", "d"), ("margin", "margin", ".1f"), ("u_px", "u_px", ".2f"),
                                  ("v_px", "v_px", ".2f"), ("side_px", "side_px", ".1f")]))
@@ -235,3 +248,5 @@ def cli(images, detector, family, bits_corrected, quad_decimate, quad_sigma, ref
         write_json(json_path, {"config": config.to_dict(), "config_id": config.config_id, "camera": cam.to_dict(),
                                "array": None if spec is None else spec.name, "mount": mount, "images": out_images})
         click.echo(f"wrote {json_path}")
+    if overlay_dir is not None:
+        click.echo(f"wrote {len(images)} overlay(s) to {overlay_dir}")
