@@ -41,6 +41,9 @@ th{background:#f3f3f3}
 td.text,th.text{text-align:left}
 tr.flag td{background:#fdf0ea}
 a{color:#0072B2}
+div.sheet{display:grid;grid-template-columns:repeat(auto-fill,minmax(320px,1fr));gap:10px;margin:8px 0}
+figure.thumb{margin:0}
+figure.thumb img{width:100%}
 pre.defs{font-size:12px;white-space:pre-wrap;font-family:inherit;color:#333}
 """
 
@@ -60,6 +63,13 @@ class _Table:
     digits: dict[str, int]
     flag_column: str | None
     collapsed: bool = False
+
+
+@dataclass
+class _Sheet:
+    name: str
+    thumbs: list          # reports.sheet.Thumb: image (JPEG bytes), caption, frame_id
+    caption: str
 
 
 @dataclass
@@ -142,6 +152,11 @@ class Report:
         self._claim("table", name)
         self.sections[-1].items.append(_Table(name, frame.reset_index(drop=True), caption, digits or {}, flag_column, collapsed))
 
+    def sheet(self, name: str, thumbs: list, caption: str) -> None:
+        """Embed a grid of frame thumbnails (``reports.sheet.Thumb``), each with its own caption."""
+        self._claim("sheet", name)
+        self.sections[-1].items.append(_Sheet(name, list(thumbs), caption))
+
     def paragraph(self, text: str) -> None:
         if not self.sections:
             self.section("Evidence")
@@ -151,6 +166,11 @@ class Report:
     @property
     def tables(self) -> dict[str, pd.DataFrame]:
         return {item.name: item.frame for s in self.sections for item in s.items if isinstance(item, _Table)}
+
+    @property
+    def sheets(self) -> dict[str, list]:
+        """Sheet name -> its thumbnails."""
+        return {item.name: item.thumbs for s in self.sections for item in s.items if isinstance(item, _Sheet)}
 
     @property
     def figures(self) -> dict[str, str]:
@@ -180,6 +200,8 @@ class Report:
             for item in section.items:
                 if isinstance(item, str):
                     out.append(f"<p>{esc(item)}</p>")
+                elif isinstance(item, _Sheet):
+                    out.append(self._sheet_html(item))
                 elif isinstance(item, _Figure):
                     data = base64.b64encode(item.png).decode("ascii")
                     out.append(f"<figure id='fig-{item.name}'><img alt='{esc(item.name)}' src='data:image/png;base64,{data}'>"
@@ -190,6 +212,17 @@ class Report:
             out.append(f"<h2>How the figures were measured</h2><pre class='defs'>{esc(self.footer)}</pre>")
         out.append("</body></html>")
         return "\n".join(out)
+
+    @staticmethod
+    def _sheet_html(sheet: _Sheet) -> str:
+        esc = html.escape
+        cells = []
+        for t in sheet.thumbs:
+            data = base64.b64encode(t.image).decode("ascii")
+            cells.append(f"<figure class='thumb' data-frame='{esc(t.frame_id)}'><img alt='frame {esc(t.frame_id)}' "
+                         f"src='data:image/jpeg;base64,{data}'><figcaption>{esc(t.caption)}</figcaption></figure>")
+        return (f"<div class='sheet' id='sheet-{esc(sheet.name)}'>{''.join(cells)}</div>"
+                f"<div class='caption'>{esc(sheet.caption)}</div>")
 
     def _table_html(self, t: _Table, csv_name: str | None) -> str:
         esc = html.escape

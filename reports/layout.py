@@ -27,6 +27,9 @@ from . import measure, style, verdict
 from .common import detector_settings, fill_meta, frame_rate_basis, plain_text, provenance
 from .html import Report
 from .load import BenchData
+from .sheet import add_sheet
+
+SHEET_PER_BIN = 1   # one worst frame per range bin and layout: a sheet per layout stays one screen
 
 
 def layout_table(data: BenchData, *, range_min_m: float, range_max_m: float, budget_hz: float,
@@ -322,4 +325,6 @@ def build_layout_report(data: BenchData, *, range_min_m: float = 1.0, range_max_
                  f"(fp_frame_fraction) and per million candidate quads that the detector examined, with 95 % "
                  f"Clopper-Pearson intervals (a zero count still has an upper bound: 0 of n quads says under "
                  f"about 3.7 / n). Measured on {prov}.")
+    add_sheet(report, data, list(zip(table["label"], table["config_id"])), pose_method=facts["pose_method"],
+              per_bin=SHEET_PER_BIN)
     return report

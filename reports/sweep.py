@@ -24,6 +24,7 @@ from . import measure, style, verdict
 from .common import detector_settings, fill_meta, frame_rate_basis, plain_text, provenance
 from .html import Report
 from .load import BenchData
+from .sheet import add_sheet
 
 
 def sweep_table(data: BenchData, *, budget_hz: float, range_min_m: float | None = None,
@@ -227,4 +228,5 @@ def build_sweep_report(data: BenchData, *, budget_hz: float = 48.0, range_min_m:
         report.table("parameter_effects", pd.concat(rows, ignore_index=True),
                      "The points of the parameter plots; read_as: 'alone' (one at a time from the recommended "
                      "configuration) or 'mean' (over all configurations).", collapsed=True)
+    add_sheet(report, data, [(f"recommended: {best_text}", best["config_id"])], pose_method=facts["pose_method"])
     return report

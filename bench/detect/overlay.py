@@ -157,8 +157,6 @@ def draw_overlay(image: np.ndarray, detections: Iterable[Any], truth_tags: Seque
     ndarray
         (H s + legend, W s, 3) uint8 RGB, ``s = overlay_scale(W, min_width_px)``.
     """
-    import cv2
-
     rgb = _rgb(image)
     detections = list(detections)
     scale = overlay_scale(rgb.shape[1], min_width_px)
