@@ -23,7 +23,7 @@ from deckmark.store import atomic_write_text
 from . import style
 
 CSS = """
-body{font-family:'DejaVu Sans',Helvetica,Arial,sans-serif;max-width:1100px;margin:18px auto;padding:0 16px;color:#1a1a1a;background:#fff}
+body{font-family:'DejaVu Sans',Helvetica,Arial,sans-serif;max-width:1300px;margin:18px auto;padding:0 16px;color:#1a1a1a;background:#fff}
 h1{font-size:22px;margin:4px 0 8px}
 h2{font-size:17px;margin:26px 0 6px;border-bottom:1px solid #ccc;padding-bottom:3px}
 .answer{font-size:17px;background:#eef5fb;border-left:6px solid #0072B2;padding:12px 14px;margin:10px 0}
@@ -33,11 +33,11 @@ h2{font-size:17px;margin:26px 0 6px;border-bottom:1px solid #ccc;padding-bottom:
 figure{margin:10px 0 18px}
 figure img{max-width:100%;border:1px solid #eee}
 figcaption,.caption{font-size:12.5px;color:#333;margin-top:4px}
-div.table{overflow-x:auto;margin:6px 0 16px}
-table{border-collapse:collapse;font-size:12.5px;margin:6px 0}
+div.table{margin:6px 0 16px;max-width:100%}
+table{border-collapse:collapse;font-size:12px;margin:6px 0;max-width:100%}
 summary{cursor:pointer;font-size:12.5px;color:#0072B2}
-th,td{border:1px solid #ccc;padding:3px 7px;text-align:right}
-th{background:#f3f3f3}
+th,td{border:1px solid #ccc;padding:3px 5px;text-align:right;overflow-wrap:anywhere}
+th{font-weight:600;font-size:11.5px;background:#f3f3f3}
 td.text,th.text{text-align:left}
 tr.flag td{background:#fdf0ea}
 a{color:#0072B2}
@@ -63,6 +63,7 @@ class _Table:
     digits: dict[str, int]
     flag_column: str | None
     collapsed: bool = False
+    shown: list[str] | None = None
 
 
 @dataclass
@@ -80,21 +81,35 @@ class _Section:
 
 
 def format_value(value, digits: int = 3) -> str:
-    """How a table cell is shown: floats to ``digits`` significant figures, NaN as an em dash."""
+    """How a table cell is shown: numbers by :func:`style.number` (``digits`` significant figures,
+    engineering notation outside 0.001-9999), integers with thousands separators, NaN as an em dash."""
     if value is None or value is pd.NA or value is pd.NaT:
         return "—"
     if isinstance(value, (bool, np.bool_)):
         return "yes" if value else "no"
     if isinstance(value, (int, np.integer)):
-        return str(int(value))
+        return f"{int(value):,}" if abs(int(value)) >= 100_000 else str(int(value))
     if isinstance(value, (float, np.floating)):
-        value = float(value)
-        if math.isnan(value):
-            return "—"
-        if math.isinf(value):
-            return "∞" if value > 0 else "−∞"
-        return f"{value:.{digits}g}"
+        return style.number(float(value), digits)
     return str(value)
+
+
+def display_columns(frame: pd.DataFrame, shown: list[str]) -> list[tuple[str, list[str]]]:
+    """The page's columns: (header, source columns); ``X`` with ``X_lo`` and ``X_hi`` shown becomes
+    one column ``X [95 %]`` whose cells read ``value [lo, hi]`` (the CSV keeps the three)."""
+    present = set(shown)
+    merged = {c for c in shown if f"{c}_lo" in present and f"{c}_hi" in present}
+    inner = {f"{c}_{end}" for c in merged for end in ("lo", "hi")}
+    return [((f"{c} [95 %]" if c in merged else c), ([c, f"{c}_lo", f"{c}_hi"] if c in merged else [c]))
+            for c in shown if c not in inner]
+
+
+def cell_text(values: list, digits: int) -> str:
+    """A page cell from its source values: one value, or ``value [lo, hi]``."""
+    if len(values) == 1:
+        return format_value(values[0], digits)
+    v, lo, hi = (format_value(x, digits) for x in values)
+    return v if v == "—" else f"{v} [{lo}, {hi}]"
 
 
 class Report:
@@ -143,14 +158,21 @@ class Report:
         self.sections[-1].items.append(_Figure(name, style.png_bytes(fig), caption))
 
     def table(self, name: str, frame: pd.DataFrame, caption: str, *, digits: dict[str, int] | None = None,
-              flag_column: str | None = None, collapsed: bool = False) -> None:
-        """Show a table (rounded) and write it beside the page as CSV (full precision).
+              flag_column: str | None = None, collapsed: bool = False, shown: list[str] | None = None) -> None:
+        """Show a table (rounded) and write it beside the page as CSV (full precision, every column).
 
         ``flag_column`` names a boolean column whose true rows are highlighted; ``collapsed``
-        folds a long table of plotted points under its caption.
+        folds a long table of plotted points under its caption; ``shown`` names the columns the
+        page shows (default all), so that a wide table fits the page while its CSV keeps the rest.
         """
         self._claim("table", name)
-        self.sections[-1].items.append(_Table(name, frame.reset_index(drop=True), caption, digits or {}, flag_column, collapsed))
+        frame = frame.reset_index(drop=True)
+        if shown is not None:
+            unknown = [c for c in shown if c not in frame.columns]
+            if unknown:
+                raise ValueError(f"table {name!r}: shown column(s) {unknown} not in the table")
+        self.sections[-1].items.append(_Table(name, frame, caption, digits or {}, flag_column, collapsed,
+                                              list(shown) if shown is not None else None))
 
     def sheet(self, name: str, thumbs: list, caption: str) -> None:
         """Embed a grid of frame thumbnails (``reports.sheet.Thumb``), each with its own caption."""
@@ -227,20 +249,34 @@ class Report:
     def _table_html(self, t: _Table, csv_name: str | None) -> str:
         esc = html.escape
         frame = t.frame
-        shown = [c for c in frame.columns if c != t.flag_column] if t.flag_column else list(frame.columns)
-        text_cols = {c for c in shown if not pd.api.types.is_numeric_dtype(frame[c]) or pd.api.types.is_bool_dtype(frame[c])}
-        head = "".join(f"<th class='{'text' if c in text_cols else ''}'>{esc(str(c))}</th>" for c in shown)
+        base = t.shown if t.shown is not None else list(frame.columns)
+        columns = display_columns(frame, [c for c in base if c != t.flag_column])
+        text_cols = {c for c in frame.columns
+                     if not pd.api.types.is_numeric_dtype(frame[c]) or pd.api.types.is_bool_dtype(frame[c])}
+
+        def header(text: str) -> str:
+            # a break opportunity after each underscore: long column names wrap instead of widening the page
+            return esc(text).replace("_", "_<wbr>")
+
+        head = "".join(f"<th class='{'text' if src[0] in text_cols else ''}'>{header(h)}</th>" for h, src in columns)
         rows = []
         # cells read column by column: a row Series would turn an integer column into floats
         # wherever the row also holds floats (1000 shown as 1e+03)
-        columns = {c: list(frame[c].array) for c in shown}
+        values = {c: list(frame[c].array) for _, src in columns for c in src}
         flags = list(frame[t.flag_column].array) if t.flag_column else [False] * len(frame)
         for i in range(len(frame)):
             flag = bool(flags[i]) if not pd.isna(flags[i]) else False
-            cells = "".join(f"<td class='{'text' if c in text_cols else ''}'>{esc(format_value(columns[c][i], t.digits.get(c, 3)))}</td>"
-                            for c in shown)
+            cells = "".join(f"<td class='{'text' if src[0] in text_cols else ''}'>"
+                            f"{esc(cell_text([values[c][i] for c in src], t.digits.get(src[0], 3)))}</td>"
+                            for _, src in columns)
             rows.append(f"<tr class='{'flag' if flag else ''}'>{cells}</tr>")
-        link = f" (CSV: <a href='{esc(csv_name)}'>{esc(csv_name)}</a>)" if csv_name else ""
+        notes = []
+        if any(len(src) == 3 for _, src in columns):
+            notes.append("[95 %]: the value and its 95 % interval [lo, hi] (the CSV's X, X_lo, X_hi)")
+        if t.shown is not None and len(t.shown) < len(frame.columns):
+            notes.append(f"{len(frame.columns) - len(t.shown)} more columns in the CSV")
+        link = f" (CSV: <a href='{esc(csv_name)}'>{esc(csv_name)}</a>{'; ' + esc('; '.join(notes)) if notes else ''})" \
+            if csv_name else (f" ({esc('; '.join(notes))})" if notes else "")
         body = f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>"
         if t.collapsed:
             body = f"<details><summary>the table ({len(frame)} rows)</summary>{body}</details>"

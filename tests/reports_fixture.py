@@ -225,7 +225,7 @@ class _PageParser(HTMLParser):
                 self._table = self.tables[name] = {"header": [], "rows": [], "caption": ""}
             elif cls == "caption" and self._table is not None:
                 self._capture = "table_caption"
-        elif tag == "figure":
+        elif tag == "figure" and a.get("id", "").startswith("fig-"):  # not a frame sheet's thumbnail
             name = a["id"].removeprefix("fig-")
             self._figure = self.figures[name] = {"caption": "", "png": b""}
         elif tag == "img" and self._figure is not None:
@@ -285,7 +285,7 @@ def check_page(report, path) -> _PageParser:
     Every cell shown must be the CSV's value as the page formats it, and the CSV must hold
     the report's table exactly: so every number on the page comes from the computed tables.
     """
-    from deckmark.reports.html import _Table, format_value
+    from deckmark.reports.html import _Table, cell_text, display_columns
 
     path = Path(path)
     page = parse_page(path.read_text())
@@ -306,13 +306,18 @@ def check_page(report, path) -> _PageParser:
         back = pd.read_csv(csv, keep_default_na=True)
         assert list(back.columns) == list(item.frame.columns)
         assert len(back) == len(item.frame)
-        shown = [c for c in item.frame.columns if c != item.flag_column]
-        assert page.tables[name]["header"] == shown
+        shown = [c for c in (item.shown or item.frame.columns) if c != item.flag_column]
+        columns = display_columns(item.frame, shown)
+        assert page.tables[name]["header"] == [h for h, _ in columns]
+        # every page column comes from the table's own columns, none twice
+        sources = [c for _, src in columns for c in src]
+        assert sorted(sources) == sorted(shown)
         for row_i, row in enumerate(page.tables[name]["rows"]):
-            for col, text in zip(shown, row):
-                expect = format_value(item.frame[col].iloc[row_i], item.digits.get(col, 3))
-                assert text == expect, (name, row_i, col, text, expect)
-                v = back[col].iloc[row_i]
+            for (_, src), text in zip(columns, row):
+                expect = cell_text([item.frame[c].iloc[row_i] for c in src], item.digits.get(src[0], 3))
+                assert text == expect, (name, row_i, src, text, expect)
+        for col in item.frame.columns:
+            for row_i, v in enumerate(back[col]):
                 if isinstance(v, (float, np.floating)) and np.isfinite(v):
                     assert math.isclose(float(v), float(item.frame[col].iloc[row_i]), rel_tol=1e-12, abs_tol=1e-15)
     return page
