@@ -29,6 +29,14 @@ from .html import Report
 from .load import BenchData
 from .sheet import add_sheet
 
+# the ranking's columns on the page (the CSV holds every one): label names the layout and, where
+# a layout ran several configurations, the settings that differ
+RANKING_SHOWN = ["rank", "label", "family", "qualifies", "budget_state", "envelope_recall", "envelope_recall_lo",
+                 "envelope_recall_hi", "envelope_fewest_frames", "envelope_worst_recall", "envelope_worst_recall_lo",
+                 "envelope_worst_recall_hi", "max_reliable_range_m", "max_reliable_range_m_lo",
+                 "max_reliable_range_m_hi", "poses", "trans_err_p95_m", "trans_err_p95_m_lo", "trans_err_p95_m_hi",
+                 "rot_err_p95_deg", "rot_err_p95_deg_lo", "rot_err_p95_deg_hi", "fp_per_mquad", "fp_per_mquad_lo",
+                 "fp_per_mquad_hi", "emulated_fps_median", "emulated_fps_median_lo", "emulated_fps_median_hi"]
 SHEET_PER_BIN = 1   # one worst frame per range bin and layout: a sheet per layout stays one screen
 
 
@@ -126,9 +134,20 @@ def pick_decision(best: pd.Series, runner_up: pd.Series | None, facts: dict) -> 
     return decision
 
 
+def _span(bins: pd.Series) -> float:
+    """The span of the range bins (m), 1 m for one bin: the unit of the series' side-by-side shift."""
+    b = pd.to_numeric(bins, errors="coerce").dropna()
+    return float(b.max() - b.min()) if b.nunique() > 1 else 1.0
+
+
 def build_layout_report(data: BenchData, *, range_min_m: float = 1.0, range_max_m: float = 5.0,
-                        budget_hz: float = 48.0, min_recall: float = 0.95) -> Report:
-    """The layout-selection report for a range envelope (m) and a frame-rate budget (Hz)."""
+                        budget_hz: float = 48.0, min_recall: float = 0.95, pose_axis: str = "clip") -> Report:
+    """The layout-selection report for a range envelope (m) and a frame-rate budget (Hz).
+
+    ``pose_axis``: how the pose-error axes are scaled, one of ``style.POSE_AXES`` (``clip``:
+    outliers drawn as marked points at the top edge; ``log``; ``linear``).
+    """
+    style.check_pose_axis(pose_axis)
     lo, hi = range_min_m, range_max_m
     report = Report("layout", "Layout selection")
     fill_meta(report, data)
@@ -214,10 +233,13 @@ def build_layout_report(data: BenchData, *, range_min_m: float = 1.0, range_max_
                "emulated_frames", "emulated_fps_median", "emulated_fps_median_lo", "emulated_fps_median_hi",
                "emulated_fps_p05", "emulated_fps_worst", "config_id"]
     columns = [c for c in columns if c in table.columns]
-    show = table[["layout_rank", *columns]]
+    # one rank on the page: among layouts here, among configurations in all_configurations
+    show = table[["layout_rank", *[c for c in columns if c != "rank"]]].rename(columns={"layout_rank": "rank"})
+    page_columns = [c for c in RANKING_SHOWN if c in show.columns]
     report.section("Ranking", "Candidates that qualify (recall in every envelope range bin and within the budget) "
                    "come first, by 95th-percentile position error in the envelope. One row per layout: its "
-                   "best-ranked detector configuration (rank: among all configurations).")
+                   "best-ranked detector configuration (its rank among all configurations: the table "
+                   "all_configurations).")
     report.table("ranking", show,
                  f"One row per layout and detector configuration. Recall: fraction of frames with the marker in "
                  f"which at least one tag of the array was detected with the right id. Reliable range: range bins "
@@ -228,33 +250,44 @@ def build_layout_report(data: BenchData, *, range_min_m: float = 1.0, range_max_
                  f"otherwise, not costed when the ARM model cannot cost the detector. *_lo, *_hi: 95 % intervals "
                  f"(rates: Clopper-Pearson; ranges, errors and frame rates: bootstrap over frames, "
                  f"{stats.N_RESAMPLES} resamples); n: envelope_frames, poses, negative_frames / quads, emulated_frames. "
-                 f"Measured on {prov}.", digits={"emulated_fps_median": 3})
+                 f"Measured on {prov}.", digits={"emulated_fps_median": 3}, shown=page_columns)
     if len(full) > len(table):
         report.table("all_configurations", full[columns], "Every layout and detector configuration, ranked by the "
-                     "same rule (the plots show each layout's first).", collapsed=True)
+                     "same rule (the plots show each layout's first).", collapsed=True,
+                     shown=[c for c in ("rank", *RANKING_SHOWN[1:]) if c in full.columns])
 
     curve = measure.recall_by_range(data.frames)
     curve = curve.merge(table[["config_id", "label"]], on=measure.CANDIDATE)
     report.section("Recall against range")
-    with style.figure() as (fig, ax):
+    span = _span(curve["range_bin_m"])
+    with style.figure(size=(7.6, 4.2)) as (fig, ax):
         ax = ax[0, 0]
         ax.axvspan(lo, hi, color="#0072B2", alpha=0.07, label="range envelope")
         ax.axhline(min_recall, color="grey", ls="--", lw=1, label=f"{100 * min_recall:g} % recall")
+        n = len(table)
         for i, label in enumerate(table["label"]):
             c = curve[curve["label"] == label].sort_values("range_bin_m")
-            ax.plot(c["range_bin_m"], c["recall"], marker="o", color=style.colour(i), label=label)
-            ax.fill_between(c["range_bin_m"], c["recall_lo"], c["recall_hi"], color=style.colour(i), alpha=0.12)
+            # layouts with equal recall would hide one another: each its marker, shifted a little
+            x = style.dodge(c["range_bin_m"], i, n, span=span)
+            ax.errorbar(x, c["recall"], yerr=[c["recall"] - c["recall_lo"], c["recall_hi"] - c["recall"]],
+                        marker=style.marker(i), mfc="white", mew=1.4, capsize=2, elinewidth=0.8,
+                        color=style.colour(i), label=label)
         n_per_bin = curve.groupby("range_bin_m")["frames"].min()
-        for r, n in n_per_bin.items():
-            ax.annotate(f"n={n}", (r, -0.02), fontsize=6, ha="center", va="bottom", color="grey")
+        last = -np.inf
+        for r, n_bin in n_per_bin.items():
+            if r - last >= 0.06 * span:  # a label per bin where they do not print over one another
+                ax.annotate(f"n={n_bin}", (r, -0.02), fontsize=6, ha="center", va="bottom", color="grey")
+                last = r
         ax.set_xlabel("range, camera to array centre (m)")
         ax.set_ylabel("recall (fraction of frames)")
         ax.set_ylim(-0.03, 1.03)
-        ax.legend(loc="lower left", fontsize=7)
+        style.legend_below(ax, ncol=2, fontsize=7)
         report.figure("recall_vs_range", fig,
                       f"Array recall per range bin for each layout (its best-ranked configuration): frames in which at least one tag was detected "
-                      f"with the right id, over frames with the marker in that bin; bands: 95 % Clopper-Pearson "
-                      f"intervals; n: the fewest frames of a layout in the bin. Measured on {prov}.")
+                      f"with the right id, over frames with the marker in that bin; bars: 95 % Clopper-Pearson "
+                      f"intervals; n: the fewest frames of a layout in the bin. Layouts are drawn side by side, "
+                      f"shifted by {100 * style.DODGE_FRACTION:g} % of the range axis each, so equal values stay "
+                      f"visible; the table below has the true ranges. Measured on {prov}.")
     report.table("recall_vs_range", curve[["label", "range_bin_m", "frames", "detected", "recall", "recall_lo",
                                            "recall_hi", "few_frames", "config_id"]],
                  f"The points of the plot above; few_frames: fewer than {stats.MIN_FRAMES} frames in the bin.",
@@ -268,27 +301,42 @@ def build_layout_report(data: BenchData, *, range_min_m: float = 1.0, range_max_
         joined["range_bin_m"] = measure.range_bins(joined["range_m"])
         pose_stats = measure.pose_error_stats(joined, [*measure.CANDIDATE, "range_bin_m"])
         pose_stats = pose_stats.merge(table[["config_id", "label"]], on=measure.CANDIDATE)
-        with style.figure(1, 2, size=(9.6, 3.6)) as (fig, axes):
+        span = _span(pose_stats["range_bin_m"])
+        with style.figure(1, 2, size=(11.0, 4.4)) as (fig, axes):
+            n = len(table)
+            panels = ((axes[0, 0], "trans_err", "_m", 100.0, "cm"), (axes[0, 1], "rot_err", "_deg", 1.0, "°"))
             for i, label in enumerate(table["label"]):
                 s = pose_stats[pose_stats["label"] == label].sort_values("range_bin_m")
-                for ax, col, scale in ((axes[0, 0], "trans_err", 100.0), (axes[0, 1], "rot_err", 1.0)):
-                    unit = "_m" if col == "trans_err" else "_deg"
-                    ax.plot(s["range_bin_m"], scale * s[f"{col}_median{unit}"], marker="o", color=style.colour(i),
-                            label=f"{label} median")
+                x = style.dodge(s["range_bin_m"], i, n, span=span)
+                for ax, col, unit, scale, _ in panels:
+                    ax.plot(x, scale * s[f"{col}_median{unit}"], marker=style.marker(i), mfc="white",
+                            color=style.colour(i), label=f"{label} median")
                     p95 = scale * s[f"{col}_p95{unit}"]
-                    ax.errorbar(s["range_bin_m"], p95, yerr=[(p95 - scale * s[f"{col}_p95{unit}_lo"]).clip(lower=0),
-                                                             (scale * s[f"{col}_p95{unit}_hi"] - p95).clip(lower=0)],
-                                ls="--", color=style.colour(i), capsize=2, label=f"{label} 95th pct")
+                    ax.errorbar(x, p95, yerr=[(p95 - scale * s[f"{col}_p95{unit}_lo"]).clip(lower=0),
+                                              (scale * s[f"{col}_p95{unit}_hi"] - p95).clip(lower=0)],
+                                ls="--", marker=style.marker(i), color=style.colour(i), capsize=2,
+                                label=f"{label} 95th pct")
+            for ax, col, unit, scale, shown_unit in panels:
+                values = scale * pd.concat([pose_stats[f"{col}_median{unit}"], pose_stats[f"{col}_p95{unit}"]])
+                top = style.pose_axis(ax, values, pose_axis)
+                points = []
+                for i, label in enumerate(table["label"]):
+                    s = pose_stats[pose_stats["label"] == label].sort_values("range_bin_m")
+                    x = style.dodge(s["range_bin_m"], i, n, span=span)
+                    for q in ("median", "p95"):
+                        points += [(a, b, style.colour(i)) for a, b in zip(x, scale * s[f"{col}_{q}{unit}"])]
+                style.mark_clipped(ax, points, top, unit=shown_unit)
             axes[0, 0].set_ylabel("position error (cm)")
             axes[0, 1].set_ylabel("rotation error (degrees)")
             for ax in axes[0]:
                 ax.set_xlabel("range (m)")
                 ax.axvspan(lo, hi, color="#0072B2", alpha=0.07)
-            axes[0, 1].legend(fontsize=6.5, ncol=1)
+            style.legend_below(axes[0, 0], ncol=2, fontsize=6.5)
             report.figure("pose_error_vs_range", fig,
                           f"Error of the estimated camera-to-array pose ({facts['pose_method']} method) against the "
                           f"rendered ground truth, per range bin: median (solid) and 95th percentile (dashed, with its "
-                          f"95 % bootstrap interval) of the frames where a pose was produced. Measured on {prov}.")
+                          f"95 % bootstrap interval) of the frames where a pose was produced; layouts side by side as "
+                          f"above. {style.POSE_AXIS_WORDS[pose_axis]} Measured on {prov}.")
         report.table("pose_error_vs_range",
                      pose_stats[["label", "range_bin_m", "poses", "trans_err_median_m", "trans_err_median_m_lo",
                                  "trans_err_median_m_hi", "trans_err_p95_m", "trans_err_p95_m_lo", "trans_err_p95_m_hi",
@@ -298,7 +346,7 @@ def build_layout_report(data: BenchData, *, range_min_m: float = 1.0, range_max_
 
     report.section("Frame rate and false positives")
     if facts["emulated"]:
-        with style.figure(size=(6.4, 0.5 + 0.4 * len(table))) as (fig, ax):
+        with style.figure(size=(8.4, 1.3 + 0.4 * len(table))) as (fig, ax):
             ax = ax[0, 0]
             y = np.arange(len(table))
             med = table["emulated_fps_median"]
@@ -310,7 +358,7 @@ def build_layout_report(data: BenchData, *, range_min_m: float = 1.0, range_max_
             ax.set_yticks(y, table["label"])
             ax.invert_yaxis()
             ax.set_xlabel("median emulated JeVois A33 frame rate (Hz)")
-            ax.legend(loc="lower right")
+            style.legend_below(ax, ncol=2)
             report.figure("frame_rate", fig,
                           f"Median over frames of 1 / emulated A33 detection time (emulated_fps) per candidate, "
                           f"with its 95 % bootstrap interval and the worst frame. {frame_rate_basis(data.frames)} "

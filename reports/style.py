@@ -54,7 +54,8 @@ def png_bytes(fig) -> bytes:
     with plt.rc_context(RC):
         buf = io.BytesIO()
         fig.tight_layout()
-        fig.savefig(buf, format="png")
+        # and cropped to what was drawn: a long tick label or a legend below the axes is kept whole
+        fig.savefig(buf, format="png", bbox_inches="tight", pad_inches=0.08)
         return buf.getvalue()
 
 
@@ -106,3 +107,122 @@ def number(value: float, digits: int = 3, unit: str = "") -> str:
     if unit and exp in _PREFIX:
         return f"{mantissa} {_PREFIX[exp]}{unit}"
     return f"{mantissa} × 10{str(exp).translate(_SUPERSCRIPT)}{tail}"
+
+
+# One marker per series as well as one colour: series that coincide stay tellable apart
+MARKERS = ["o", "s", "^", "D", "v", "P", "X", "*"]
+DODGE_FRACTION = 0.012       # of the x axis's span, per series step
+
+
+def marker(i: int) -> str:
+    return MARKERS[i % len(MARKERS)]
+
+
+def dodge(x, i: int, n: int, *, span: float | None = None, fraction: float = DODGE_FRACTION):
+    """``x`` shifted for series ``i`` of ``n``, so that series with equal values sit side by side
+    instead of one on the other: by ``fraction`` of ``span`` (default: the span of ``x``) per
+    series step, centred on the true x. The shift is drawing only; the tables keep the true x."""
+    import numpy as np
+
+    x = np.asarray(x, float)
+    if n < 2:
+        return x
+    if span is None:
+        finite = x[np.isfinite(x)]
+        span = float(finite.max() - finite.min()) if finite.size > 1 else 1.0
+    return x + (i - (n - 1) / 2.0) * fraction * (span or 1.0)
+
+
+def legend_below(ax, ncol: int = 2, **kwargs) -> None:
+    """The legend under the axes, where it hides no point."""
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:
+        ax.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=ncol, **kwargs)
+
+
+def keep_min_span(ax, values, min_span: float, *, axis: str = "y") -> None:
+    """Widen the axis to at least ``min_span`` (data units) around the values, so that a change of a
+    few thousandths is not drawn as a steep line across the whole plot."""
+    import numpy as np
+
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if not v.size:
+        return
+    lo, hi = (ax.get_ylim() if axis == "y" else ax.get_xlim())
+    lo, hi = min(lo, v.min()), max(hi, v.max())
+    if hi - lo < min_span:
+        mid = (v.min() + v.max()) / 2.0
+        lo, hi = mid - min_span / 2.0, mid + min_span / 2.0
+    (ax.set_ylim if axis == "y" else ax.set_xlim)(lo, hi)
+
+
+POSE_AXES = ("clip", "log", "linear")
+CLIP_FACTOR = 3.0            # a top value this many times the next one down is an outlier
+CLIP_SHARE = 0.1             # at most this share of the values (at least one) is clipped
+POSE_AXIS_WORDS = {
+    "clip": f"Outliers (the top values, at most {100 * CLIP_SHARE:g} % of them, that lie over {CLIP_FACTOR:g} times "
+            "the next value down) are drawn as triangles at the top edge, with their value (pose_axis: clip; log "
+            "and linear are the other choices).",
+    "log": "Log axes (pose_axis: log).",
+    "linear": "Linear axes from the data (pose_axis: linear).",
+}
+
+
+def check_pose_axis(mode: str) -> None:
+    """Refuse a pose-axis mode that is not one of ``POSE_AXES``, in one line."""
+    from deckmark.errors import DeckmarkError
+
+    if mode not in POSE_AXES:
+        raise DeckmarkError(f"expected one of {', '.join(POSE_AXES)}, got {mode!r}", field="pose_axis")
+
+
+def pose_axis(ax, values, mode: str = "clip") -> float | None:
+    """Scale a pose-error axis so that one outlier does not squash the rest.
+
+    ``clip``: where the sorted values jump by more than ``CLIP_FACTOR`` within their top
+    ``CLIP_SHARE`` (a steady growth with range never does), the axis ends a little above the
+    value below the jump; the ones above are to be drawn at that edge (the returned top) as
+    upward triangles with their value written beside them (:func:`mark_clipped`). ``log``: a
+    log axis. ``linear``: as matplotlib scales it. Returns the top when it clipped a value, else None.
+    """
+    import numpy as np
+
+    check_pose_axis(mode)
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if mode == "log":
+        if v.size and (v > 0).any():
+            ax.set_yscale("log")
+        return None
+    if mode == "linear" or not v.size:
+        return None
+    v = np.sort(v)
+    first = max(1, v.size - max(1, math.ceil(CLIP_SHARE * v.size)))
+    jumps = [j for j in range(first, v.size) if v[j - 1] > 0 and v[j] > CLIP_FACTOR * v[j - 1]]
+    if not jumps:
+        return None
+    top = 1.15 * float(v[jumps[0] - 1])
+    ax.set_ylim(0.0 if v.min() >= 0 else None, top)
+    return top
+
+
+def mark_clipped(ax, points, top: float | None, *, unit: str = "") -> None:
+    """Draw the points above a clipped axis's ``top`` at that edge, as triangles with their value.
+
+    ``points``: (x, y, colour) of every series drawn on the axis; labels at nearly the same x are
+    stacked downward so that they do not print over one another.
+    """
+    import numpy as np
+
+    if top is None:
+        return
+    over = [(float(x), float(y), c) for x, y, c in points if np.isfinite(y) and y > top]
+    span = np.ptp(ax.get_xlim()) or 1.0
+    placed: list[float] = []
+    for x, y, colour in sorted(over):
+        ax.plot([x], [top], ls="none", marker="^", ms=7, color=colour, clip_on=False, zorder=6)
+        k = sum(abs(x - p) < 0.06 * span for p in placed)
+        placed.append(x)
+        ax.annotate(number(y, 3, unit), (x, top), xytext=(5, -10 - 9 * k), textcoords="offset points", fontsize=7,
+                    color=colour)

@@ -62,6 +62,10 @@ def sweep_table(data: BenchData, *, budget_hz: float, range_min_m: float | None 
     return table, {"pose_method": method, "emulated": emulated}
 
 
+# columns the configurations table keeps for its CSV only (label repeats layout and settings)
+SWEEP_HIDDEN = ("label", "config_id", "host_time_median_s", "emulated_fps_p05", "emulated_fps_worst",
+                "trans_err_median_m", "quads")
+MIN_FPS_SPAN = 0.2  # of the mean rate: the least span of a frame-rate axis in the effect plots
 RECALL = verdict.Figure("recall", "recall", "frames_with_marker", True, 100.0, " %", rate=True)
 POSITION_ERROR = verdict.Figure("95th-percentile position error", "trans_err_p95_m", "poses", False, 100.0, " cm")
 
@@ -104,8 +108,12 @@ def parameter_effects(table: pd.DataFrame, baseline: pd.Series) -> dict[str, tup
 
 
 def build_sweep_report(data: BenchData, *, budget_hz: float = 48.0, range_min_m: float | None = None,
-                       range_max_m: float | None = None) -> Report:
-    """The parameter-sweep report against a frame-rate budget (Hz), optionally within a range span (m)."""
+                       range_max_m: float | None = None, pose_axis: str = "clip") -> Report:
+    """The parameter-sweep report against a frame-rate budget (Hz), optionally within a range span (m).
+
+    ``pose_axis``: how the pose-error axis is scaled, one of ``style.POSE_AXES``.
+    """
+    style.check_pose_axis(pose_axis)
     report = Report("sweep", "Detector parameter sweep")
     fill_meta(report, data)
     report.footer = f"{plain_text(__doc__.strip())}\n\n{report.footer}"
@@ -166,25 +174,35 @@ def build_sweep_report(data: BenchData, *, budget_hz: float = 48.0, range_min_m:
         for name, ycol, ylabel, scale, front in (
                 ("recall_vs_fps", "recall", "recall (fraction of frames with the marker)", 1.0, "pareto_recall"),
                 ("pose_error_vs_fps", "trans_err_p95_m", "95th-percentile position error (cm)", 100.0, "pareto_pose")):
-            with style.figure() as (fig, ax):
+            with style.figure(size=(7.6, 4.4)) as (fig, ax):
                 ax = ax[0, 0]
                 for i, (layout, g) in enumerate(table.groupby("layout", sort=False)):
-                    ax.scatter(g["emulated_fps_median"], scale * g[ycol], color=style.colour(i), s=18,
+                    # hollow markers, one shape a layout: configurations on the same point stay visible
+                    ax.scatter(g["emulated_fps_median"], scale * g[ycol], facecolors="none", edgecolors=style.colour(i),
+                               marker=style.marker(i), s=30, linewidths=1.3,
                                label=f"{layout} configuration" if table["layout"].nunique() > 1 else "configuration")
                 f = table[table[front]].sort_values("emulated_fps_median")
-                ax.plot(f["emulated_fps_median"], scale * f[ycol], color="grey", marker="s", mfc="none",
+                ax.plot(f["emulated_fps_median"], scale * f[ycol], color="grey", lw=1, marker="s", ms=8, mfc="none",
                         label="Pareto front")
                 ax.axvline(budget_hz, color="#D55E00", ls="--", label=f"budget {budget_hz:g} Hz")
                 ax.scatter([best["emulated_fps_median"]], [scale * best[ycol]], marker="*", s=160, color="#D55E00",
                            zorder=5, label="recommended")
+                if ycol == "recall":
+                    ax.set_ylim(-0.03, 1.03)
+                else:
+                    top = style.pose_axis(ax, scale * table[ycol], pose_axis)
+                    style.mark_clipped(ax, list(zip(table["emulated_fps_median"], scale * table[ycol],
+                                                    [style.colour(0)] * len(table))), top, unit="cm")
                 ax.set_xlabel("median emulated JeVois A33 frame rate (Hz)")
                 ax.set_ylabel(ylabel)
-                ax.legend(loc="best")
+                style.legend_below(ax, ncol=3)
                 what = ("recall (array detected, over frames with the marker)" if ycol == "recall" else
                         f"95th-percentile translation error of the {facts['pose_method']} pose")
-                report.figure(name, fig, f"Each point one configuration: {what} against the median over frames of "
-                                         f"1 / emulated A33 time. Pareto front: configurations no other beats in both. "
-                                         f"Frames: {span}. Measured on {prov}.")
+                axis = "" if ycol == "recall" else f" {style.POSE_AXIS_WORDS[pose_axis]}"
+                report.figure(name, fig, f"Each point one configuration (hollow, so that equal ones show through): "
+                                         f"{what} against the median over frames of 1 / emulated A33 time. Pareto "
+                                         f"front: configurations no other beats in both.{axis} Frames: {span}. "
+                                         f"Measured on {prov}.")
     else:
         report.paragraph("Without emulated cost there is no frame-rate axis; the table below ranks by recall.")
     cols = ["rank", "label", "layout", *measure.CONFIG_PARAMS, "frames_with_marker", "recall", "recall_lo", "recall_hi",
@@ -193,12 +211,18 @@ def build_sweep_report(data: BenchData, *, budget_hz: float = 48.0, range_min_m:
             "emulated_fps_median_lo", "emulated_fps_median_hi", "emulated_fps_p05", "emulated_fps_worst",
             "host_time_median_s", "quads", "fp_per_mquad", "fp_per_mquad_lo", "fp_per_mquad_hi", "budget_state",
             "within_budget", "pareto_recall", "pareto_pose", "config_id"]
+    # the page: the settings that vary, one rank, the figures with their intervals; the CSV holds all
+    varying_cols = _varying(table)
+    shared = [p for p in measure.CONFIG_PARAMS if p not in varying_cols and p in table.columns]
+    page_cols = [c for c in cols if c in table.columns and c not in (*shared, *SWEEP_HIDDEN)
+                 and (c != "layout" or table["layout"].nunique() > 1)]
     report.table("configurations", table[[c for c in cols if c in table.columns]],
-                 f"One row per configuration, ranked: within the budget first, then by recall, then by 95th-percentile "
+                 f"One row per configuration (settings shared by all: {measure.describe_config(best, shared) or 'none'}), "
+                 f"ranked: within the budget first, then by recall, then by 95th-percentile "
                  f"position error, then false detections per million quads, then frame rate. *_lo, *_hi: 95 % "
                  f"intervals (rates Clopper-Pearson; errors and frame rates bootstrap over frames, "
                  f"{stats.N_RESAMPLES} resamples); n: frames_with_marker, poses, emulated_frames, quads. "
-                 f"Measured on {prov}.")
+                 f"Measured on {prov}.", shown=page_cols)
 
     report.section("Effect of each parameter")
     effects = parameter_effects(table, best)
@@ -220,9 +244,13 @@ def build_sweep_report(data: BenchData, *, budget_hz: float = 48.0, range_min_m:
                 ax2.plot(x, effect["emulated_fps_median"], marker="s", ls="--", color=style.colour(1), label="frame rate")
                 ax2.set_ylabel("emulated A33 rate (Hz)", color=style.colour(1))
                 ax2.grid(False)
+                # a change of a few mHz is no slope: the axis spans at least MIN_FPS_SPAN of the mean rate
+                style.keep_min_span(ax2, effect["emulated_fps_median"],
+                                    MIN_FPS_SPAN * float(np.nanmean(effect["emulated_fps_median"]) or 1.0))
             how = ("configurations equal to the recommended one except in this parameter" if mode == "alone" else
                    "mean over all configurations at each value (the sweep has no one-at-a-time variation here)")
-            report.figure(f"effect_{p}", fig, f"{p}: recall (solid) and median emulated frame rate (dashed) from {how}. "
+            report.figure(f"effect_{p}", fig, f"{p}: recall (solid) and median emulated frame rate (dashed) from {how}; "
+                                              f"the rate axis spans at least {100 * MIN_FPS_SPAN:g} % of the mean rate. "
                                               f"Measured on {prov}.")
     if rows:
         report.table("parameter_effects", pd.concat(rows, ignore_index=True),
