@@ -66,7 +66,19 @@ def plain_text(doc: str) -> str:
     import re
 
     doc = re.sub(r":[a-z]+:`~?([^`]+)`", r"\1", doc)
-    return re.sub(r"``([^`]+)``", r"\1", doc)
+    doc = re.sub(r"``([^`]+)``", r"\1", doc)
+    # a docstring's line breaks are the source's width, not the page's: lines of a paragraph or
+    # of a list item are joined, so the text wraps to the page
+    out = []
+    for block in doc.split("\n\n"):
+        lines: list[str] = []
+        for line in block.splitlines():
+            if lines and not line.lstrip().startswith("- "):
+                lines[-1] += " " + line.strip()
+            else:
+                lines.append(line.strip())
+        out.append("\n".join(lines))
+    return "\n\n".join(out)
 
 
 def detector_settings(frames: pd.DataFrame) -> str:
@@ -110,3 +122,15 @@ def frame_rate_basis(frames: pd.DataFrame) -> str:
     return (f"Emulated JeVois A33 rates: {len(emulated)} frames; detector threads {values('nthreads')}, "
             f"cores {values('emulated_cores')}, clock {clock}, IPC {values('emulated_ipc')} "
             f"({values('emulated_ipc_source')}); time = critical-path Cortex-A7 instructions / (IPC x clock).")
+
+
+def numeric_targets(table: pd.DataFrame) -> pd.DataFrame:
+    """The emulated target's columns (``measure.TARGET_COLUMNS``, joined as text) as numbers where
+    each row holds one value, so that the page shows ``1.35 GHz``, not ``1350000000.0``."""
+    out = table.copy()
+    for c in measure.TARGET_COLUMNS:
+        if c in out.columns and c != "emulated_ipc_source":
+            values = pd.to_numeric(out[c], errors="coerce")
+            if values.notna().all():
+                out[c] = values
+    return out

@@ -79,9 +79,22 @@ class _Section:
     items: list = field(default_factory=list)
 
 
-def format_value(value, digits: int = 3) -> str:
+# a column's unit from its name's ending, for numbers that need an SI prefix (1.35 GHz, 369 nm)
+UNIT_SUFFIXES = {"_hz": "Hz", "_s": "s", "_m": "m", "_px": "px", "_b": "B", "_bytes": "B"}
+
+
+def unit_of(column: str) -> str:
+    """The SI unit a column's name ends in (``emulated_clock_hz`` -> ``Hz``), '' when none."""
+    name = str(column).lower()
+    for suffix in ("_lo", "_hi"):
+        name = name.removesuffix(suffix)
+    return next((u for s, u in UNIT_SUFFIXES.items() if name.endswith(s)), "")
+
+
+def format_value(value, digits: int = 3, unit: str = "") -> str:
     """How a table cell is shown: numbers by :func:`style.number` (``digits`` significant figures,
-    engineering notation outside 0.001-9999), integers with thousands separators, NaN as an em dash."""
+    engineering notation outside 0.001-9999, with ``unit`` and an SI prefix there), integers with
+    thousands separators, NaN as an em dash. Inside that range the unit is left to the header."""
     if value is None or value is pd.NA or value is pd.NaT:
         return "—"
     if isinstance(value, (bool, np.bool_)):
@@ -89,7 +102,9 @@ def format_value(value, digits: int = 3) -> str:
     if isinstance(value, (int, np.integer)):
         return f"{int(value):,}" if abs(int(value)) >= 100_000 else str(int(value))
     if isinstance(value, (float, np.floating)):
-        return style.number(float(value), digits)
+        text = style.number(float(value), digits)
+        # a power of ten in a column with a unit reads better as a prefix of that unit
+        return style.number(float(value), digits, unit) if unit and "× 10" in text else text
     return str(value)
 
 
@@ -103,11 +118,11 @@ def display_columns(frame: pd.DataFrame, shown: list[str]) -> list[tuple[str, li
             for c in shown if c not in inner]
 
 
-def cell_text(values: list, digits: int) -> str:
+def cell_text(values: list, digits: int, unit: str = "") -> str:
     """A page cell from its source values: one value, or ``value [lo, hi]``."""
     if len(values) == 1:
-        return format_value(values[0], digits)
-    v, lo, hi = (format_value(x, digits) for x in values)
+        return format_value(values[0], digits, unit)
+    v, lo, hi = (format_value(x, digits, unit) for x in values)
     return v if v == "—" else f"{v} [{lo}, {hi}]"
 
 
@@ -266,7 +281,7 @@ class Report:
         for i in range(len(frame)):
             flag = bool(flags[i]) if not pd.isna(flags[i]) else False
             cells = "".join(f"<td class='{'text' if src[0] in text_cols else ''}'>"
-                            f"{esc(cell_text([values[c][i] for c in src], t.digits.get(src[0], 3)))}</td>"
+                            f"{esc(cell_text([values[c][i] for c in src], t.digits.get(src[0], 3), unit_of(src[0])))}</td>"
                             for _, src in columns)
             rows.append(f"<tr class='{'flag' if flag else ''}'>{cells}</tr>")
         notes = []

@@ -241,23 +241,31 @@ def candidate_cameras(extra: list[CameraModel] | None = None, in_data: list[Came
     return list(cams.values())
 
 
-def _pose_by_camera_figure(report: Report, pose_stats: pd.DataFrame, method: str, prov: str) -> None:
-    with style.figure() as (fig, ax):
+def _pose_by_camera_figure(report: Report, pose_stats: pd.DataFrame, method: str, prov: str,
+                           pose_axis: str = "clip") -> None:
+    with style.figure(size=(7.6, 4.4)) as (fig, ax):
         ax = ax[0, 0]
-        for i, (cam, s) in enumerate(pose_stats.groupby("camera")):
+        groups = list(pose_stats.groupby("camera"))
+        span = float(np.ptp(pose_stats["range_bin_m"])) or 1.0
+        points = []
+        for i, (cam, s) in enumerate(groups):
             s = s.sort_values("range_bin_m")
+            x = style.dodge(s["range_bin_m"], i, len(groups), span=span)  # lenses that agree stay visible
             p95 = 100 * s["trans_err_p95_m"]
-            ax.errorbar(s["range_bin_m"], p95, yerr=[(p95 - 100 * s["trans_err_p95_m_lo"]).clip(lower=0),
-                                                     (100 * s["trans_err_p95_m_hi"] - p95).clip(lower=0)],
-                        marker="o", capsize=2, color=style.colour(i), label=f"{cam} 95th pct")
-            ax.plot(s["range_bin_m"], 100 * s["trans_err_median_m"], ls="--", color=style.colour(i),
-                    label=f"{cam} median")
+            ax.errorbar(x, p95, yerr=[(p95 - 100 * s["trans_err_p95_m_lo"]).clip(lower=0),
+                                      (100 * s["trans_err_p95_m_hi"] - p95).clip(lower=0)],
+                        marker=style.marker(i), mfc="white", capsize=2, color=style.colour(i), label=f"{cam} 95th pct")
+            ax.plot(x, 100 * s["trans_err_median_m"], ls="--", color=style.colour(i), label=f"{cam} median")
+            points += [(a, b, style.colour(i)) for a, b in zip(x, p95)]
+        style.mark_clipped(ax, points, style.pose_axis(ax, [p[1] for p in points], pose_axis), unit="cm")
         ax.set_xlabel("range (m)")
         ax.set_ylabel("position error (cm)")
-        ax.legend()
+        style.legend_below(ax, ncol=2)
         report.figure("pose_error_by_camera", fig,
                       f"Translation error of the {method} pose per camera (lens) and range bin, over frames with a "
-                      f"pose; bars: 95 % bootstrap intervals of the 95th percentile. Measured on {prov}.")
+                      f"pose; bars: 95 % bootstrap intervals of the 95th percentile; cameras side by side, shifted by "
+                      f"{100 * style.DODGE_FRACTION:g} % of the range axis each. {style.POSE_AXIS_WORDS[pose_axis]} "
+                      f"Measured on {prov}.")
 
 
 def focal_length_window(threshold_px_per_bit: float, *, cell_m: float, width_m: float, range_min_m: float,
@@ -282,14 +290,16 @@ def build_lens_report(data: BenchData, *, cell_m: float = 0.6096 / 10, marker_wi
                       range_min_m: float = 1.0, range_max_m: float = 5.0, min_recall: float = 0.95,
                       array_name: str | None = None, cameras: list[CameraModel] | None = None,
                       inner_marker_width_m: float | None = None,
-                      sensor_width_mm: float = SENSOR_WIDTH_MM) -> Report:
+                      sensor_width_mm: float = SENSOR_WIDTH_MM, pose_axis: str = "clip") -> Report:
     """The camera/lens sizing report for a marker (largest cell and total width, m) and range envelope (m).
 
     ``inner_marker_width_m``: for a nested array, the total width of the smallest tag that
     still decodes up close; the minimum range then counts the array as seen while that tag is
     whole in view. ``sensor_width_mm``: the sensor's active width, for focal lengths in mm
-    (default the JeVois's AR0135, 4.8 mm).
+    (default the JeVois's AR0135, 4.8 mm). ``pose_axis``: how the pose-error axis is scaled
+    (``style.POSE_AXES``).
     """
+    style.check_pose_axis(pose_axis)
     report = Report("lens", "Camera and lens sizing")
     fill_meta(report, data)
     report.footer = f"{plain_text(__doc__.strip())}\n\n{report.footer}"
@@ -429,11 +439,12 @@ def build_lens_report(data: BenchData, *, cell_m: float = 0.6096 / 10, marker_wi
         ax.plot(vfov, (marker_width_m / 2) / np.tan(np.radians(vfov) / 2), label="whole marker in view")
         ax.axhline(range_min_m, color="#D55E00", ls="--", lw=1, label=f"envelope {range_min_m:g} m")
         for i, row in table.iterrows():
-            ax.plot(row["fov_v_deg"], row["min_range_m"], marker="o", ls="none", color=style.colour(i + 1),
-                    label=row["camera"])
+            # cameras of one lens at two read-outs share a point: hollow markers of shrinking size show both
+            ax.plot(row["fov_v_deg"], row["min_range_m"], marker=style.marker(i), ls="none", mfc="none", mew=1.5,
+                    ms=11 - 1.5 * (i % 4), color=style.colour(i + 1), label=row["camera"])
         ax.set_xlabel("vertical field of view (degrees)")
         ax.set_ylabel("minimum range (m)")
-        ax.legend(fontsize=7)
+        style.legend_below(ax, ncol=3, fontsize=7)
         report.figure("min_range", fig,
                       f"Range at which the {100 * marker_width_m:.1f} cm marker, straight on, just fills the vertical "
                       f"view (geometry, not measured); points: the candidate cameras, their view from the lens model "
@@ -460,7 +471,7 @@ def build_lens_report(data: BenchData, *, cell_m: float = 0.6096 / 10, marker_wi
         if pose_stats.empty:
             report.paragraph("No pose was produced on frames with the marker, so there is no pose error to show.")
         else:
-            _pose_by_camera_figure(report, pose_stats, method, prov)
+            _pose_by_camera_figure(report, pose_stats, method, prov, pose_axis)
         report.table("pose_error_by_camera", pose_stats, "The points of the plot above; distorted: the camera model has "
                      "non-zero distortion coefficients (presets only).", collapsed=True)
 

@@ -24,7 +24,7 @@ from deckmark import stats
 from deckmark.bench.metrics import base_family
 
 from . import measure, style
-from .common import fill_meta, frame_rate_basis, plain_text, provenance
+from .common import fill_meta, frame_rate_basis, numeric_targets, plain_text, provenance
 from .html import Report
 from .load import BenchData
 
@@ -242,12 +242,16 @@ def rate_verdict(frames: pd.DataFrame) -> tuple[bool | None, str]:
 
 
 def _pose_figure(report: Report, pose_stats: pd.DataFrame, prov: str) -> None:
-    with style.figure(1, 2, size=(9.6, 3.4)) as (fig, axes):
-        for i, (m, s) in enumerate(pose_stats.groupby("pose_method")):
+    with style.figure(1, 2, size=(9.6, 3.8)) as (fig, axes):
+        groups = list(pose_stats.groupby("pose_method"))
+        span = float(np.ptp(pose_stats["range_bin_m"])) or 1.0
+        for i, (m, s) in enumerate(groups):
             s = s.sort_values("range_bin_m")
-            axes[0, 0].plot(s["range_bin_m"], 100 * s["trans_err_p95_m"], marker="o", color=style.colour(i),
+            # pose methods often agree: each its marker, side by side, so that none hides another
+            x = style.dodge(s["range_bin_m"], i, len(groups), span=span)
+            axes[0, 0].plot(x, 100 * s["trans_err_p95_m"], marker=style.marker(i), mfc="white", color=style.colour(i),
                             label=f"{m} 95th pct")
-            axes[0, 1].plot(s["range_bin_m"], s["rot_err_p95_deg"], marker="o", color=style.colour(i), label=m)
+            axes[0, 1].plot(x, s["rot_err_p95_deg"], marker=style.marker(i), mfc="white", color=style.colour(i), label=m)
         axes[0, 0].axhline(100 * THESIS_TRANS_ERR_M, color="#D55E00", ls="--", label="thesis bound 23 cm")
         axes[0, 1].axhline(THESIS_ROT_ERR_DEG, color="#D55E00", ls="--", label="thesis bound 5°")
         for ax in axes[0]:
@@ -255,10 +259,11 @@ def _pose_figure(report: Report, pose_stats: pd.DataFrame, prov: str) -> None:
             ax.set_xlabel("range (m)")
         axes[0, 0].set_ylabel("95th-percentile position error (cm)")
         axes[0, 1].set_ylabel("95th-percentile rotation error (degrees)")
-        axes[0, 0].legend()
+        style.legend_below(axes[0, 0], ncol=3)
         report.figure("pose_error_vs_thesis", fig,
                       f"95th-percentile pose error per range bin and pose method, with the thesis's bounds "
-                      f"(dashed) and its 5 m limit (dotted). Measured on {prov}.")
+                      f"(dashed) and its 5 m limit (dotted); methods drawn side by side, shifted by "
+                      f"{100 * style.DODGE_FRACTION:g} % of the range axis each. Measured on {prov}.")
 
 
 def build_thesis_report(data: BenchData) -> Report:
@@ -310,7 +315,7 @@ def build_thesis_report(data: BenchData) -> Report:
         report.note_missing("emulated A33 cost (emulated_fps is NaN): the 48 Hz claim cannot be checked")
     else:
         rates = measure.frame_rates(frames, ["config_id", "width_px", "height_px"])
-        rates = measure.candidates(frames)[["config_id", "label"]].merge(rates, on="config_id")
+        rates = numeric_targets(measure.candidates(frames)[["config_id", "label"]].merge(rates, on="config_id"))
         rates["thesis_rate_hz"] = THESIS_RATE_HZ
         rates["ratio_to_thesis"] = rates["emulated_fps_median"] / THESIS_RATE_HZ
         verdicts.append(rate_verdict(frames))
@@ -318,7 +323,8 @@ def build_thesis_report(data: BenchData) -> Report:
         report.table("frame_rate", rates,
                      f"Median over frames of 1 / emulated JeVois A33 detection time with its 95 % bootstrap interval, "
                      f"5th percentile and worst frame, and frames with and without the array detected apart, {which}. "
-                     f"{frame_rate_basis(frames)} Measured on {provenance(data, frames)}.")
+                     f"{frame_rate_basis(frames)} Measured on {provenance(data, frames)}.",
+                     shown=[c for c in rates.columns if c != "config_id"])
 
     report.section("Table 3.1: false-positive rate against bits corrected")
     t31, why = table_3_1()

@@ -285,7 +285,7 @@ def check_page(report, path) -> _PageParser:
     Every cell shown must be the CSV's value as the page formats it, and the CSV must hold
     the report's table exactly: so every number on the page comes from the computed tables.
     """
-    from deckmark.reports.html import _Table, cell_text, display_columns
+    from deckmark.reports.html import _Table, cell_text, display_columns, unit_of
 
     path = Path(path)
     page = parse_page(path.read_text())
@@ -314,7 +314,7 @@ def check_page(report, path) -> _PageParser:
         assert sorted(sources) == sorted(shown)
         for row_i, row in enumerate(page.tables[name]["rows"]):
             for (_, src), text in zip(columns, row):
-                expect = cell_text([item.frame[c].iloc[row_i] for c in src], item.digits.get(src[0], 3))
+                expect = cell_text([item.frame[c].iloc[row_i] for c in src], item.digits.get(src[0], 3), unit_of(src[0]))
                 assert text == expect, (name, row_i, src, text, expect)
         for col in item.frame.columns:
             for row_i, v in enumerate(back[col]):
