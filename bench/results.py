@@ -204,10 +204,17 @@ def write_csv(path: str | os.PathLike, df: pd.DataFrame) -> Path:
 
 
 def format_summary(summary: pd.DataFrame) -> str:
-    """The summary as a plain text table for the terminal (a few key columns)."""
+    """The summary as a plain text table for the terminal: a few key columns, and every detector
+    setting (``schema.CONFIG``) that differs between rows of one layout."""
     if summary.empty:
         return "(no configurations scored)"
-    cols = [c for c in ("layout", "family", "bits_corrected", "quad_decimate", "positive_frames", "recall",
+    from .schema import CONFIG
+
+    # every setting the scenario sweeps, beside the layout: rows that differ only there must not look alike
+    within = summary.groupby("layout") if "layout" in summary else [(None, summary)]
+    swept = [c for c in CONFIG if c in summary and c not in ("family", "bits_corrected", "quad_decimate")
+             and any(g[c].astype(str).nunique() > 1 for _, g in within)]
+    cols = [c for c in ("layout", "family", *swept, "bits_corrected", "quad_decimate", "positive_frames", "recall",
                         "max_reliable_range_m", "min_range_m", "trans_err_p95_m", "rot_err_p95_deg",
                         "false_positives_per_mquad", "emulated_frames", "emulated_fps_median", "fits_budget")
             if c in summary]
