@@ -42,6 +42,7 @@ tr.flag td{background:#fdf0ea}
 a{color:#0072B2}
 div.sheet{display:grid;grid-template-columns:repeat(auto-fill,minmax(320px,1fr));gap:10px;margin:8px 0}
 figure.thumb{margin:0}
+p.sheet-head{font-weight:600;margin:14px 0 4px}
 figure.thumb img{width:100%}
 pre.defs{font-size:12px;white-space:pre-wrap;font-family:inherit;color:#333}
 """
@@ -257,8 +258,8 @@ class Report:
             data = base64.b64encode(t.image).decode("ascii")
             cells.append(f"<figure class='thumb' data-frame='{esc(t.frame_id)}'><img alt='frame {esc(t.frame_id)}' "
                          f"src='data:image/jpeg;base64,{data}'><figcaption>{esc(t.caption)}</figcaption></figure>")
-        return (f"<div class='sheet' id='sheet-{esc(sheet.name)}'>{''.join(cells)}</div>"
-                f"<div class='caption'>{esc(sheet.caption)}</div>")
+        return (f"<p class='sheet-head'>{esc(sheet.caption)}</p>"
+                f"<div class='sheet' id='sheet-{esc(sheet.name)}'>{''.join(cells)}</div>")
 
     def _table_html(self, t: _Table, csv_name: str | None) -> str:
         esc = html.escape

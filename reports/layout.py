@@ -354,6 +354,9 @@ def build_layout_report(data: BenchData, *, range_min_m: float = 1.0, range_max_
                     xerr=[(med - table["emulated_fps_median_lo"]).clip(lower=0).fillna(0),
                           (table["emulated_fps_median_hi"] - med).clip(lower=0).fillna(0)], capsize=3)
             ax.plot(table["emulated_fps_worst"], y, "k|", ms=12, label="worst frame")
+            for yi in y[~(table["emulated_frames"].fillna(0) > 0).to_numpy()]:
+                ax.annotate("not costed on the A33 model", (0, yi), xytext=(4, 0), textcoords="offset points",
+                            va="center", fontsize=8, color="#444")
             ax.axvline(budget_hz, color="#D55E00", ls="--", label=f"budget {budget_hz:g} Hz")
             ax.set_yticks(y, table["label"])
             ax.invert_yaxis()

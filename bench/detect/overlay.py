@@ -120,14 +120,15 @@ def _draw_quad(canvas, quad_px: np.ndarray, scale: int, colour, thickness: int, 
 
 
 def _text(canvas, text: str, anchor: tuple[float, float], colour, font_scale: float) -> None:
-    """Text with a dark outline (legible on white paint and on dark deck alike), kept inside the canvas."""
+    """Text on a dark box (legible on white paint and on dark deck alike), kept inside the canvas."""
     import cv2
 
     thickness = max(1, round(font_scale * 2))
     (w, h), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, font_scale, thickness)
-    x = int(min(max(anchor[0], 2), canvas.shape[1] - w - 2))
-    y = int(min(max(anchor[1], h + 2), canvas.shape[0] - base - 2))
-    cv2.putText(canvas, text, (x, y), cv2.FONT_HERSHEY_SIMPLEX, font_scale, (0, 0, 0), thickness + 1, cv2.LINE_AA)
+    pad = 2 + thickness
+    x = int(min(max(anchor[0], pad), canvas.shape[1] - w - pad))
+    y = int(min(max(anchor[1], h + pad), canvas.shape[0] - base - pad))
+    cv2.rectangle(canvas, (x - pad, y - h - pad), (x + w + pad, y + base + pad // 2), (25, 25, 25), -1)
     cv2.putText(canvas, text, (x, y), cv2.FONT_HERSHEY_SIMPLEX, font_scale, colour, thickness, cv2.LINE_AA)
 
 
@@ -162,7 +163,7 @@ def draw_overlay(image: np.ndarray, detections: Iterable[Any], truth_tags: Seque
     scale = overlay_scale(rgb.shape[1], min_width_px)
     canvas = np.ascontiguousarray(np.kron(rgb, np.ones((scale, scale, 1), np.uint8)) if scale > 1 else rgb.copy())
     width = canvas.shape[1]
-    font = max(0.45, width / 1200.0)
+    font = max(0.45, width / 1000.0)
     thick = max(1, round(width / 640.0))
     truth_tags = list(truth_tags or [])
     paired, false = pair_detections(truth_tags, detections, match_radius) if truth_tags else ([], list(range(len(detections))))
