@@ -9,6 +9,8 @@ import click
 from deckmark.errors import DeckmarkError
 from deckmark.units import parse_length
 
+from .style import POSE_AXES
+
 
 def _length(value: str, option: str) -> float:
     try:
@@ -69,6 +71,8 @@ _rmin = click.option("--range-min", default="1m", show_default=True,
                      help=f"near end of the range envelope, camera to array centre; {_LENGTH}")
 _rmax = click.option("--range-max", default="5m", show_default=True,
                      help=f"far end of the range envelope; {_LENGTH}")
+_pose_axis = click.option("--pose-axis", type=click.Choice(POSE_AXES), default="clip", show_default=True,
+                          help="pose-error axes: clip (outliers drawn as marked points at the top edge), log or linear")
 
 
 def _done(path: Path, report) -> None:
@@ -87,7 +91,8 @@ def cli() -> None:
 @_rmax
 @_budget
 @_min_recall
-def layout_cmd(results, out, range_min, range_max, budget_hz, min_recall):
+@_pose_axis
+def layout_cmd(results, out, range_min, range_max, budget_hz, min_recall, pose_axis):
     """Which marker layout covers the range envelope within the frame-rate budget."""
     from .layout import build_layout_report
     from .load import load_results
@@ -96,7 +101,8 @@ def layout_cmd(results, out, range_min, range_max, budget_hz, min_recall):
     lo, hi = _envelope(range_min, range_max)
     budget_hz, min_recall = _positive(budget_hz, "--budget-hz"), _fraction(min_recall, "--min-recall")
     data = load_results(*results)
-    report = build_layout_report(data, range_min_m=lo, range_max_m=hi, budget_hz=budget_hz, min_recall=min_recall)
+    report = build_layout_report(data, range_min_m=lo, range_max_m=hi, budget_hz=budget_hz, min_recall=min_recall,
+                                 pose_axis=pose_axis)
     _done(report.write(path), report)
 
 
@@ -106,7 +112,8 @@ def layout_cmd(results, out, range_min, range_max, budget_hz, min_recall):
 @_budget
 @click.option("--range-min", default=None, help=f"only frames at or beyond this range (default: no limit); {_LENGTH}")
 @click.option("--range-max", default=None, help=f"only frames up to this range (default: no limit); {_LENGTH}")
-def sweep_cmd(results, out, budget_hz, range_min, range_max):
+@_pose_axis
+def sweep_cmd(results, out, budget_hz, range_min, range_max, pose_axis):
     """Recall and pose error against emulated frame rate for every detector configuration."""
     from .load import load_results
     from .sweep import build_sweep_report
@@ -115,7 +122,7 @@ def sweep_cmd(results, out, budget_hz, range_min, range_max):
     lo, hi = _envelope(range_min, range_max)
     budget_hz = _positive(budget_hz, "--budget-hz")
     data = load_results(*results)
-    report = build_sweep_report(data, budget_hz=budget_hz, range_min_m=lo, range_max_m=hi)
+    report = build_sweep_report(data, budget_hz=budget_hz, range_min_m=lo, range_max_m=hi, pose_axis=pose_axis)
     _done(report.write(path), report)
 
 
@@ -136,8 +143,9 @@ def sweep_cmd(results, out, budget_hz, range_min, range_max):
                    f"counts the array as seen while it is whole in view; {_LENGTH}")
 @click.option("--sensor-width", default="4.8mm", show_default=True,
               help=f"the sensor's active width, for focal lengths in mm (the AR0135: 1280 x 3.75 um); {_LENGTH}")
+@_pose_axis
 def lens_cmd(results, out, range_min, range_max, min_recall, cell_size, marker_width, array_name, cameras,
-             inner_width, sensor_width):
+             inner_width, sensor_width, pose_axis):
     """Camera and lens sizing: px/bit threshold, range against focal length, candidate cameras."""
     from .lens import build_lens_report
     from .load import load_results
@@ -162,7 +170,7 @@ def lens_cmd(results, out, range_min, range_max, min_recall, cell_size, marker_w
     report = build_lens_report(data, cell_m=cell, marker_width_m=width, range_min_m=lo, range_max_m=hi,
                                min_recall=min_recall, array_name=array_name, cameras=extra,
                                inner_marker_width_m=inner,
-                               sensor_width_mm=1e3 * _length(sensor_width, "--sensor-width"))
+                               sensor_width_mm=1e3 * _length(sensor_width, "--sensor-width"), pose_axis=pose_axis)
     _done(report.write(path), report)
 
 
