@@ -120,9 +120,11 @@ def test_several_configurations_per_layout(tmp_path):
     ranking, full = report.tables["ranking"], report.tables["all_configurations"]
     assert len(ranking) == 4 and ranking["layout"].is_unique
     assert len(full) == 16
-    # each layout's row is its best-ranked configuration
+    # each layout's row is its best-ranked configuration; its rank is among layouts (one rank on the page)
+    assert list(ranking["rank"]) == [1, 2, 3, 4]
     for _, row in ranking.iterrows():
-        assert row["rank"] == full[full["layout"] == row["layout"]]["rank"].min()
+        same = full[full["layout"] == row["layout"]]
+        assert row["config_id"] == same.loc[same["rank"].idxmin(), "config_id"]
     # the runner-up the verdict compares with is the second layout, not another configuration of the first
     assert f"for {ranking.iloc[1]['label']} (margin" in page.answer
 
