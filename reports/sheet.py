@@ -120,7 +120,7 @@ def _frame_files(data: BenchData, frame_id: str) -> tuple[Path, Path] | None:
     return None
 
 
-def _what_went_wrong(row: pd.Series, found: int | None) -> str:
+def _what_went_wrong(row: pd.Series, found: int) -> str:
     total, missed = int(row["tags_total"]), int(row["tags_missed"])
     if not bool(row["array_detected"]):
         text = f"array not detected ({missed} of {total} tags missed)" if total else "array not detected"
@@ -130,7 +130,7 @@ def _what_went_wrong(row: pd.Series, found: int | None) -> str:
         text = f"all {total} tags found" if total > 1 else "its tag found"
     err = row["trans_err_m"]
     text += f"; position error {100 * err:.1f} cm" if pd.notna(err) else ("; no pose" if row["array_detected"] else "")
-    if found is not None and total and found != total - missed:
+    if total and found != total - missed:
         text += f" (this redraw found {found} of the tags, the bench {total - missed})"
     return text
 
@@ -146,16 +146,15 @@ def frame_sheet(data: BenchData, config_id: str, *, pose_method: str | None, per
 
     rows = worst_frames(data, config_id, pose_method=pose_method, per_bin=per_bin)
     configs = detector_configs(data)
-    thumbs, problems = [], []
     config = configs.get(config_id)
-    if config is None and len(rows):
-        problems.append(f"the detector settings of configuration {config_id[:8]} cannot be rebuilt from the "
-                        "bench folder (no scenario.json that gives its id): its frames are drawn with the truth only")
-    if config is not None and getattr(config, "detector", "") == "charuco":
-        problems.append("ChArUco boards are drawn with the truth only (the detector needs the board's spec)")
-        config = None
-    absent = 0
-    detector = None
+    # without the bench's detector every tag would be drawn as missed: no sheet rather than a wrong one
+    if config is None:
+        why = (f"the detector settings of configuration {config_id[:8]} cannot be rebuilt from the bench folder "
+               "(no scenario.json that gives its id), so its frames are not redrawn")
+        return [], [why] if len(rows) else []
+    if config.detector == "charuco":
+        return [], ["ChArUco boards are not redrawn (the detector needs the board's spec)"]
+    thumbs, problems, absent, detector = [], [], 0, None
     try:
         for _, row in rows.iterrows():
             files = _frame_files(data, str(row["frame_id"]))
@@ -165,15 +164,13 @@ def frame_sheet(data: BenchData, config_id: str, *, pose_method: str | None, per
             png, truth_path = files
             image = cv2.imread(str(png), cv2.IMREAD_GRAYSCALE)
             truth = json.loads(truth_path.read_text())
-            found, detections = None, []
-            if config is not None:
-                if detector is None:
-                    cam = None
-                    if config.corner_refinement == "edges" and isinstance(truth.get("camera"), dict):
-                        cam = CameraModel.from_dict(dict(truth["camera"]), source=str(truth_path))
-                    detector = make_detector(config, camera=cam)
-                detections = list(detector.detect(image))
-                found = sum(j is not None for j in pair_detections(truth.get("tags") or [], detections)[0])
+            if detector is None:
+                cam = None
+                if config.corner_refinement == "edges" and isinstance(truth.get("camera"), dict):
+                    cam = CameraModel.from_dict(dict(truth["camera"]), source=str(truth_path))
+                detector = make_detector(config, camera=cam)
+            detections = list(detector.detect(image))
+            found = sum(j is not None for j in pair_detections(truth.get("tags") or [], detections)[0])
             range_m = float(row["range_m"])
             title = f"{row['frame_id']}  {range_m:.2f} m"
             rgb = draw_overlay(image, detections, truth.get("tags") or [], title=title)
@@ -196,7 +193,7 @@ def add_sheet(report, data: BenchData, config_ids: list[tuple[str, str]], *, pos
               per_bin: int = PER_BIN) -> None:
     """A section with one frame sheet per (label, config_id): the worst frames of each range bin."""
     report.section("Worst frames per range bin",
-                   f"For each range bin, its {per_bin if per_bin > 1 else ''} worst frame{'s' if per_bin > 1 else ''} "
+                   f"For each range bin, its {f'{per_bin} worst frames' if per_bin > 1 else 'worst frame'} "
                    "with the marker: the array not detected first, then the most tags missed, then the largest "
                    f"position error{f' ({pose_method} pose)' if pose_method else ''}. Truth in blue (round corners), "
                    "detections in orange (square corners, corner RMS error in frame pixels), missed tags in "

@@ -124,3 +124,14 @@ def test_detect_overlay_refuses_a_bad_folder_in_one_line(frame, tmp_path, capsys
     rc = main(["detect", str(png), str(png), "--family", "tag36h11", "--overlay", str(tmp_path / "o")])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and "distinct names" in err and not (tmp_path / "o").exists()
+
+
+def test_a_truth_of_another_frame_size_is_refused(frame, tmp_path, capsys):
+    out, _, _, _ = frame
+    (png,) = [p for p in out.rglob("*.png")]
+    small = tmp_path / "small.png"
+    cv2.imwrite(str(small), cv2.imread(str(png))[:60, :80])
+    shutil.copy(png.with_suffix(".json"), small.with_suffix(".json"))
+    rc = main(["detect", str(small), "--family", "tag36h11", "--overlay", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and "160x120" in err and "80x60" in err and not (tmp_path / "o").exists()

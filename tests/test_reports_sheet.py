@@ -87,3 +87,19 @@ def test_no_frames_folder_says_so(run, tmp_path):
     report = build_sweep_report(load_results(bare))
     assert not report.sheets
     assert "no frame sheet" in report.render_html()
+
+
+def test_settings_rebuilt_from_the_columns_without_scenario_json(run, tmp_path):
+    import shutil
+
+    bare = tmp_path / "no_scenario"
+    shutil.copytree(run, bare)
+    (bare / "scenario.json").unlink()
+    data = load_results(bare)
+    cid = data.frames["config_id"].iloc[0]
+    thumbs, problems = frame_sheet(data, cid, pose_method="joint", per_bin=1)
+    assert not problems and len(thumbs) == 2
+    # a configuration id the columns do not give back is not redrawn (every tag would read as missed)
+    data.frames.loc[data.frames["config_id"] == cid, "quad_sigma"] = 0.8
+    thumbs, problems = frame_sheet(data, cid, pose_method="joint", per_bin=1)
+    assert thumbs == [] and "cannot be rebuilt" in problems[0]

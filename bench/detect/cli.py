@@ -199,7 +199,7 @@ def cli(images, detector, family, bits_corrected, quad_decimate, quad_sigma, ref
         from . import overlay
 
         overlay_paths = overlay.check_overlay_folder(overlay_dir, images)
-        truths = {path: overlay.read_truth_beside(path) for path in images}
+        truths = {path: overlay.read_truth_beside(path, img.shape[::-1]) for path, img in frames}
     # the camera model is used on the pixels for the pose and for the edges refinement
     if spec is not None or corner_refinement == "edges":
         for path, img in frames:

@@ -104,9 +104,9 @@ def _rgb(image: np.ndarray) -> np.ndarray:
 def _draw_quad(canvas, quad_px: np.ndarray, scale: int, colour, thickness: int, *, squares: bool, cross: bool) -> None:
     import cv2
 
-    pts = np.round(((quad_px + 0.5) * scale - 0.5) * (1 << _SHIFT)).astype(np.int32)
     if not np.all(np.isfinite(quad_px)):
         return
+    pts = np.round(((quad_px + 0.5) * scale - 0.5) * (1 << _SHIFT)).astype(np.int32)
     cv2.polylines(canvas, [pts.reshape(-1, 1, 2)], True, colour, thickness, cv2.LINE_AA, _SHIFT)
     r = max(2, thickness + 1) << _SHIFT
     for p in pts:
@@ -233,11 +233,11 @@ def _legend(width: int, font: float, thick: int, *, with_truth: bool) -> np.ndar
     return strip
 
 
-def read_truth_beside(image_path: str | Path) -> list[dict] | None:
+def read_truth_beside(image_path: str | Path, size_px: tuple[int, int] | None = None) -> list[dict] | None:
     """The true tags of a rendered frame from the truth JSON beside it (``frames/<id>.json``), or None.
 
     A JSON file there that is not a frame's truth (no ``tags`` list) is not used; one that cannot
-    be read, or whose camera is another size than the image, is refused.
+    be read, or whose camera is another size than ``size_px`` (width, height of the image), is refused.
     """
     import json
 
@@ -250,6 +250,12 @@ def read_truth_beside(image_path: str | Path) -> list[dict] | None:
         raise DeckmarkError(f"the truth JSON beside the image cannot be read: {exc}", source=str(path)) from None
     if not isinstance(truth, dict) or not isinstance(truth.get("tags"), list):
         return None
+    camera = truth.get("camera") if isinstance(truth.get("camera"), dict) else {}
+    if size_px is not None and {"width_px", "height_px"} <= set(camera) \
+            and (int(camera["width_px"]), int(camera["height_px"])) != tuple(size_px):
+        raise DeckmarkError(f"the truth is of a {camera['width_px']}x{camera['height_px']} frame, the image beside it "
+                            f"{size_px[0]}x{size_px[1]}; expected the frame's own truth", source=str(path),
+                            field="camera")
     tags = truth["tags"]
     for i, tag in enumerate(tags):
         if not isinstance(tag, dict) or not {"family", "id", "corners_px"} <= set(tag) \
