@@ -11,6 +11,7 @@ import math
 from contextlib import contextmanager
 
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")  # reports are written headless; never open a window
 
@@ -122,8 +123,6 @@ def dodge(x, i: int, n: int, *, span: float | None = None, fraction: float = DOD
     """``x`` shifted for series ``i`` of ``n``, so that series with equal values sit side by side
     instead of one on the other: by ``fraction`` of ``span`` (default: the span of ``x``) per
     series step, centred on the true x. The shift is drawing only; the tables keep the true x."""
-    import numpy as np
-
     x = np.asarray(x, float)
     if n < 2:
         return x
@@ -143,8 +142,6 @@ def legend_below(ax, ncol: int = 2, **kwargs) -> None:
 def keep_min_span(ax, values, min_span: float, *, axis: str = "y") -> None:
     """Widen the axis to at least ``min_span`` (data units) around the values, so that a change of a
     few thousandths is not drawn as a steep line across the whole plot."""
-    import numpy as np
-
     v = np.asarray(values, float)
     v = v[np.isfinite(v)]
     if not v.size:
@@ -186,8 +183,6 @@ def pose_axis(ax, values, mode: str = "clip") -> float | None:
     upward triangles with their value written beside them (:func:`mark_clipped`). ``log``: a
     log axis. ``linear``: as matplotlib scales it. Returns the top when it clipped a value, else None.
     """
-    import numpy as np
-
     check_pose_axis(mode)
     v = np.asarray(values, float)
     v = v[np.isfinite(v)]
@@ -213,8 +208,6 @@ def mark_clipped(ax, points, top: float | None, *, unit: str = "") -> None:
     ``points``: (x, y, colour) of every series drawn on the axis; labels at nearly the same x are
     stacked downward so that they do not print over one another.
     """
-    import numpy as np
-
     if top is None:
         return
     over = [(float(x), float(y), c) for x, y, c in points if np.isfinite(y) and y > top]
