@@ -305,27 +305,22 @@ def build_layout_report(data: BenchData, *, range_min_m: float = 1.0, range_max_
         with style.figure(1, 2, size=(11.0, 4.4)) as (fig, axes):
             n = len(table)
             panels = ((axes[0, 0], "trans_err", "_m", 100.0, "cm"), (axes[0, 1], "rot_err", "_deg", 1.0, "°"))
+            drawn = {col: [] for _, col, *_ in panels}  # (x, y, colour) of every point, for the outliers
             for i, label in enumerate(table["label"]):
                 s = pose_stats[pose_stats["label"] == label].sort_values("range_bin_m")
                 x = style.dodge(s["range_bin_m"], i, n, span=span)
                 for ax, col, unit, scale, _ in panels:
-                    ax.plot(x, scale * s[f"{col}_median{unit}"], marker=style.marker(i), mfc="white",
-                            color=style.colour(i), label=f"{label} median")
-                    p95 = scale * s[f"{col}_p95{unit}"]
+                    median, p95 = scale * s[f"{col}_median{unit}"], scale * s[f"{col}_p95{unit}"]
+                    drawn[col] += [(a, b, style.colour(i)) for a, b in [*zip(x, median), *zip(x, p95)]]
+                    ax.plot(x, median, marker=style.marker(i), mfc="white", color=style.colour(i),
+                            label=f"{label} median")
                     ax.errorbar(x, p95, yerr=[(p95 - scale * s[f"{col}_p95{unit}_lo"]).clip(lower=0),
                                               (scale * s[f"{col}_p95{unit}_hi"] - p95).clip(lower=0)],
                                 ls="--", marker=style.marker(i), color=style.colour(i), capsize=2,
                                 label=f"{label} 95th pct")
-            for ax, col, unit, scale, shown_unit in panels:
-                values = scale * pd.concat([pose_stats[f"{col}_median{unit}"], pose_stats[f"{col}_p95{unit}"]])
-                top = style.pose_axis(ax, values, pose_axis)
-                points = []
-                for i, label in enumerate(table["label"]):
-                    s = pose_stats[pose_stats["label"] == label].sort_values("range_bin_m")
-                    x = style.dodge(s["range_bin_m"], i, n, span=span)
-                    for q in ("median", "p95"):
-                        points += [(a, b, style.colour(i)) for a, b in zip(x, scale * s[f"{col}_{q}{unit}"])]
-                style.mark_clipped(ax, points, top, unit=shown_unit)
+            for ax, col, _, _, shown_unit in panels:
+                top = style.pose_axis(ax, [y for _, y, _ in drawn[col]], pose_axis)
+                style.mark_clipped(ax, drawn[col], top, unit=shown_unit)
             axes[0, 0].set_ylabel("position error (cm)")
             axes[0, 1].set_ylabel("rotation error (degrees)")
             for ax in axes[0]:
