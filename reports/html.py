@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import base64
 import html
-import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,7 +22,7 @@ from deckmark.store import atomic_write_text
 from . import style
 
 CSS = """
-body{font-family:'DejaVu Sans',Helvetica,Arial,sans-serif;max-width:1100px;margin:18px auto;padding:0 16px;color:#1a1a1a;background:#fff}
+body{font-family:'DejaVu Sans',Helvetica,Arial,sans-serif;max-width:1300px;margin:18px auto;padding:0 16px;color:#1a1a1a;background:#fff}
 h1{font-size:22px;margin:4px 0 8px}
 h2{font-size:17px;margin:26px 0 6px;border-bottom:1px solid #ccc;padding-bottom:3px}
 .answer{font-size:17px;background:#eef5fb;border-left:6px solid #0072B2;padding:12px 14px;margin:10px 0}
@@ -33,14 +32,18 @@ h2{font-size:17px;margin:26px 0 6px;border-bottom:1px solid #ccc;padding-bottom:
 figure{margin:10px 0 18px}
 figure img{max-width:100%;border:1px solid #eee}
 figcaption,.caption{font-size:12.5px;color:#333;margin-top:4px}
-div.table{overflow-x:auto;margin:6px 0 16px}
-table{border-collapse:collapse;font-size:12.5px;margin:6px 0}
+div.table{margin:6px 0 16px;max-width:100%}
+table{border-collapse:collapse;font-size:12px;margin:6px 0;max-width:100%}
 summary{cursor:pointer;font-size:12.5px;color:#0072B2}
-th,td{border:1px solid #ccc;padding:3px 7px;text-align:right}
-th{background:#f3f3f3}
+th,td{border:1px solid #ccc;padding:3px 5px;text-align:right;overflow-wrap:anywhere}
+th{font-weight:600;font-size:11.5px;background:#f3f3f3}
 td.text,th.text{text-align:left}
 tr.flag td{background:#fdf0ea}
 a{color:#0072B2}
+div.sheet{display:grid;grid-template-columns:repeat(auto-fill,minmax(320px,1fr));gap:10px;margin:8px 0}
+figure.thumb{margin:0}
+p.sheet-head{font-weight:600;margin:14px 0 4px}
+figure.thumb img{width:100%}
 pre.defs{font-size:12px;white-space:pre-wrap;font-family:inherit;color:#333}
 """
 
@@ -60,6 +63,14 @@ class _Table:
     digits: dict[str, int]
     flag_column: str | None
     collapsed: bool = False
+    shown: list[str] | None = None
+
+
+@dataclass
+class _Sheet:
+    name: str
+    thumbs: list          # reports.sheet.Thumb: image (JPEG bytes), caption, frame_id
+    caption: str
 
 
 @dataclass
@@ -69,22 +80,51 @@ class _Section:
     items: list = field(default_factory=list)
 
 
-def format_value(value, digits: int = 3) -> str:
-    """How a table cell is shown: floats to ``digits`` significant figures, NaN as an em dash."""
+# a column's unit from its name's ending, for numbers that need an SI prefix (1.35 GHz, 369 nm)
+UNIT_SUFFIXES = {"_hz": "Hz", "_s": "s", "_m": "m", "_px": "px", "_b": "B", "_bytes": "B"}
+
+
+def unit_of(column: str) -> str:
+    """The SI unit a column's name ends in (``emulated_clock_hz`` -> ``Hz``), '' when none."""
+    name = str(column).lower()
+    for suffix in ("_lo", "_hi"):
+        name = name.removesuffix(suffix)
+    return next((u for s, u in UNIT_SUFFIXES.items() if name.endswith(s)), "")
+
+
+def format_value(value, digits: int = 3, unit: str = "") -> str:
+    """How a table cell is shown: numbers by :func:`style.number` (``digits`` significant figures,
+    engineering notation outside 0.001-9999, with ``unit`` and an SI prefix there), integers with
+    thousands separators, NaN as an em dash. Inside that range the unit is left to the header."""
     if value is None or value is pd.NA or value is pd.NaT:
         return "—"
     if isinstance(value, (bool, np.bool_)):
         return "yes" if value else "no"
     if isinstance(value, (int, np.integer)):
-        return str(int(value))
+        return f"{int(value):,}" if abs(int(value)) >= 100_000 else str(int(value))
     if isinstance(value, (float, np.floating)):
-        value = float(value)
-        if math.isnan(value):
-            return "—"
-        if math.isinf(value):
-            return "∞" if value > 0 else "−∞"
-        return f"{value:.{digits}g}"
+        text = style.number(float(value), digits)
+        # a power of ten in a column with a unit reads better as a prefix of that unit
+        return style.number(float(value), digits, unit) if unit and "× 10" in text else text
     return str(value)
+
+
+def display_columns(frame: pd.DataFrame, shown: list[str]) -> list[tuple[str, list[str]]]:
+    """The page's columns: (header, source columns); ``X`` with ``X_lo`` and ``X_hi`` shown becomes
+    one column ``X [95 %]`` whose cells read ``value [lo, hi]`` (the CSV keeps the three)."""
+    present = set(shown)
+    merged = {c for c in shown if f"{c}_lo" in present and f"{c}_hi" in present}
+    inner = {f"{c}_{end}" for c in merged for end in ("lo", "hi")}
+    return [((f"{c} [95 %]" if c in merged else c), ([c, f"{c}_lo", f"{c}_hi"] if c in merged else [c]))
+            for c in shown if c not in inner]
+
+
+def cell_text(values: list, digits: int, unit: str = "") -> str:
+    """A page cell from its source values: one value, or ``value [lo, hi]``."""
+    if len(values) == 1:
+        return format_value(values[0], digits, unit)
+    v, lo, hi = (format_value(x, digits, unit) for x in values)
+    return v if v == "—" else f"{v} [{lo}, {hi}]"
 
 
 class Report:
@@ -133,14 +173,26 @@ class Report:
         self.sections[-1].items.append(_Figure(name, style.png_bytes(fig), caption))
 
     def table(self, name: str, frame: pd.DataFrame, caption: str, *, digits: dict[str, int] | None = None,
-              flag_column: str | None = None, collapsed: bool = False) -> None:
-        """Show a table (rounded) and write it beside the page as CSV (full precision).
+              flag_column: str | None = None, collapsed: bool = False, shown: list[str] | None = None) -> None:
+        """Show a table (rounded) and write it beside the page as CSV (full precision, every column).
 
         ``flag_column`` names a boolean column whose true rows are highlighted; ``collapsed``
-        folds a long table of plotted points under its caption.
+        folds a long table of plotted points under its caption; ``shown`` names the columns the
+        page shows (default all), so that a wide table fits the page while its CSV keeps the rest.
         """
         self._claim("table", name)
-        self.sections[-1].items.append(_Table(name, frame.reset_index(drop=True), caption, digits or {}, flag_column, collapsed))
+        frame = frame.reset_index(drop=True)
+        if shown is not None:
+            unknown = [c for c in shown if c not in frame.columns]
+            if unknown:
+                raise ValueError(f"table {name!r}: shown column(s) {unknown} not in the table")
+        self.sections[-1].items.append(_Table(name, frame, caption, digits or {}, flag_column, collapsed,
+                                              list(shown) if shown is not None else None))
+
+    def sheet(self, name: str, thumbs: list, caption: str) -> None:
+        """Embed a grid of frame thumbnails (``reports.sheet.Thumb``), each with its own caption."""
+        self._claim("sheet", name)
+        self.sections[-1].items.append(_Sheet(name, list(thumbs), caption))
 
     def paragraph(self, text: str) -> None:
         if not self.sections:
@@ -151,6 +203,11 @@ class Report:
     @property
     def tables(self) -> dict[str, pd.DataFrame]:
         return {item.name: item.frame for s in self.sections for item in s.items if isinstance(item, _Table)}
+
+    @property
+    def sheets(self) -> dict[str, list]:
+        """Sheet name -> its thumbnails."""
+        return {item.name: item.thumbs for s in self.sections for item in s.items if isinstance(item, _Sheet)}
 
     @property
     def figures(self) -> dict[str, str]:
@@ -180,6 +237,8 @@ class Report:
             for item in section.items:
                 if isinstance(item, str):
                     out.append(f"<p>{esc(item)}</p>")
+                elif isinstance(item, _Sheet):
+                    out.append(self._sheet_html(item))
                 elif isinstance(item, _Figure):
                     data = base64.b64encode(item.png).decode("ascii")
                     out.append(f"<figure id='fig-{item.name}'><img alt='{esc(item.name)}' src='data:image/png;base64,{data}'>"
@@ -191,23 +250,48 @@ class Report:
         out.append("</body></html>")
         return "\n".join(out)
 
+    @staticmethod
+    def _sheet_html(sheet: _Sheet) -> str:
+        esc = html.escape
+        cells = []
+        for t in sheet.thumbs:
+            data = base64.b64encode(t.image).decode("ascii")
+            cells.append(f"<figure class='thumb' data-frame='{esc(t.frame_id)}'><img alt='frame {esc(t.frame_id)}' "
+                         f"src='data:image/jpeg;base64,{data}'><figcaption>{esc(t.caption)}</figcaption></figure>")
+        return (f"<p class='sheet-head'>{esc(sheet.caption)}</p>"
+                f"<div class='sheet' id='sheet-{esc(sheet.name)}'>{''.join(cells)}</div>")
+
     def _table_html(self, t: _Table, csv_name: str | None) -> str:
         esc = html.escape
         frame = t.frame
-        shown = [c for c in frame.columns if c != t.flag_column] if t.flag_column else list(frame.columns)
-        text_cols = {c for c in shown if not pd.api.types.is_numeric_dtype(frame[c]) or pd.api.types.is_bool_dtype(frame[c])}
-        head = "".join(f"<th class='{'text' if c in text_cols else ''}'>{esc(str(c))}</th>" for c in shown)
+        base = t.shown if t.shown is not None else list(frame.columns)
+        columns = display_columns(frame, [c for c in base if c != t.flag_column])
+        text_cols = {c for c in frame.columns
+                     if not pd.api.types.is_numeric_dtype(frame[c]) or pd.api.types.is_bool_dtype(frame[c])}
+
+        def header(text: str) -> str:
+            # a break opportunity after each underscore: long column names wrap instead of widening the page
+            return esc(text).replace("_", "_<wbr>")
+
+        head = "".join(f"<th class='{'text' if src[0] in text_cols else ''}'>{header(h)}</th>" for h, src in columns)
         rows = []
         # cells read column by column: a row Series would turn an integer column into floats
         # wherever the row also holds floats (1000 shown as 1e+03)
-        columns = {c: list(frame[c].array) for c in shown}
+        values = {c: list(frame[c].array) for _, src in columns for c in src}
         flags = list(frame[t.flag_column].array) if t.flag_column else [False] * len(frame)
         for i in range(len(frame)):
             flag = bool(flags[i]) if not pd.isna(flags[i]) else False
-            cells = "".join(f"<td class='{'text' if c in text_cols else ''}'>{esc(format_value(columns[c][i], t.digits.get(c, 3)))}</td>"
-                            for c in shown)
+            cells = "".join(f"<td class='{'text' if src[0] in text_cols else ''}'>"
+                            f"{esc(cell_text([values[c][i] for c in src], t.digits.get(src[0], 3), unit_of(src[0])))}</td>"
+                            for _, src in columns)
             rows.append(f"<tr class='{'flag' if flag else ''}'>{cells}</tr>")
-        link = f" (CSV: <a href='{esc(csv_name)}'>{esc(csv_name)}</a>)" if csv_name else ""
+        notes = []
+        if any(len(src) == 3 for _, src in columns):
+            notes.append("[95 %]: the value and its 95 % interval [lo, hi] (the CSV's X, X_lo, X_hi)")
+        if t.shown is not None and len(t.shown) < len(frame.columns):
+            notes.append(f"{len(frame.columns) - len(t.shown)} more columns in the CSV")
+        link = f" (CSV: <a href='{esc(csv_name)}'>{esc(csv_name)}</a>{'; ' + esc('; '.join(notes)) if notes else ''})" \
+            if csv_name else (f" ({esc('; '.join(notes))})" if notes else "")
         body = f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>"
         if t.collapsed:
             body = f"<details><summary>the table ({len(frame)} rows)</summary>{body}</details>"

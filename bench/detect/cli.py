@@ -174,10 +174,15 @@ _H = PARAMETER_HELP
                    "(thesis: eq. 4.6-4.7).")
 @click.option("--json", "json_path", default=None,
               help="Write everything found (pixels, metres, degrees) to this JSON file, atomically.")
+@click.option("--overlay", "overlay_dir", default=None, metavar="DIR",
+              help="Write each image with its detections drawn on it (corners, ids, corner error in pixels) to "
+                   "DIR/<image name>.overlay.png; with a rendered frame's truth JSON beside the image "
+                   "(frames/<id>.json) the true corners and ids too, missed tags and false detections marked.")
 @refuse_renamed(RENAMED_FLAGS)
 def cli(images, detector, family, bits_corrected, quad_decimate, quad_sigma, refine_edges, decode_sharpening,
         nthreads, min_cluster_pixels, max_nmaxima, max_line_fit_mse, critical_angle_deg, min_white_black_diff,
-        deglitch, corner_refinement, aruco_param, array_spec, camera, dpi, pose_methods, tag_pose, mount, json_path):
+        deglitch, corner_refinement, aruco_param, array_spec, camera, dpi, pose_methods, tag_pose, mount, json_path,
+        overlay_dir):
     """Detect tags in IMAGES; with --array, estimate the array pose per image."""
     from deckmark.camera import load_camera
 
@@ -217,6 +222,11 @@ def cli(images, detector, family, bits_corrected, quad_decimate, quad_sigma, ref
     elif dpi is not None:
         raise DeckmarkError("--dpi is for images of a print, measured on the page; these are camera frames (give "
                             "no --camera, or leave --dpi out)", source="command line", field="--dpi")
+    if overlay_dir is not None:
+        from . import overlay
+
+        overlay_paths = overlay.check_overlay_folder(overlay_dir, images)
+        truths = {path: overlay.read_truth_beside(path, img.shape[::-1]) for path, img in frames}
     # the camera model is used on the pixels for the pose and for the edges refinement
     if cam is not None and (spec is not None or corner_refinement == "edges"):
         for path, img in frames:
@@ -252,6 +262,9 @@ def cli(images, detector, family, bits_corrected, quad_decimate, quad_sigma, ref
                     if m == "joint_tracked" and pose is not None:
                         previous = pose
             out_images.append(entry)
+            if overlay_dir is not None:
+                overlay.write_overlay(overlay_paths[path], overlay.draw_overlay(img, fr.detections, truths[path],
+                                                                                title=Path(path).name))
     click.echo(_table(det_rows, [("image", "image", ""), ("family", "family", ""), ("id", "id", "d"),
                                  ("hamming", "hamming", "d"), ("margin", "margin", ".1f"), ("u_px", "u_px", ".2f"),
                                  ("v_px", "v_px", ".2f"), ("side_px", "side_px", ".1f")]
@@ -276,3 +289,5 @@ def cli(images, detector, family, bits_corrected, quad_decimate, quad_sigma, ref
                                "camera": None if cam is None else cam.to_dict(),
                                "array": None if spec is None else spec.name, "mount": mount, "images": out_images})
         click.echo(f"wrote {json_path}")
+    if overlay_dir is not None:
+        click.echo(f"wrote {len(images)} overlay(s) to {overlay_dir}")
