@@ -35,7 +35,7 @@ import pandas as pd
 
 from deckmark import __version__
 from deckmark.errors import DeckmarkError
-from deckmark.limits import MAX_SAMPLES_PER_PIXEL
+from deckmark.limits import MAX_LOCAL_WORKERS, MAX_SAMPLES_PER_PIXEL
 from deckmark.scenario import Scenario, load_scenario
 from deckmark.store import check_output_folder, claimed, content_hash, write_json
 
@@ -454,7 +454,7 @@ def dask_client(scheduler: str | None = None, *, workers: int | None = None,
     import dask
     from distributed import Client, LocalCluster
 
-    if scheduler:
+    if scheduler is not None:
         with _dask_log(log_path):
             client = _connect(scheduler)
             try:
@@ -581,8 +581,12 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames
         raise DeckmarkError(f"expected a whole number of samples per pixel from 1 to {MAX_SAMPLES_PER_PIXEL}, "
                             f"got {spp!r}", source="--spp")
     spp = spp if spp is not None else sc.spp
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise DeckmarkError(f"expected a positive number of worker threads, got {workers!r}", source="--workers")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or not 1 <= workers <= MAX_LOCAL_WORKERS):
+        raise DeckmarkError(f"expected a whole number of worker threads from 1 to {MAX_LOCAL_WORKERS}, "
+                            f"got {workers!r}", source="--workers")
+    if scheduler is not None:
+        check_scheduler_address(scheduler)  # an empty or malformed address, before any work
     plan = build_plan(sc)  # validates every frame and configuration: nothing is written before
     out_dir = Path(out_dir)
     frames_root = Path(frames_dir) if frames_dir is not None else out_dir

@@ -74,6 +74,16 @@ def refuse_renamed(renamed: dict[str, str]):
     return decorate
 
 
+def _one_line(text: str) -> str:
+    return " ".join(text.split())
+
+
+def _os_error(exc: OSError) -> str:
+    from .store import describe_os_error
+
+    return describe_os_error(exc, exc.filename or "a file")
+
+
 def _fail(message: str) -> None:
     raise click.ClickException(message)
 
@@ -97,9 +107,24 @@ def main(argv: list[str] | None = None) -> int:
     except click.exceptions.Abort:
         click.echo("aborted", err=True)
         return 130
+    except click.UsageError as exc:
+        # one line like every other bad input (click's own form is three, usage and hint included)
+        command = exc.ctx.command_path if exc.ctx is not None else "deckmark"
+        click.echo(f"error: {command}: {_one_line(exc.format_message())}", err=True)
+        return 2
     except click.ClickException as exc:
-        exc.show()
-        return exc.exit_code
+        click.echo(f"error: {_one_line(exc.format_message())}", err=True)
+        return 2
+    except OSError as exc:
+        # an environment fault no step turned into words: a full disk, a vanished file
+        click.echo(f"error: {_os_error(exc)}", err=True)
+        return 2
+    except RecursionError:
+        from .limits import MAX_DOCUMENT_DEPTH
+
+        click.echo(f"error: an input is nested too deep to read; expected at most {MAX_DOCUMENT_DEPTH} "
+                   "levels of lists and mappings", err=True)
+        return 2
     except click.exceptions.Exit as exc:
         return exc.exit_code
     except KeyboardInterrupt:

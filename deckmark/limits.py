@@ -25,6 +25,8 @@ MAX_SAMPLES_PER_PIXEL = 4096
 MAX_SAMPLES_PER_FRAME = 2**30       # pixels x spp: Mitsuba keeps a sample's state in memory per pass
 MAX_RANGE_M = 10_000.0
 SEED_MAX = 2**32 - 1                # seeds are 32-bit: 0 .. 2^32 - 1, never wrapped or hashed
+MAX_LOCAL_WORKERS = 1024           # worker threads of the in-process cluster: a thread and its stack each
+MAX_CANDIDATE_QUADS = 10**12        # falsepos: 10^7 quads take half an hour on 2 cores; 10^12 take decades
 MAX_DOCUMENT_BYTES = 16 * 2**20
 MAX_DOCUMENT_DEPTH = 64
 MAX_DOCUMENT_NODES = 1_000_000      # scalars, lists and mappings after aliases are expanded
@@ -33,7 +35,8 @@ LIMITS = {
     "frames per layout": MAX_FRAMES_PER_LAYOUT, "negative frames": MAX_NEGATIVE_FRAMES, "ids in a list": MAX_IDS,
     "smallest tag, m": MIN_TAG_SIZE_M, "image side, px": MAX_IMAGE_SIDE_PX, "image pixels": MAX_IMAGE_PIXELS,
     "samples per pixel": MAX_SAMPLES_PER_PIXEL, "samples per frame": MAX_SAMPLES_PER_FRAME,
-    "range, m": MAX_RANGE_M, "seed": SEED_MAX, "document bytes": MAX_DOCUMENT_BYTES,
+    "range, m": MAX_RANGE_M, "seed": SEED_MAX, "local workers": MAX_LOCAL_WORKERS,
+    "candidate quads": MAX_CANDIDATE_QUADS, "document bytes": MAX_DOCUMENT_BYTES,
     "document depth": MAX_DOCUMENT_DEPTH, "document nodes": MAX_DOCUMENT_NODES,
 }
 

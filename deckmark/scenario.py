@@ -61,7 +61,7 @@ import re
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError, field_validator, model_validator
 
 from .errors import DeckmarkError
 from .limits import MAX_FRAMES_PER_LAYOUT, MAX_NEGATIVE_FRAMES, MAX_SAMPLES_PER_PIXEL, SEED_MAX
@@ -244,7 +244,7 @@ class Scenario(_Strict):
 
     name: str
     description: str = ""
-    seed: int = Field(default=0, ge=0, le=SEED_MAX)   # 32-bit: a larger one would alias another's frames
+    seed: StrictInt = Field(default=0, ge=0, le=SEED_MAX)   # 32-bit: a larger one would alias another's frames; true is no seed
     scene: str | dict[str, Any]
     overrides: dict[str, Any] = Field(default_factory=dict)
     spp: int | None = Field(default=None, ge=1, le=MAX_SAMPLES_PER_PIXEL)

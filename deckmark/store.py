@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import os
@@ -51,9 +52,33 @@ def _umask_mode() -> int:
     return 0o666 & ~mask
 
 
+DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
+
+
+def describe_os_error(exc: OSError, path: str | os.PathLike) -> str:
+    """One line for an operating-system fault on ``path``: a full disk said as such."""
+    if exc.errno in DISK_FULL:
+        return (f"{path}: cannot write (disk full); free some space and run the same command again "
+                f"(what was finished is kept)")
+    return f"{path}: {exc.strerror or exc.__class__.__name__}; expected a readable file in a writable folder"
+
+
 def _cannot_write(path: Path, exc: OSError) -> DeckmarkError:
+    if exc.errno in DISK_FULL:
+        return DeckmarkError("cannot write (disk full); free some space and run the same command again "
+                             "(what was finished is kept)", source=str(path))
     return DeckmarkError(f"cannot write the file ({exc.strerror or exc}); expected a path in a writable folder",
                          source=str(path))
+
+
+def _disk_full(folder: Path) -> bool:
+    # A library writer (OpenEXR) reports a full disk as a RuntimeError without the errno; the
+    # folder's free space tells. 1 MiB: less than any frame or table this suite writes needs.
+    try:
+        st = os.statvfs(folder)
+    except OSError:
+        return False
+    return st.f_bavail * st.f_frsize < 2**20
 
 
 def _temp_beside(path: Path, suffix: str) -> tuple[int, str]:
@@ -83,9 +108,11 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
             os.fsync(handle.fileno())
         os.chmod(tmp, _umask_mode())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise _cannot_write(path, exc) from None
         raise
     return path
 
@@ -120,10 +147,20 @@ class _AtomicPath:
 
     def __exit__(self, exc_type, exc, tb) -> None:
         if exc_type is None:
-            os.chmod(self.tmp, _umask_mode())
-            os.replace(self.tmp, self.path)
-        elif self.tmp.exists():
-            self.tmp.unlink()
+            try:
+                os.chmod(self.tmp, _umask_mode())
+                os.replace(self.tmp, self.path)
+            except OSError as err:
+                self.tmp.unlink(missing_ok=True)
+                raise _cannot_write(self.path, err) from None
+            return
+        self.tmp.unlink(missing_ok=True)
+        # an OSError about another file (an input read inside the block) is not this file's
+        if isinstance(exc, OSError) and (exc.errno in DISK_FULL or exc.filename in (None, str(self.tmp))):
+            raise _cannot_write(self.path, exc) from None
+        if isinstance(exc, Exception) and not isinstance(exc, DeckmarkError) and (
+                "No space left on device" in str(exc) or _disk_full(self.path.parent)):
+            raise _cannot_write(self.path, OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))) from None
 
 
 # -- caches that verify what they vouch for ---------------------------------------------------

@@ -147,9 +147,12 @@ def aruco_grid_board(dictionary: str, markers_x: int, markers_y: int, marker_len
     margin = _non_negative(margin_m, "margin", source)
     d = _dictionary(dictionary, source)
     family = ARUCO_PREFIX + _dict_name(dictionary)
+    check_id(family, first_id, source=source, field="first_id")
+    available = family_geometry(family, source=source).ncodes
+    if int(first_id) + nx * ny > available:  # counted before a list of nx * ny ids is made
+        raise DeckmarkError(f"a {nx} x {ny} grid from id {first_id} needs ids up to {int(first_id) + nx * ny - 1:,}; "
+                            f"{_dict_name(dictionary)} has ids 0 to {available - 1}", source=source, field="markers")
     ids = list(range(int(first_id), int(first_id) + nx * ny))
-    check_id(family, ids[0], source=source, field="first_id")
-    check_id(family, ids[-1], source=source, field="first_id")
     board = cv2.aruco.GridBoard((nx, ny), length, sep, d, np.array(ids, dtype=np.int32))
     width = nx * length + (nx - 1) * sep + 2 * margin
     height = ny * length + (ny - 1) * sep + 2 * margin
@@ -193,6 +196,12 @@ def charuco_board(dictionary: str, squares_x: int, squares_y: int, square_length
     margin = _non_negative(margin_m, "margin", source)
     d = _dictionary(dictionary, source)
     family = ARUCO_PREFIX + _dict_name(dictionary)
+    # the board holds nx * ny // 2 markers; checked before OpenCV builds it, which for a board
+    # far past the dictionary (1000 x 1000) spends minutes
+    available = family_geometry(family, source=source).ncodes
+    if nx * ny // 2 > available:
+        raise DeckmarkError(f"a {nx} x {ny} board holds {nx * ny // 2:,} markers; {_dict_name(dictionary)} has "
+                            f"{available}", source=source, field="squares")
     board = cv2.aruco.CharucoBoard((nx, ny), sq, ml, d)
     board.setLegacyPattern(bool(legacy_pattern))
     ids = [int(i) for i in np.asarray(board.getIds()).ravel()]

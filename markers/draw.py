@@ -116,7 +116,8 @@ def family_geometry(family: str, *, source: str | None = None) -> TagGeometry:
     try:
         fam = _family(family)
     except DeckmarkError as exc:
-        raise DeckmarkError(exc.message, source=source or exc.source, field="family") from None
+        # a family file's own fault names that file and its field
+        raise DeckmarkError(exc.message, source=exc.source or source, field=exc.field or "family") from None
     layout = fam.layout
     return TagGeometry(family, "apriltag", int(layout.total_width), int(layout.width_at_border),
                        int(layout.border_start), layout.hole, int(fam.ncodes))

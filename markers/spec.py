@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from deckmark.errors import DeckmarkError
-from deckmark.limits import load_json_document
+from deckmark.limits import MIN_TAG_SIZE_M, load_json_document
 from deckmark.store import write_json
 
 from .draw import check_id, family_geometry, is_aruco
@@ -145,6 +145,9 @@ def place_tag(family: str, tag_id: int, center_xy_m, total_size_m: float, *, lev
     if not (isinstance(total_size_m, (int, float)) and math.isfinite(total_size_m) and total_size_m > 0):
         raise DeckmarkError(f"expected a positive tag size in metres, got {total_size_m!r}",
                             source=source, field="total_size_m")
+    if total_size_m < MIN_TAG_SIZE_M:
+        raise DeckmarkError(f"a tag {total_size_m * 1e3:.3g} mm across cannot be printed or seen; expected at "
+                            f"least {MIN_TAG_SIZE_M * 1e3:g} mm", source=source, field="total_size_m")
     at_border = total_size_m * geom.width_at_border / geom.total_width
     c = np.array([float(center_xy_m[0]), float(center_xy_m[1]), 0.0])
     corners = np.zeros((4, 3))
@@ -306,6 +309,11 @@ def validate_spec(spec: ArraySpec, *, source: str | None = None) -> ArraySpec:
     return spec
 
 
+_SPEC_KEYS = {"format", "version", "name", "kind", "width_m", "height_m", "background", "description",
+              "conventions", "tags", "board", "extra"}
+_TAG_KEYS = ("family", "id", "level", "size_at_border_m", "total_size_m", "corners_m", "center_m")
+
+
 def spec_from_dict(d: dict, *, source: str | None = None) -> ArraySpec:
     """An ArraySpec from its JSON object, validated."""
     src = source or "array spec"
@@ -318,6 +326,11 @@ def spec_from_dict(d: dict, *, source: str | None = None) -> ArraySpec:
     for key in ("name", "kind", "width_m", "height_m", "tags"):
         if key not in d:
             raise DeckmarkError("missing", source=src, field=key)
+    # a misspelt field (widht_m) would otherwise be dropped without a word
+    unknown = sorted(set(d) - _SPEC_KEYS, key=str)
+    if unknown:
+        raise DeckmarkError(f"unknown field; expected only {', '.join(sorted(_SPEC_KEYS))}", source=src,
+                            field=str(unknown[0]))
     if not isinstance(d["tags"], list):
         raise DeckmarkError("expected a list of tags", source=src, field="tags")
     tags = []
@@ -325,9 +338,13 @@ def spec_from_dict(d: dict, *, source: str | None = None) -> ArraySpec:
         fld = f"tags[{i}]"
         if not isinstance(td, dict):
             raise DeckmarkError("expected an object", source=src, field=fld)
-        for key in ("family", "id", "level", "size_at_border_m", "total_size_m", "corners_m", "center_m"):
+        for key in _TAG_KEYS:
             if key not in td:
                 raise DeckmarkError("missing", source=src, field=f"{fld}.{key}")
+        for key in td:
+            if key not in _TAG_KEYS:
+                raise DeckmarkError(f"unknown field; expected only {', '.join(_TAG_KEYS)}", source=src,
+                                    field=f"{fld}.{key}")
         if not isinstance(td["family"], str):
             raise DeckmarkError(f"expected a family name, got {td['family']!r}", source=src, field=f"{fld}.family")
         for key in ("id", "level"):

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import json
+import math
 
 import click
 
 from deckmark.errors import DeckmarkError
-from deckmark.limits import MAX_IMAGE_SIDE_PX, MAX_SAMPLES_PER_PIXEL, load_document
+from deckmark.limits import MAX_FRAMES_PER_LAYOUT, MAX_IMAGE_SIDE_PX, MAX_SAMPLES_PER_PIXEL, load_document
 
 from .variant import KNOWN_VARIANTS
 
@@ -40,7 +41,15 @@ def _grid(sets: tuple[str, ...], sweeps: tuple[str, ...], width: int | None, hei
         grid["camera.height_px"] = [height]
     for item in sweeps:
         key, values = _split(item, "--sweep", "FIELD=V1,V2,... (e.g. pose.range_m=2m,3m)")
+        if any(not v.strip() for v in values.split(",")):
+            raise DeckmarkError(f"an empty value in {item!r}; expected FIELD=V1,V2,... (e.g. pose.range_m=2m,3m)",
+                                source="--sweep", field=key)
         grid[key] = [_value(v, "--sweep", key) for v in values.split(",")]
+    # the product is counted before a scene is made for each point of it
+    total = math.prod(len(v) for v in grid.values())
+    if total > MAX_FRAMES_PER_LAYOUT:
+        raise DeckmarkError(f"the sweep is {total:,} frames per scene; expected at most {MAX_FRAMES_PER_LAYOUT:,}",
+                            source="--sweep")
     return grid
 
 
@@ -71,8 +80,12 @@ def cli(scenes, out_dir, spp, variant, width, height, sets, sweeps, preview, qui
     again; an interrupted run resumes. Prints one JSON line per frame (frame_id, scene, png,
     rendered, range_m, tags_in_image).
     """
+    from deckmark.store import check_output_file
+
     from .batch import contact_sheet, render_batch, scene_grid
 
+    if preview:  # -o is checked by render_batch, before any frame too
+        check_output_file(preview, "--preview")
     grid = _grid(sets, sweeps, width, height)
     specs = [spec for path in scenes for spec in scene_grid(path, grid)]
     records = render_batch(specs, out_dir, spp=spp, progress=not quiet, variant=variant)

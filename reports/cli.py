@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import click
@@ -47,8 +48,8 @@ def _check_out(out: str) -> Path:
 
 
 def _positive(value: float, option: str) -> float:
-    if not value > 0:
-        raise DeckmarkError(f"{value}; expected a positive number", source="command line", field=option)
+    if not (value > 0 and math.isfinite(value)):
+        raise DeckmarkError(f"{value}; expected a positive finite number", source="command line", field=option)
     return value
 
 

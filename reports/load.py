@@ -9,7 +9,6 @@ can say which part it cannot show. A table that is there must have every documen
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -72,10 +71,14 @@ def _read_table(path: Path, table: str) -> pd.DataFrame:
 
 
 def _read_run(path: Path) -> dict:
+    from deckmark.limits import load_json_document
+
     try:
-        run = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise DeckmarkError(f"not valid JSON: {exc}", source=str(path)) from None
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise DeckmarkError(f"cannot read it ({exc.strerror or exc.__class__.__name__})", source=str(path)) from None
+    # not UTF-8, nested too deep or not JSON: one line naming the file
+    run = load_json_document(raw, source=str(path), what="run metadata")
     if not isinstance(run, dict):
         raise DeckmarkError("expected a JSON object with the run's metadata "
                             f"(keys such as {list(RUN_KEYS)})", source=str(path))

@@ -55,12 +55,19 @@ class Budget:
     ipc: float = DEFAULT_IPC
 
     def __post_init__(self) -> None:
-        for name in ("rate_hz", "memory_mb", "clock_hz", "ipc"):
+        for name, most in _MOST.items():
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-                raise DeckmarkError(f"{value!r}; expected a positive number", source="budget", field=name)
-        if isinstance(self.cores, bool) or not isinstance(self.cores, int) or self.cores < 1:
-            raise DeckmarkError(f"{self.cores!r}; expected a whole number >= 1", source="budget", field="cores")
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0 \
+                    or value > most:
+                raise DeckmarkError(f"{value!r}; expected a positive number up to {most:g}", source="budget", field=name)
+        if isinstance(self.cores, bool) or not isinstance(self.cores, int) or not 1 <= self.cores <= MAX_CORES:
+            raise DeckmarkError(f"{self.cores!r}; expected a whole number >= 1, at most {MAX_CORES}", source="budget",
+                                field="cores")
+
+
+# far above any small camera's and far below what would make the model's figures meaningless
+_MOST = {"rate_hz": 1e6, "memory_mb": 2.0**20, "clock_hz": 1e11, "ipc": 16.0}
+MAX_CORES = 256
 
 
 DEFAULT_BUDGET = Budget()

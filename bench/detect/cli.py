@@ -38,9 +38,18 @@ def read_image(path: str) -> np.ndarray:
     if not p.is_file():
         raise DeckmarkError("no such image file; expected an 8-bit image (PNG, JPEG, PGM, TIFF ...)", source=path,
                             field="image")
-    img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+    # a broken file is our one line, without OpenCV's own log line before it
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+    try:
+        img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+    except cv2.error:  # a header claiming more pixels than OpenCV will decode
+        img = None
+    finally:
+        cv2.utils.logging.setLogLevel(level)
     if img is None:
-        raise DeckmarkError("cannot read the image (expected PNG, JPEG, PGM, TIFF ...)", source=path, field="image")
+        raise DeckmarkError("cannot read the image (expected PNG, JPEG, PGM, TIFF ... of at most 2^30 pixels)",
+                            source=path, field="image")
     if img.ndim == 3 and img.shape[2] in (3, 4) and img.dtype == np.uint8:
         img = cv2.cvtColor(img, cv2.COLOR_BGRA2GRAY if img.shape[2] == 4 else cv2.COLOR_BGR2GRAY)
     return as_image_u8(img, source=path)
@@ -166,6 +175,10 @@ def cli(images, detector, family, bits_corrected, quad_decimate, quad_sigma, ref
     if not 0.0 <= critical_angle_deg <= 90.0:
         raise DeckmarkError(f"expected an angle from 0 to 90 degrees, got {critical_angle_deg:g}",
                             source="command line", field="--critical-angle-deg")
+    if aruco_param and detector not in ("aruco", "charuco"):
+        # the apriltag detector would ignore them without a word
+        raise DeckmarkError(f"OpenCV detector parameters do not apply to --detector {detector}; expected them with "
+                            f"--detector aruco or charuco", source="command line", field="--aruco-param")
     try:
         config = DetectorConfig(detector=detector, family=family, bits_corrected=bits_corrected,
                                 quad_decimate=quad_decimate, quad_sigma=quad_sigma, refine_edges=refine_edges,

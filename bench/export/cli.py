@@ -16,7 +16,7 @@ _OPTIONS = [
                       "where the file system does not allow links)."),
     click.option("--frames-dir", type=click.Path(file_okay=False, path_type=Path), default=None,
                  help="A bench run's frame cache, where it ran with --frames-dir (default RUN_DIR)."),
-    click.option("--arrays", "array_dirs", multiple=True, type=click.Path(file_okay=False, path_type=Path),
+    click.option("--arrays", "array_dirs", multiple=True, type=click.Path(exists=True, file_okay=False, path_type=Path),
                  help="Folder with the frames' array specs (<name>.array.json), searched before "
                       "scenarios/markers (repeatable)."),
     click.option("--no-progress", is_flag=True, help="No progress bars."),

@@ -45,6 +45,8 @@ import numpy as np
 
 from deckmark.errors import DeckmarkError
 from deckmark.families.family import Family
+from deckmark.limits import (MAX_CANDIDATE_QUADS, MAX_LOCAL_WORKERS, MAX_NEGATIVE_FRAMES, MAX_SAMPLES_PER_PIXEL,
+                             SEED_MAX)
 from deckmark.families.theory import MAX_BITS_CORRECTED, decode_table
 from deckmark.store import content_hash
 
@@ -166,9 +168,11 @@ class HarnessConfig:
     progress: bool = True
 
     def __post_init__(self) -> None:
-        def whole(value: Any, option: str, low: int, what: str) -> int:
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-                raise DeckmarkError(f"expected {what}, got {value!r}", source=option)
+        def whole(value: Any, option: str, low: int, what: str, high: int | None = None) -> int:
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low or (
+                    high is not None and value > high):
+                bound = f" up to {high:,}" if high is not None else ""
+                raise DeckmarkError(f"expected {what}{bound}, got {value!r}", source=option)
             return int(value)
 
         if isinstance(self.families, str) or not self.families:
@@ -186,13 +190,13 @@ class HarnessConfig:
                                     f"{MAX_BITS_CORRECTED} bits (quick_decode_init)", source="--bits")
         if len(set(self.bits)) != len(self.bits):
             raise DeckmarkError(f"bits repeat in {list(self.bits)}; expected each once", source="--bits")
-        whole(self.quads, "--quads", 1, "a positive whole number of candidate quads")
-        whole(self.seed, "--seed", 0, "a whole number >= 0")
+        whole(self.quads, "--quads", 1, "a positive whole number of candidate quads", MAX_CANDIDATE_QUADS)
+        whole(self.seed, "--seed", 0, "a whole number >= 0", SEED_MAX)
         whole(self.frames_per_chunk, "--frames-per-chunk", 1, "a positive whole number of frames")
-        whole(self.workers, "--workers", 1, "a positive whole number of worker processes")
-        whole(self.rendered_frames, "--rendered-frames", 0, "zero or more frames")
+        whole(self.workers, "--workers", 1, "a positive whole number of worker processes", MAX_LOCAL_WORKERS)
+        whole(self.rendered_frames, "--rendered-frames", 0, "zero or more frames", MAX_NEGATIVE_FRAMES)
         if self.spp is not None:
-            whole(self.spp, "--spp", 1, "a positive whole number of samples per pixel")
+            whole(self.spp, "--spp", 1, "a positive whole number of samples per pixel", MAX_SAMPLES_PER_PIXEL)
         m = self.max_decode_table_mb
         if isinstance(m, bool) or not isinstance(m, (int, float, np.integer, np.floating)) or not (
                 math.isfinite(m) and m > 0):
