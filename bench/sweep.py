@@ -37,7 +37,7 @@ from deckmark import __version__
 from deckmark.errors import DeckmarkError
 from deckmark.limits import MAX_LOCAL_WORKERS, MAX_SAMPLES_PER_PIXEL
 from deckmark.scenario import Scenario, load_scenario
-from deckmark.store import check_output_folder, claimed, content_hash, write_json
+from deckmark.store import DISK_FULL, check_output_folder, claimed, content_hash, describe_os_error, write_json
 
 from . import metrics, results
 from .scenario_run import Plan, build_plan
@@ -422,6 +422,17 @@ class _LazyFileHandler(logging.FileHandler):
         Path(self.baseFilename).parent.mkdir(parents=True, exist_ok=True)
         return super()._open()
 
+    # a log that cannot be written (a full disk) is lost quietly: logging's own report is a
+    # traceback on the terminal, and the run's one error line already says what is wrong
+    def handleError(self, record: logging.LogRecord) -> None:
+        pass
+
+    def close(self) -> None:
+        try:
+            super().close()
+        except OSError:
+            pass
+
 
 @contextmanager
 def _dask_log(path: Path | None) -> Iterator[None]:
@@ -616,6 +627,8 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames
     except Exception as exc:  # the cluster itself failed: a lost scheduler or worker, a cancelled task
         from distributed.client import FutureCancelledError
 
+        if isinstance(exc, OSError) and exc.errno in DISK_FULL:  # not the cluster's fault
+            raise DeckmarkError(describe_os_error(exc, exc.filename or out_dir)) from None
         if isinstance(exc, (FutureCancelledError, OSError, TimeoutError)) or type(exc).__name__ in (
                 "CommClosedError", "KilledWorker", "CancelledError"):
             raise DeckmarkError(f"the Dask cluster failed mid-run ({type(exc).__name__}); what finished is kept: "

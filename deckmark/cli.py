@@ -97,16 +97,40 @@ def cli() -> None:
     """
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the main thread is, so that the writes under way clean up as on Ctrl-C."""
+
+
+def _terminate(signum, frame) -> None:
+    raise _Terminated()
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: bad input is printed as one line, never as a traceback."""
+    import signal
+    import threading
+
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        return _main(argv)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv: list[str] | None) -> int:
     try:
         cli.main(args=argv, prog_name="deckmark", standalone_mode=False)
     except DeckmarkError as exc:
         click.echo(f"error: {exc}", err=True)
         return 2
-    except click.exceptions.Abort:
-        click.echo("aborted", err=True)
-        return 130
+    except click.exceptions.Abort as exc:
+        # click turns Ctrl-C into Abort; SIGTERM arrives the same way
+        terminated = isinstance(exc.__context__, _Terminated)
+        click.echo(f"{'terminated' if terminated else 'interrupted'}; rerun the same command to resume", err=True)
+        return 143 if terminated else 130
     except click.UsageError as exc:
         # one line like every other bad input (click's own form is three, usage and hint included)
         command = exc.ctx.command_path if exc.ctx is not None else "deckmark"
@@ -127,9 +151,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except click.exceptions.Exit as exc:
         return exc.exit_code
-    except KeyboardInterrupt:
-        click.echo("interrupted; rerun the same command to resume", err=True)
-        return 130
+    except KeyboardInterrupt as exc:
+        terminated = isinstance(exc, _Terminated)
+        click.echo(f"{'terminated' if terminated else 'interrupted'}; rerun the same command to resume", err=True)
+        return 143 if terminated else 130
     return 0
 
 
