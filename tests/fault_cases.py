@@ -257,7 +257,7 @@ for name, extra, words in [
     case(f"bench-cli-{name}", "cluster" if "scheduler" in name else "arguments",
          ["bench", GOOD, "-o", OUT, *extra], *words)
 case("bench-scenario-argument-missing", "arguments", ["bench"], "SCENARIO")
-case("bench-out-is-a-file", "outputs", ["bench", GOOD, "-o", "{d}/f"], "f", "is a file", files={"f": "x"})
+case("bench-out-is-a-file", "outputs", ["bench", GOOD, "-o", "{d}/f"], "{d}/f", "is a file", files={"f": "x"})
 case("bench-out-under-a-file", "outputs", ["bench", GOOD, "-o", "{d}/f/out"], "is a file", files={"f": "x"})
 case("bench-frames-dir-a-file", "outputs", ["bench", GOOD, "-o", OUT, "--frames-dir", "{d}/f"], "--frames-dir",
      files={"f": "x"})
@@ -334,7 +334,7 @@ for name, extra, words in [
 ]:
     case(f"render-cli-{name}", "arguments", ["render", "{d}/sc.yaml", "-o", OUT, *extra], *words,
          files={**GOOD_SCENE, "f": "x"})
-case("render-out-is-a-file", "outputs", ["render", "{d}/sc.yaml", "-o", "{d}/f"], "f",
+case("render-out-is-a-file", "outputs", ["render", "{d}/sc.yaml", "-o", "{d}/f"], "{d}/f",
      files={**GOOD_SCENE, "f": "x"})
 case("render-out-read-only", "outputs", ["render", "{d}/sc.yaml", "-o", "{ro}/out"], "Read-only",
      files=GOOD_SCENE)
@@ -377,9 +377,9 @@ case("families-export-format", "arguments", ["families", "export", "tag16h5", "-
 case("families-export-out-a-folder", "outputs", ["families", "export", "tag16h5", "--format", "json", "-o", "{d}"],
      "{d}")
 case("families-export-out-under-a-file", "outputs",
-     ["families", "export", "tag16h5", "--format", "json", "-o", "{d}/f/x.json"], "f", files={"f": "x"})
+     ["families", "export", "tag16h5", "--format", "json", "-o", "{d}/f/x.json"], "{d}/f", files={"f": "x"})
 case("families-export-c-out-a-file", "outputs", ["families", "export", "tag16h5", "--format", "c", "-o", "{d}/f"],
-     "f", files={"f": "x"})
+     "{d}/f", files={"f": "x"})
 case("families-export-opencv-empty-subset", "files",
      ["families", "export", "{d}/fam.json", "--format", "opencv", "-o", "{d}/out.yml"], "fam.json",
      files={"fam.json": family(codes=[])})
@@ -439,7 +439,7 @@ for name, extra, word in [
     case(f"markers-tag-{name}", "arguments", ["markers", "tag", *extra, *size, "-o", M], word,
          files={"famfile": bytes(range(256))})
 case("markers-tag-out-under-a-file", "outputs", ["markers", "tag", "tag36h11", "0", "--size", "6in", "-o", "{d}/f/m"],
-     "f", files={"f": "x"})
+     "{d}/f", files={"f": "x"})
 case("markers-tag-out-read-only", "outputs", ["markers", "tag", "tag36h11", "0", "--size", "6in", "-o", "{ro}/m"],
      "Read-only")
 REC = ["markers", "array", "recursive", "--size", "24in", "-o", M]
@@ -559,7 +559,7 @@ for name, extra, word in [
     ("camera-binary", ["--camera", "{d}/famfile"], "famfile"),
     ("aruco-param-on-apriltag", ["--aruco-param", "adaptiveThreshWinSizeMin=3"], "--aruco-param"),
     ("json-a-folder", ["--json", "{d}"], "--json"),
-    ("json-under-a-file", ["--json", "{d}/f/x.json"], "f"),
+    ("json-under-a-file", ["--json", "{d}/f/x.json"], "{d}/f"),
     ("detector-unknown", ["--detector", "magic"], "--detector"),
 ]:
     case(f"detect-cli-{name}", "arguments", [*DET, *extra, PNG], word, files={"famfile": bytes(range(256)), "f": "x"})
@@ -631,7 +631,7 @@ for name, extra, word in [
     ("frames-dir-a-file", ["--frames-dir", "{d}/f"], "--frames-dir"),
 ]:
     case(f"falsepos-{name}", "arguments", [*FP, *extra], word, files={"famfile": bytes(range(256)), "f": "x"})
-case("falsepos-out-a-file", "outputs", [*FP[:1], "-o", "{d}/f", *FP[3:]], "f", files={"f": "x"})
+case("falsepos-out-a-file", "outputs", [*FP[:1], "-o", "{d}/f", *FP[3:]], "{d}/f", files={"f": "x"})
 
 # report: results folders, damaged or not one; options
 RUN = "{d}/r"
@@ -656,7 +656,7 @@ for name, make in RESULT_FAULTS.items():
     for report in ("layout", "sweep", "thesis", "lens"):
         if report != "layout" and name not in ("missing", "frames-truncated", "results-wrong-table", "run-json-binary"):
             continue
-        case(f"report-{report}-{name}", "caches", ["report", report, RUN, "-o", "{d}/rep.html"], "r", files=files)
+        case(f"report-{report}-{name}", "caches", ["report", report, RUN, "-o", "{d}/rep.html"], "{d}/r", files=files)
 case("report-no-results", "arguments", ["report", "layout", "-o", "{d}/rep.html"], "RESULTS")
 for name, extra, word in [
     ("range-min-words", ["--range-min", "near"], "--range-min"),
@@ -670,7 +670,7 @@ for name, extra, word in [
     ("budget-negative", ["--budget-hz", "-1"], "--budget-hz"),
     ("budget-inf", ["--budget-hz", "inf"], "--budget-hz"),
     ("out-a-folder", ["-o", "{d}"], "-o"),
-    ("out-under-a-file", ["-o", "{d}/f/rep.html"], "f"),
+    ("out-under-a-file", ["-o", "{d}/f/rep.html"], "{d}/f"),
     ("out-read-only", ["-o", "{ro}/rep.html"], "Read-only"),
 ]:
     argv = ["report", "layout", "{run}", *(["-o", "{d}/rep.html"] if "-o" not in extra else []), *extra]
@@ -708,10 +708,10 @@ for name, make in EXPORT_FAULTS.items():
     for fmt in ("coco", "bop"):
         if fmt == "bop" and name not in ("missing", "truth-truncated", "png-swapped"):
             continue
-        case(f"export-{fmt}-{name}", "caches", ["export", fmt, RUN, "-o", OUT, "--no-progress"], "r", files=files)
+        case(f"export-{fmt}-{name}", "caches", ["export", fmt, RUN, "-o", OUT, "--no-progress"], "{d}/r", files=files)
 for name, extra, word in [
-    ("out-a-file", ["-o", "{d}/f"], "f"),
-    ("out-not-empty", ["-o", "{d}/full"], "full"),
+    ("out-a-file", ["-o", "{d}/f"], "{d}/f"),
+    ("out-not-empty", ["-o", "{d}/full"], "{d}/full"),
     ("arrays-missing", ["-o", OUT, "--arrays", "{d}/none"], "--arrays"),
     ("frames-dir-a-file", ["-o", OUT, "--frames-dir", "{d}/f"], "--frames-dir"),
     ("bop-scale-zero", ["-o", OUT, "--pinhole-scale", "0"], "--pinhole-scale"),
