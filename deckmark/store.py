@@ -221,16 +221,25 @@ def verify_manifest(folder: str | os.PathLike, names: list[str]) -> list[str]:
     return check_digests(folder, {n: manifest[n] for n in names})
 
 
-def seal(obj: Any) -> dict[str, Any]:
-    """``obj`` with the SHA-256 of its canonical JSON, for a cache file that checks itself."""
-    return {"sha256": hashlib.sha256(canonical_json(obj).encode()).hexdigest(), "content": obj}
+def _seal_digest(obj: Any, name: str | None) -> str:
+    return hashlib.sha256(canonical_json(obj if name is None else [name, obj]).encode()).hexdigest()
 
 
-def unseal(data: Any) -> Any:
-    """The content of a :func:`seal`; ValueError when the seal does not match it."""
+def seal(obj: Any, name: str | None = None) -> dict[str, Any]:
+    """``obj`` with the SHA-256 of its canonical JSON, for a cache file that checks itself.
+
+    ``name`` (the cache key the file is stored under) is sealed with it, so that a valid entry
+    copied over another's name fails too instead of answering for it.
+    """
+    return {"sha256": _seal_digest(obj, name), "content": obj}
+
+
+def unseal(data: Any, name: str | None = None) -> Any:
+    """The content of a :func:`seal` made with the same ``name``; ValueError when the seal does
+    not match it."""
     if not isinstance(data, dict) or set(data) != {"sha256", "content"}:
         raise ValueError("not a sealed record")
-    if hashlib.sha256(canonical_json(data["content"]).encode()).hexdigest() != data["sha256"]:
+    if _seal_digest(data["content"], name) != data["sha256"]:
         raise ValueError("its content does not match its seal")
     return data["content"]
 

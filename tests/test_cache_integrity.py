@@ -41,6 +41,11 @@ def test_seal_round_trips_and_refuses_a_changed_record():
         store.unseal(sealed)
     with pytest.raises(ValueError):
         store.unseal(record)
+    # sealed under its key: the same valid record under another key's name fails
+    keyed = store.seal(record, name="a1")
+    assert store.unseal(keyed, name="a1") == record
+    with pytest.raises(ValueError, match="seal"):
+        store.unseal(keyed, name="b2")
 
 
 def _compare(a: Path, b: Path) -> None:
@@ -106,3 +111,65 @@ def test_two_runs_on_one_folder_render_every_frame_once(tmp_path):
     # 6 frames and 6 parts between them, each made by one run only
     assert sum(rendered) == 6 and sum(scored) == 6, (rendered, scored)
     assert len(list((out / "frames").glob("*.png"))) == 6
+
+
+def test_damaged_merged_tables_are_made_again_from_the_parts(clean, tmp_path):
+    out = tmp_path / "run"
+    shutil.copytree(clean, out)
+    (out / "results.parquet").write_bytes((out / "results.parquet").read_bytes()[:100])
+    (out / "frames.parquet").write_bytes(b"PAR1" + bytes(500) + b"PAR1")
+    (out / "poses.parquet").unlink()
+    (out / "summary.csv").write_text("")
+    (out / "run.json").write_text("{")
+    result = run_scenario(TINY, out, progress=False)
+    assert result.frames_rendered == 0 and result.parts_written == 0
+    _compare(out, clean)
+    pd.testing.assert_frame_equal(pd.read_csv(out / "summary.csv").drop(columns=list(TIMINGS), errors="ignore"),
+                                  pd.read_csv(clean / "summary.csv").drop(columns=list(TIMINGS), errors="ignore"))
+
+
+@pytest.mark.parametrize("damage", ["truncated", "edited", "another-entry"])
+def test_a_damaged_emulated_arm_cost_entry_is_redone(damage, capfd):
+    import json
+    import time
+
+    import numpy as np
+
+    from deckmark.bench.armcost.cost import frame_costs
+    from deckmark.bench.armcost.toolchain import cache_dir, find_tools
+    from deckmark.errors import MissingToolError
+
+    try:
+        find_tools()
+    except MissingToolError as exc:
+        pytest.skip(f"ARM cross tools not installed (scripts/setup.d/30-armcost.sh installs them): {exc}")
+    results = cache_dir() / "results"
+    # images of their own (random, seeded by the clock), so the entries are this test's alone
+    rng = np.random.default_rng(time.time_ns())
+    images = [(rng.random((120, 160)) * 255).astype(np.uint8) for _ in range(2)]
+    config = {"family": "tag16h5", "bits_corrected": 0}
+    before = set(results.glob("*.json")) if results.is_dir() else set()
+    first = frame_costs([images[0]], config)
+    frame_costs([images[1]], config)
+    ours = sorted(set(results.glob("*.json")) - before, key=lambda p: p.stat().st_mtime_ns)
+    assert len(ours) == 2
+    try:
+        entry, other = ours
+        if damage == "truncated":
+            entry.write_text(entry.read_text()[:40])
+        elif damage == "edited":  # still valid JSON, one count changed
+            data = json.loads(entry.read_text())
+            data["content"]["heap_peak_bytes"] += 1
+            entry.write_text(json.dumps(data))
+        else:  # a valid, sealed entry under this entry's name
+            entry.write_bytes(other.read_bytes())
+        capfd.readouterr()
+        again = frame_costs([images[0]], config)
+        err = capfd.readouterr().err
+        assert err.count("failed its check") == 1 and entry.name in err, err
+        assert again == first
+        assert store.unseal(json.loads(entry.read_text()), name=entry.stem)  # redone and sealed again
+        assert frame_costs([images[0]], config) == first and "failed" not in capfd.readouterr().err
+    finally:
+        for p in ours:
+            p.unlink(missing_ok=True)

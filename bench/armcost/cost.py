@@ -94,7 +94,7 @@ def frame_costs(images: Sequence[Any], config: DetectorConfig | dict, budget: Bu
     run: dict | None = None
     if use_cache and cached.is_file():
         try:
-            run = unseal(json.loads(cached.read_text()))
+            run = unseal(json.loads(cached.read_text()), name=key)
         except (OSError, UnicodeDecodeError, json.JSONDecodeError, ValueError) as exc:
             report_redo(f"emulated A33 cost {cached.name}", [f"{exc.__class__.__name__}: {exc}"])
             run = None
@@ -112,7 +112,7 @@ def frame_costs(images: Sequence[Any], config: DetectorConfig | dict, budget: Bu
                    "detections": [[{"id": d["id"], "hamming": d["hamming"]} for d in f] for f in r.detections],
                    "heap_peak_bytes": r.heap_peak_bytes, "image_bytes": r.image_bytes}
         if use_cache:
-            write_json(cached, seal(run))  # checked on reuse: a damaged entry is redone, not trusted
+            write_json(cached, seal(run, name=key))  # checked on reuse: a damaged entry is redone, not trusted
     settings = {k: v for k, v in config.to_dict().items() if k != "aruco_params"}
     records = []
     peak_mb = (run["heap_peak_bytes"] + run["image_bytes"]) / MIB
