@@ -244,7 +244,7 @@ class Scenario(_Strict):
 
     name: str
     description: str = ""
-    seed: StrictInt = Field(default=0, ge=0, le=SEED_MAX)   # 32-bit: a larger one would alias another's frames; true is no seed
+    seed: StrictInt = Field(default=0, ge=0, le=SEED_MAX)   # 32-bit, else it aliases; `true` is not 1
     scene: str | dict[str, Any]
     overrides: dict[str, Any] = Field(default_factory=dict)
     spp: int | None = Field(default=None, ge=1, le=MAX_SAMPLES_PER_PIXEL)

@@ -55,25 +55,26 @@ def _umask_mode() -> int:
 DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
 
 
+_FULL_WORDS = "cannot write (disk full); free some space and run the same command again (what was finished is kept)"
+
+
 def describe_os_error(exc: OSError, path: str | os.PathLike) -> str:
     """One line for an operating-system fault on ``path``: a full disk said as such."""
     if exc.errno in DISK_FULL:
-        return (f"{path}: cannot write (disk full); free some space and run the same command again "
-                f"(what was finished is kept)")
+        return f"{path}: {_FULL_WORDS}"
     return f"{path}: {exc.strerror or exc.__class__.__name__}; expected a readable file in a writable folder"
 
 
 def _cannot_write(path: Path, exc: OSError) -> DeckmarkError:
     if exc.errno in DISK_FULL:
-        return DeckmarkError("cannot write (disk full); free some space and run the same command again "
-                             "(what was finished is kept)", source=str(path))
+        return DeckmarkError(_FULL_WORDS, source=str(path))
     return DeckmarkError(f"cannot write the file ({exc.strerror or exc}); expected a path in a writable folder",
                          source=str(path))
 
 
 def _disk_full(folder: Path) -> bool:
     # A library writer (OpenEXR) reports a full disk as a RuntimeError without the errno; the
-    # folder's free space tells. 1 MiB: less than any frame or table this suite writes needs.
+    # folder's free space tells: under 1 MiB left after a writer failed, the disk is the cause.
     try:
         st = os.statvfs(folder)
     except OSError:

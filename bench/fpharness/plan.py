@@ -45,9 +45,9 @@ import numpy as np
 
 from deckmark.errors import DeckmarkError
 from deckmark.families.family import Family
+from deckmark.families.theory import MAX_BITS_CORRECTED, decode_table
 from deckmark.limits import (MAX_CANDIDATE_QUADS, MAX_LOCAL_WORKERS, MAX_NEGATIVE_FRAMES, MAX_SAMPLES_PER_PIXEL,
                              SEED_MAX)
-from deckmark.families.theory import MAX_BITS_CORRECTED, decode_table
 from deckmark.store import content_hash
 
 from . import stream
