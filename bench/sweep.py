@@ -438,21 +438,27 @@ class _LazyFileHandler(logging.FileHandler):
 def _dask_log(path: Path | None) -> Iterator[None]:
     """Dask's own log (its task tracebacks among it) to ``path``, or nowhere; never to the terminal,
     where our one-line error says what went wrong."""
-    dist = logging.getLogger("distributed")
-    saved = (dist.handlers[:], dist.propagate, dist.level)
+    # Dask's configuration gives some loggers below "distributed" handlers of their own, not
+    # propagating (distributed.client: "Failed to reconnect to scheduler"); each goes to the file
+    loggers = [logging.getLogger("distributed")] + [
+        logger for name, logger in logging.root.manager.loggerDict.items()
+        if name.startswith("distributed.") and isinstance(logger, logging.Logger) and logger.handlers]
+    saved = [(logger.handlers[:], logger.propagate, logger.level) for logger in loggers]
     handler: logging.Handler = logging.NullHandler()
     if path is not None:
         handler = _LazyFileHandler(path)
         handler.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s"))
-    dist.handlers = [handler]
-    dist.propagate = False
-    dist.setLevel(logging.WARNING)
+    for logger in loggers:
+        logger.handlers = [handler]
+        logger.propagate = False
+        logger.setLevel(logging.WARNING)
     try:
         yield
     finally:
         handler.close()
-        dist.handlers, dist.propagate, _ = saved
-        dist.setLevel(saved[2])
+        for logger, (handlers, propagate, level) in zip(loggers, saved):
+            logger.handlers, logger.propagate = handlers, propagate
+            logger.setLevel(level)
 
 
 @contextmanager

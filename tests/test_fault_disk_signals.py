@@ -214,3 +214,55 @@ def test_a_signal_leaves_nothing_half_written_and_the_rerun_equals_a_clean_run(s
 
 def test_the_fixtures_scenario_has_the_frames_and_parts_the_phases_count(clean):
     assert len(list((clean / "frames").glob("*.png"))) == FRAMES and len(_parts(clean)) == PARTS
+
+
+# -- a cluster lost mid-run -------------------------------------------------------------------
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_scheduler_killed_mid_run_is_one_line_and_the_rerun_equals_a_clean_run(scenario, clean, tmp_path):
+    """A real scheduler and worker on 127.0.0.1; the scheduler is SIGKILLed once a frame is done."""
+    dask = Path(sys.executable).with_name("dask")
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    logs = open(tmp_path / "cluster.log", "wb")
+    scheduler = subprocess.Popen([str(dask), "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                                  "--no-dashboard"], cwd=ROOT, stdout=logs, stderr=logs, start_new_session=True)
+    worker = subprocess.Popen([str(dask), "worker", address, "--nthreads", "1", "--nworkers", "1",
+                               "--no-dashboard", "--host", "127.0.0.1", "--local-directory", str(tmp_path / "w")],
+                              cwd=ROOT, stdout=logs, stderr=logs, start_new_session=True)
+    out = tmp_path / "run"
+    bench = None
+    try:
+        bench = subprocess.Popen(DECKMARK + ["bench", str(scenario), "-o", str(out), "--scheduler", address,
+                                             "--no-progress"], cwd=ROOT, stdout=subprocess.PIPE,
+                                 stderr=subprocess.PIPE, text=True, start_new_session=True)
+        deadline = time.monotonic() + 180
+        while bench.poll() is None and not PHASES["render"](out) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert bench.poll() is None, bench.communicate()[1][-3000:]
+        scheduler.kill()
+        t0 = time.monotonic()
+        _, err = bench.communicate(timeout=90)
+        lost_s = time.monotonic() - t0
+    finally:
+        for proc in (bench, worker, scheduler):
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        logs.close()
+    line = _one_line(err)
+    assert bench.returncode == 2 and line.startswith("error: ") and "--scheduler" in line, err[-3000:]
+    assert "failed mid-run" in line and "run the same command again to resume" in line
+    assert lost_s < 60
+    _nothing_half_written(out)
+    # resumed on the in-process cluster: only what is missing is done, equal to a clean run
+    resumed = run_scenario(scenario, out, progress=False)
+    assert resumed.frames_rendered < FRAMES
+    _same_tables(out, clean)
