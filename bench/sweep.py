@@ -35,9 +35,9 @@ import pandas as pd
 
 from deckmark import __version__
 from deckmark.errors import DeckmarkError
-from deckmark.limits import MAX_SAMPLES_PER_PIXEL
+from deckmark.limits import MAX_LOCAL_WORKERS, MAX_SAMPLES_PER_PIXEL
 from deckmark.scenario import Scenario, load_scenario
-from deckmark.store import check_output_folder, claimed, content_hash, write_json
+from deckmark.store import DISK_FULL, check_output_folder, claimed, content_hash, describe_os_error, write_json
 
 from . import metrics, results
 from .scenario_run import Plan, build_plan
@@ -422,26 +422,43 @@ class _LazyFileHandler(logging.FileHandler):
         Path(self.baseFilename).parent.mkdir(parents=True, exist_ok=True)
         return super()._open()
 
+    # a log that cannot be written (a full disk) is lost quietly: logging's own report is a
+    # traceback on the terminal, and the run's one error line already says what is wrong
+    def handleError(self, record: logging.LogRecord) -> None:
+        pass
+
+    def close(self) -> None:
+        try:
+            super().close()
+        except OSError:
+            pass
+
 
 @contextmanager
 def _dask_log(path: Path | None) -> Iterator[None]:
     """Dask's own log (its task tracebacks among it) to ``path``, or nowhere; never to the terminal,
     where our one-line error says what went wrong."""
-    dist = logging.getLogger("distributed")
-    saved = (dist.handlers[:], dist.propagate, dist.level)
+    # Dask's configuration gives some loggers below "distributed" handlers of their own, not
+    # propagating (distributed.client: "Failed to reconnect to scheduler"); each goes to the file
+    loggers = [logging.getLogger("distributed")] + [
+        logger for name, logger in logging.root.manager.loggerDict.items()
+        if name.startswith("distributed.") and isinstance(logger, logging.Logger) and logger.handlers]
+    saved = [(logger.handlers[:], logger.propagate, logger.level) for logger in loggers]
     handler: logging.Handler = logging.NullHandler()
     if path is not None:
         handler = _LazyFileHandler(path)
         handler.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s"))
-    dist.handlers = [handler]
-    dist.propagate = False
-    dist.setLevel(logging.WARNING)
+    for logger in loggers:
+        logger.handlers = [handler]
+        logger.propagate = False
+        logger.setLevel(logging.WARNING)
     try:
         yield
     finally:
         handler.close()
-        dist.handlers, dist.propagate, _ = saved
-        dist.setLevel(saved[2])
+        for logger, (handlers, propagate, level) in zip(loggers, saved):
+            logger.handlers, logger.propagate = handlers, propagate
+            logger.setLevel(level)
 
 
 @contextmanager
@@ -454,7 +471,7 @@ def dask_client(scheduler: str | None = None, *, workers: int | None = None,
     import dask
     from distributed import Client, LocalCluster
 
-    if scheduler:
+    if scheduler is not None:
         with _dask_log(log_path):
             client = _connect(scheduler)
             try:
@@ -581,8 +598,12 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames
         raise DeckmarkError(f"expected a whole number of samples per pixel from 1 to {MAX_SAMPLES_PER_PIXEL}, "
                             f"got {spp!r}", source="--spp")
     spp = spp if spp is not None else sc.spp
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise DeckmarkError(f"expected a positive number of worker threads, got {workers!r}", source="--workers")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or not 1 <= workers <= MAX_LOCAL_WORKERS):
+        raise DeckmarkError(f"expected a whole number of worker threads from 1 to {MAX_LOCAL_WORKERS}, "
+                            f"got {workers!r}", source="--workers")
+    if scheduler is not None:
+        check_scheduler_address(scheduler)  # an empty or malformed address, before any work
     plan = build_plan(sc)  # validates every frame and configuration: nothing is written before
     out_dir = Path(out_dir)
     frames_root = Path(frames_dir) if frames_dir is not None else out_dir
@@ -612,6 +633,8 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames
     except Exception as exc:  # the cluster itself failed: a lost scheduler or worker, a cancelled task
         from distributed.client import FutureCancelledError
 
+        if isinstance(exc, OSError) and exc.errno in DISK_FULL:  # not the cluster's fault
+            raise DeckmarkError(describe_os_error(exc, exc.filename or out_dir)) from None
         if isinstance(exc, (FutureCancelledError, OSError, TimeoutError)) or type(exc).__name__ in (
                 "CommClosedError", "KilledWorker", "CancelledError"):
             raise DeckmarkError(f"the Dask cluster failed mid-run ({type(exc).__name__}); what finished is kept: "

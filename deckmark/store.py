@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import os
@@ -51,9 +52,34 @@ def _umask_mode() -> int:
     return 0o666 & ~mask
 
 
+DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
+
+
+_FULL_WORDS = "cannot write (disk full); free some space and run the same command again (what was finished is kept)"
+
+
+def describe_os_error(exc: OSError, path: str | os.PathLike) -> str:
+    """One line for an operating-system fault on ``path``: a full disk said as such."""
+    if exc.errno in DISK_FULL:
+        return f"{path}: {_FULL_WORDS}"
+    return f"{path}: {exc.strerror or exc.__class__.__name__}; expected a readable file in a writable folder"
+
+
 def _cannot_write(path: Path, exc: OSError) -> DeckmarkError:
+    if exc.errno in DISK_FULL:
+        return DeckmarkError(_FULL_WORDS, source=str(path))
     return DeckmarkError(f"cannot write the file ({exc.strerror or exc}); expected a path in a writable folder",
                          source=str(path))
+
+
+def _disk_full(folder: Path) -> bool:
+    # A library writer (OpenEXR) reports a full disk as a RuntimeError without the errno; the
+    # folder's free space tells: under 1 MiB left after a writer failed, the disk is the cause.
+    try:
+        st = os.statvfs(folder)
+    except OSError:
+        return False
+    return st.f_bavail * st.f_frsize < 2**20
 
 
 def _temp_beside(path: Path, suffix: str) -> tuple[int, str]:
@@ -83,9 +109,11 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
             os.fsync(handle.fileno())
         os.chmod(tmp, _umask_mode())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise _cannot_write(path, exc) from None
         raise
     return path
 
@@ -120,10 +148,20 @@ class _AtomicPath:
 
     def __exit__(self, exc_type, exc, tb) -> None:
         if exc_type is None:
-            os.chmod(self.tmp, _umask_mode())
-            os.replace(self.tmp, self.path)
-        elif self.tmp.exists():
-            self.tmp.unlink()
+            try:
+                os.chmod(self.tmp, _umask_mode())
+                os.replace(self.tmp, self.path)
+            except OSError as err:
+                self.tmp.unlink(missing_ok=True)
+                raise _cannot_write(self.path, err) from None
+            return
+        self.tmp.unlink(missing_ok=True)
+        # an OSError about another file (an input read inside the block) is not this file's
+        if isinstance(exc, OSError) and (exc.errno in DISK_FULL or exc.filename in (None, str(self.tmp))):
+            raise _cannot_write(self.path, exc) from None
+        if isinstance(exc, Exception) and not isinstance(exc, DeckmarkError) and (
+                "No space left on device" in str(exc) or _disk_full(self.path.parent)):
+            raise _cannot_write(self.path, OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))) from None
 
 
 # -- caches that verify what they vouch for ---------------------------------------------------
@@ -184,16 +222,25 @@ def verify_manifest(folder: str | os.PathLike, names: list[str]) -> list[str]:
     return check_digests(folder, {n: manifest[n] for n in names})
 
 
-def seal(obj: Any) -> dict[str, Any]:
-    """``obj`` with the SHA-256 of its canonical JSON, for a cache file that checks itself."""
-    return {"sha256": hashlib.sha256(canonical_json(obj).encode()).hexdigest(), "content": obj}
+def _seal_digest(obj: Any, name: str | None) -> str:
+    return hashlib.sha256(canonical_json(obj if name is None else [name, obj]).encode()).hexdigest()
 
 
-def unseal(data: Any) -> Any:
-    """The content of a :func:`seal`; ValueError when the seal does not match it."""
+def seal(obj: Any, name: str | None = None) -> dict[str, Any]:
+    """``obj`` with the SHA-256 of its canonical JSON, for a cache file that checks itself.
+
+    ``name`` (the cache key the file is stored under) is sealed with it, so that a valid entry
+    copied over another's name fails too instead of answering for it.
+    """
+    return {"sha256": _seal_digest(obj, name), "content": obj}
+
+
+def unseal(data: Any, name: str | None = None) -> Any:
+    """The content of a :func:`seal` made with the same ``name``; ValueError when the seal does
+    not match it."""
     if not isinstance(data, dict) or set(data) != {"sha256", "content"}:
         raise ValueError("not a sealed record")
-    if hashlib.sha256(canonical_json(data["content"]).encode()).hexdigest() != data["sha256"]:
+    if _seal_digest(data["content"], name) != data["sha256"]:
         raise ValueError("its content does not match its seal")
     return data["content"]
 
