@@ -19,6 +19,7 @@ MAX_FRAMES_PER_LAYOUT = 100_000     # positive frames per layout in one run (abo
 MAX_NEGATIVE_FRAMES = 100_000
 MAX_IDS = 65_536                    # ids in one id list: the largest family (tagStandard52h13) holds 48,714
 MIN_TAG_SIZE_M = 1e-3               # a printed tag under 1 mm (cells of 0.1 mm) cannot be printed or seen
+MAX_PRINT_SIDE_M = 100.0            # a printed marker's side: a helideck's whole landing area is about 30 m
 MAX_IMAGE_SIDE_PX = 8192
 MAX_IMAGE_PIXELS = 4096 * 4096      # rendered pixels of one frame
 MAX_SAMPLES_PER_PIXEL = 4096

@@ -24,6 +24,7 @@ import math
 from dataclasses import dataclass
 
 from deckmark.errors import DeckmarkError
+from deckmark.limits import MAX_PRINT_SIDE_M
 
 from .pages import STROKE_M, Fill, Lines, Page, Ring, Text, marker_fills, text_width_m
 from .paper import ORIENTATIONS, Paper, oriented
@@ -356,6 +357,11 @@ def layout_sheets(spec: ArraySpec, paper: Paper | None = None, *, named: bool = 
     if orientation not in ORIENTATIONS:  # refused even where no paper is given
         raise DeckmarkError(f"unknown orientation {orientation!r}; expected one of {', '.join(ORIENTATIONS)}",
                             source=source, field="orientation")
+    if not max(spec.width_m, spec.height_m) <= MAX_PRINT_SIDE_M:
+        # beyond this no sheet count or page is meaningful, and lengths lose the millimetres
+        # the layout adds to them
+        raise DeckmarkError(f"a {spec.width_m:g} x {spec.height_m:g} m marker is too large to print; expected "
+                            f"sides up to {MAX_PRINT_SIDE_M:g} m", source=source, field="size")
     if paper is None:
         # room for the crop marks around the marker, and for a label of full-size text under it
         extra = bool(lines or scale_bar)
