@@ -43,8 +43,9 @@ from . import metrics, results
 from .scenario_run import Plan, build_plan
 
 # part ids change with it: bump when scoring changes (2: edge refinement given the camera,
-# the ARM cost run with the full detector configuration; 3: the A33 model's settings per frame)
-BENCH_VERSION = "bench/3"
+# the ARM cost run with the full detector configuration; 3: the A33 model's settings per frame;
+# 4: OpenCV ArUco's CORNER_REFINE_APRILTAG corners moved -0.5 px to deckmark's convention)
+BENCH_VERSION = "bench/4"
 
 _render_lock = threading.Lock()
 _local = threading.local()

@@ -182,3 +182,33 @@ def test_aruco_runs_with_subpixel_corner_refinement_unless_told_otherwise():
         errors[name] = float(np.sqrt(np.mean(np.sum((found.corners_px - truth) ** 2, axis=1))))
     # the refinement is what makes ArUco corners fit for a pose: several times closer here
     assert errors["subpix"] < 0.3 and errors["none"] > 3 * errors["subpix"], errors
+
+
+# -- a rendered frame: each corner-refinement mode's pixel convention ---------------------------
+
+def test_apriltag_mode_corners_are_libapriltags_quads_on_a_rendered_frame(tmp_path):
+    # OpenCV's CORNER_REFINE_APRILTAG hands back its AprilTag 2 quads with libapriltag's pixel
+    # centres (+0.5); deckmark removes that once. Then they are libapriltag 3.4.5's own unrefined
+    # quads (decimation 1, no edge refinement), as rapidtag's AprilTag mode is; before the fix
+    # they sat +0.50 px off in x and y on this frame (the "+0.87 / +0.13" seen earlier on a
+    # drawn tag: half a pixel of convention plus the unrefined quad's half pixel inside the border)
+    from detector_fixtures import render_tiny_frame
+
+    img, truth = render_tiny_frame(tmp_path)
+    true = np.array(truth["corners_px"])
+    with make_detector(DetectorConfig(family="tag36h11", bits_corrected=2, quad_decimate=1.0,
+                                      refine_edges=False)) as det:
+        (quad,) = det.detect(img)
+    with make_detector(DetectorConfig(detector="aruco", family="DICT_APRILTAG_36h11",
+                                      aruco_params={"cornerRefinementMethod": "CORNER_REFINE_APRILTAG"})) as det:
+        (d,) = det.detect(img)
+    assert (d.family, d.id) == ("tag36h11", truth["id"])
+    assert np.abs(d.corners_px - quad.corners_px).max() < 1e-3
+    # no net shift left against the truth: the unrefined quad is symmetric about the tag, so
+    # its corners' mean is the truth's (a +0.5 px convention error would show here in x and y)
+    assert np.abs((d.corners_px - true).mean(axis=0)).max() < 0.1
+    # and the sub-pixel mode (deckmark's default for aruco), in OpenCV's convention as it is
+    with make_detector(DetectorConfig(detector="aruco", family="DICT_APRILTAG_36h11")) as det:
+        (s,) = det.detect(img)
+    assert np.abs((s.corners_px - true).mean(axis=0)).max() < 0.1
+    assert np.sqrt(((s.corners_px - true) ** 2).sum(axis=1).mean()) < 0.6

@@ -16,6 +16,16 @@ Names and corner order of what comes out
     a libapriltag-oriented print map as [1, 0, 3, 2]; an exported dictionary is built in
     libapriltag's orientation and maps as [3, 2, 1, 0] (both checked in
     tests/test_detect_aruco.py against libapriltag's ``apriltag_to_image``).
+
+Pixel convention
+    OpenCV's (offset 0) in every corner-refinement mode but ``CORNER_REFINE_APRILTAG``, which
+    returns the quads of its AprilTag 2 search with libapriltag's pixel centres at +0.5: those
+    corners are moved by :data:`APRILTAG_MODE_OFFSET` (-0.5) here, after which they are
+    libapriltag 3.4.5's own unrefined quads (decimation 1, no edge refinement) to 1e-3 px on a
+    rendered face-on frame (measured there +0.50 px in x and y before the fix; its uneven
+    offsets from the truth, about +1.0 and 0.0 px per corner, are those quads' half a pixel
+    inside the border plus this +0.5), as rapidtag's AprilTag mode is
+    (tests/test_detect_aruco.py).
 """
 
 from __future__ import annotations
@@ -43,6 +53,8 @@ APRILTAG_DICTIONARIES = {
 }
 _OPENCV_APRILTAG_TO_LIBAPRILTAG = [1, 0, 3, 2]
 _EXPORTED_TO_LIBAPRILTAG = [3, 2, 1, 0]
+# CORNER_REFINE_APRILTAG hands back libapriltag's quads, pixel centres at +0.5
+APRILTAG_MODE_OFFSET = -0.5
 _ARUCO_METHODS = {"readDetectorParameters", "writeDetectorParameters"}
 
 
@@ -193,6 +205,8 @@ class ArucoDetector:
         self.camera = camera
         self.dictionary = _Dictionary(config.family)
         self.parameters = detector_parameters(config.aruco_params_dict)
+        self.pixel_offset = (APRILTAG_MODE_OFFSET if self.parameters.cornerRefinementMethod
+                             == cv2.aruco.CORNER_REFINE_APRILTAG else 0.0)
         self._detector = cv2.aruco.ArucoDetector(self.dictionary.dictionary, self.parameters)
         self._closed = False
 
@@ -205,7 +219,7 @@ class ArucoDetector:
         out = []
         if ids is not None:
             for c, i in zip(corners, np.asarray(ids).ravel()):
-                out.append(self.dictionary.detection(c, int(i)))
+                out.append(self.dictionary.detection(np.asarray(c, dtype=float) + self.pixel_offset, int(i)))
         if self.config.corner_refinement == "edges":
             out = [refine_detection(img, d, self.dictionary.width_at_border, self.dictionary.tag_coords,
                                     camera=self.camera) for d in out]
