@@ -178,3 +178,21 @@ def thesis_cmd(results, out):
     data = load_results(*results)
     report = build_thesis_report(data)
     _done(report.write(path), report)
+
+
+@cli.command("detectors")
+@_results
+@click.option("-o", "--output", "out", default=None,
+              help="report file (.html; default RESULTS/detectors.html of the first folder); tables go beside it as CSV")
+@_budget
+@_min_recall
+def detectors_cmd(results, out, budget_hz, min_recall):
+    """Detectors compared on the same frames: range, accuracy, false positives, host and ARM time, per family."""
+    from .detectors import build_detectors_report
+    from .load import load_results
+
+    path = _check_out(out if out is not None else str(Path(results[0]) / "detectors.html"))
+    budget_hz, min_recall = _positive(budget_hz, "--budget-hz"), _fraction(min_recall, "--min-recall")
+    data = load_results(*results)
+    report = build_detectors_report(data, budget_hz=budget_hz, min_recall=min_recall)
+    _done(report.write(path), report)

@@ -129,6 +129,13 @@ def test_config_expansion_per_layout():
 @pytest.mark.parametrize("path", READY, ids=[p.stem for p in READY])
 def test_ready_scenarios_validate_against_the_render_and_detectors(path):
     # every frame through the render's own load_scene, every configuration through DetectorConfig
+    from deckmark.bench.detect.registry import detector_info
+
+    # a scenario of an optional extra's detector (Napa, a noncommercial licence) needs the extra
+    extras = {info.extra for info in (detector_info(c.settings.get("detector", "apriltag"))
+                                      for c in sr.config_plans(load_scenario(path))) if info.extra and not info.installed}
+    if extras:
+        pytest.skip(f"{path.name} needs the optional extra(s) {sorted(extras)}, not installed here")
     plan = sr.build_plan(load_scenario(path))
     sc = plan.scenario
     assert len(plan.frames) == len(plan.scenes) == sc.positive_frames_per_layout * len(sc.layouts) + sc.negatives.frames
