@@ -57,7 +57,8 @@ DETECTOR_NOTES = {
         best_practice="libapriltag 3.4.5 as the thesis ran it: quad_decimate 2, refine_edges on, "
                       "decode_sharpening 0.25, bits_corrected 2",
         offset="-0.5 px (libapriltag puts pixel centres at +0.5; removed in apriltag_frame.c)",
-        arm="costed: libapriltag 3.4.5 cross-built for the Cortex-A7 and counted under QEMU (bench/armcost)"),
+        arm="costable: libapriltag 3.4.5 cross-built for the Cortex-A7 and counted under QEMU (bench/armcost; "
+            "a scenario's armcost.enabled)"),
     "wpilib": dict(
         best_practice="WPILib's AprilTag 3 fork with libapriltag's settings written field by field "
                       "(WPILib's own defaults, 300 cluster pixels and 45 degrees, never apply)",
@@ -114,7 +115,8 @@ def marker_families(data: BenchData) -> pd.Series:
 def shared_frames(frames: pd.DataFrame, groups: pd.Series) -> tuple[pd.DataFrame, dict]:
     """Frames kept: negatives, and per group the positive frame ids every candidate scored.
 
-    Returns the kept rows and, per group, (shared positive frames, positive frames of any).
+    Where a group's candidates share no positive frame, each keeps its own. Returns the kept
+    rows and, per group, (shared positive frames, positive frames of any).
     """
     pos = frames[~frames["is_negative"]]
     keep = frames["is_negative"].copy()
@@ -126,7 +128,8 @@ def shared_frames(frames: pd.DataFrame, groups: pd.Series) -> tuple[pd.DataFrame
         common = set.intersection(*sets) if sets else set()
         union = set.union(*sets) if sets else set()
         counts[group] = (len(common), len(union))
-        keep |= frames["config_id"].isin(cids) & frames["frame_id"].isin(common)
+        # no frame in common (runs of different scenes): each keeps its own, and the report says so
+        keep |= frames["config_id"].isin(cids) & frames["frame_id"].isin(common or union)
     return frames[keep], counts
 
 
@@ -305,7 +308,9 @@ def comparison_table(data: BenchData, *, budget_hz: float, min_recall: float) ->
     table["budget_state"] = ["not costed" if not (n > 0) else measure.bin_state(lo, hi, budget_hz)
                              for n, lo, hi in zip(table["emulated_frames"].fillna(0), table["emulated_fps_median_lo"],
                                                   table["emulated_fps_median_hi"])]
-    table["arm_cost"] = [("costed" if n > 0 else _detector_note(d, "arm"))
+    table["arm_cost"] = [(f"costed ({int(n)} emulated frames)" if n > 0 else
+                          "not costed in this run (armcost not enabled); " + _detector_note(d, "arm")
+                          if d == "apriltag" else _detector_note(d, "arm"))
                          for n, d in zip(table["emulated_frames"].fillna(0), table["detector"])]
     table = table.sort_values(["marker_family", "label"], kind="mergesort").reset_index(drop=True)
     facts = {"pose_method": method, "emulated": emulated, "sharing": sharing, "frames": frames,
@@ -418,9 +423,13 @@ def build_detectors_report(data: BenchData, *, budget_hz: float = 48.0, min_reca
     table, facts = comparison_table(data, budget_hz=budget_hz, min_recall=min_recall)
     verdicts = use_verdicts(table, facts)
     for family, (common, union) in facts["sharing"].items():
-        if common < union:
+        if 0 < common < union:
             report.note_missing(f"identical frames for every {family} candidate: {common} of {union} positive frames "
                                 f"were scored by all of them; the others are left out of the comparison")
+        elif common < union:
+            report.note_missing(f"identical frames for the {family} candidates: they share none of their {union} "
+                                f"positive frames, so each is measured on its own and the comparison is not like "
+                                f"for like")
     if table["detector"].nunique() < 2:
         report.note_missing("a second detector: the data holds only "
                             f"{table['detector'].iloc[0]}, so there is nothing to compare it with")
@@ -559,7 +568,8 @@ def _plots(report: Report, table: pd.DataFrame, facts: dict, min_recall: float, 
     report.section("Corner error and host time")
     with style.figure(1, 2, size=(11.0, 0.9 + 0.38 * len(table))) as (fig, axes):
         y = np.arange(len(table))
-        colours = [style.colour(i) for i in range(len(table))]
+        # one colour per candidate within its family, as in the recall panels
+        colours = [style.colour(i) for i in table.groupby("marker_family").cumcount()]
         ax = axes[0, 0]
         for col, marker, name in (("corner_err_median_px", "o", "median"), ("corner_err_p95_px", "s", "95th percentile")):
             v = table[col]

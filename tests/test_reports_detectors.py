@@ -4,6 +4,7 @@ the verdict logic on tables where the answer is known."""
 
 from __future__ import annotations
 
+import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -12,6 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import scipy.stats
+import yaml
 from click.testing import CliRunner
 
 import reports_fixture as fx
@@ -23,15 +25,23 @@ from deckmark.reports.load import load_results
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ROOT / "scenarios" / "detector-compare-tiny.yaml"
-DETECTORS = {"apriltag", "aruco", "wpilib", "rapidtag"}
+# Napa joins where its optional extra (a noncommercial licence) is installed
+NAPA = importlib.util.find_spec("napa_vision") is not None
+DETECTORS = {"apriltag", "aruco", "wpilib", "rapidtag"} | ({"napa"} if NAPA else set())
 
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     pytest.importorskip("rapidtag", reason="rapidtag is not installed")
     pytest.importorskip("robotpy_apriltag", reason="robotpy-apriltag is not installed")
+    scenario = yaml.safe_load(TINY.read_text())
+    if NAPA:
+        scenario["layouts"].append({"name": "napa-36h11", "scene": {"marker.array": "tag36h11_24in"},
+                                    "detector": {"detector": "napa", "family": "tag36h11", "bits_corrected": 2}})
+    path = tmp_path_factory.mktemp("scenario") / TINY.name
+    path.write_text(yaml.safe_dump(scenario))
     out = tmp_path_factory.mktemp("detector-compare")
-    proc = subprocess.run([sys.executable, "-m", "deckmark", "bench", str(TINY), "-o", str(out), "--no-progress"],
+    proc = subprocess.run([sys.executable, "-m", "deckmark", "bench", str(path), "-o", str(out), "--no-progress"],
                           cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return out
@@ -48,14 +58,14 @@ def test_one_row_per_detector_on_the_same_frames(report):
     rep, page, run = report
     frames = pd.read_parquet(run / "frames.parquet")
     table = rep.tables["comparison"]
-    assert set(table["detector"]) == DETECTORS and len(table) == 4
+    assert set(table["detector"]) == DETECTORS and len(table) == len(DETECTORS)
     assert set(table["marker_family"]) == {"tag36h11"}
     # every layout shows the same marker: the bench rendered each frame once for all four
     pos = frames[~frames["is_negative"]]
     ids = [set(g["frame_id"]) for _, g in pos.groupby("config_id")]
     assert all(s == ids[0] for s in ids) and len(ids[0]) == 6
     assert (table["frames_with_marker"] == 6).all()
-    assert page.answer.startswith("tag36h11, 4 detector configurations on the same frames.")
+    assert page.answer.startswith(f"tag36h11, {len(DETECTORS)} detector configurations on the same frames.")
 
 
 def test_recall_and_its_interval_recomputed(report):
@@ -102,8 +112,7 @@ def test_corner_error_host_time_and_false_positives_recomputed(report):
         assert np.isfinite(row["fp_per_mquad_hi"]) == counted
         # no emulated cost in this run: nothing is costed, and the others say what costing would take
         assert row["budget_state"] == "not costed"
-        if row["detector"] != "apriltag":
-            assert row["arm_cost"].startswith("not costed: ")
+        assert row["arm_cost"].startswith("not costed")
 
 
 def test_records_match_the_truth_on_face_on_frames(report):
@@ -116,7 +125,7 @@ def test_records_match_the_truth_on_face_on_frames(report):
     near = frames[~frames["is_negative"] & (frames["range_m"] < 2.5)]
     tags = results[results["row_kind"] == "tag"].merge(near[["config_id", "frame_id", "detector"]],
                                                        on=["config_id", "frame_id"])
-    assert set(tags["detector"]) == DETECTORS and len(tags) == 16
+    assert set(tags["detector"]) == DETECTORS and len(tags) == 4 * len(DETECTORS)
     assert tags["detected"].all()
     assert (tags["corner_err_px"] < 0.5).all(), tags.groupby("detector")["corner_err_px"].max()
 
@@ -128,8 +137,10 @@ def test_detector_settings_say_licence_offset_and_arm(report):
     assert s.loc["rapidtag", "licence"] == "Apache-2.0" and s.loc["wpilib", "licence"] == "BSD-3-Clause"
     assert "CORNER_REFINE_APRILTAG" in s.loc["rapidtag", "settings_run"]
     assert "CORNER_REFINE_SUBPIX" in s.loc["aruco", "settings_run"]
-    assert s.loc["apriltag", "arm_cost"].startswith("costed") and "armv7" in s.loc["rapidtag", "arm_cost"]
+    assert s.loc["apriltag", "arm_cost"].startswith("costable") and "armv7" in s.loc["rapidtag", "arm_cost"]
     assert "-0.5" in s.loc["wpilib", "pixel_offset"]
+    if NAPA:
+        assert s.loc["napa", "licence"] == "PolyForm-Noncommercial-1.0.0" and s.loc["napa", "optional_extra"] == "deckmark[napa]"
 
 
 def test_verdicts_of_the_tiny_run_are_not_decided(report):
@@ -229,3 +240,17 @@ def test_command_line_writes_beside_the_run_and_refuses_a_bad_name(tmp_path):
     assert (folder / "detectors.html").is_file() and (folder / "detectors.verdicts.csv").is_file()
     result = CliRunner().invoke(report_cli, ["detectors", str(folder), "-o", str(tmp_path / "x.txt")])
     assert isinstance(result.exception, DeckmarkError) and result.exception.field == "-o"
+
+
+def test_emulated_cost_and_frames_not_shared(tmp_path):
+    # the fixture's model (not a measurement): two tag36h11 layouts of their own frames, emulated
+    two = {"a": dict(fx.LAYOUTS["single36h11"]), "b": dict(fx.LAYOUTS["single36h11"], detector="wpilib")}
+    tables = fx.make_tables(layouts=two)
+    tables["frames"].loc[tables["frames"]["detector"] == "wpilib", ["emulated_fps", "emulated_time_s"]] = np.nan
+    rep = dr.build_detectors_report(load_results(fx.write_folder(tmp_path / "run", tables)), budget_hz=48.0)
+    fx.check_page(rep, rep.write(tmp_path / "out" / "detectors.html"))
+    t = rep.tables["comparison"].set_index("detector")
+    assert t.loc["apriltag", "arm_cost"] == "costed (40 emulated frames)"  # 9 ranges x 4 and 4 negatives
+    assert t.loc["apriltag", "budget_state"] == "meets" and t.loc["wpilib", "budget_state"] == "not costed"
+    assert any("share none of their 72 positive frames" in m for m in rep.missing)
+    assert (t["frames_with_marker"] == 36).all()
