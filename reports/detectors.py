@@ -235,7 +235,9 @@ def _settings_text(g: pd.DataFrame, detector: str) -> str:
     params = str(row.get("aruco_params", "") or "")
     if params and params not in ("{}", "nan"):
         parts.append(f"parameters {params}")
-    parts += [f"nthreads={row['nthreads']}", f"corner_refinement={row['corner_refinement']}"]
+    # OpenCV's ArUco reads no thread count of the config: it runs on OpenCV's own pool
+    parts += ["threads: OpenCV's pool" if detector in ("aruco", "charuco") else f"nthreads={row['nthreads']}",
+              f"corner_refinement={row['corner_refinement']}"]
     return ", ".join(parts)
 
 
