@@ -18,6 +18,7 @@ from click.testing import CliRunner
 
 import reports_fixture as fx
 from deckmark import stats
+from deckmark.cli import main
 from deckmark.errors import DeckmarkError
 from deckmark.reports import detectors as dr
 from deckmark.reports.cli import cli as report_cli
@@ -232,7 +233,7 @@ def test_accuracy_and_speed_verdicts():
 
 # -- the command line ---------------------------------------------------------------------------
 
-def test_command_line_writes_beside_the_run_and_refuses_a_bad_name(tmp_path):
+def test_command_line_writes_beside_the_run_and_refuses_a_bad_name(tmp_path, capsys):
     tables = fx.make_tables(layouts={"single36h11": fx.LAYOUTS["single36h11"], "aruco_grid": fx.LAYOUTS["aruco_grid"]})
     folder = fx.write_folder(tmp_path / "run", tables)
     result = CliRunner().invoke(report_cli, ["detectors", str(folder)])
@@ -240,6 +241,12 @@ def test_command_line_writes_beside_the_run_and_refuses_a_bad_name(tmp_path):
     assert (folder / "detectors.html").is_file() and (folder / "detectors.verdicts.csv").is_file()
     result = CliRunner().invoke(report_cli, ["detectors", str(folder), "-o", str(tmp_path / "x.txt")])
     assert isinstance(result.exception, DeckmarkError) and result.exception.field == "-o"
+    # bad input: one line naming the option, and the page already written stays as it was
+    before = (folder / "detectors.html").read_text()
+    assert main(["report", "detectors", str(folder), "--min-recall", "1.5"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "--min-recall" in err
+    assert (folder / "detectors.html").read_text() == before
 
 
 def test_emulated_cost_and_frames_not_shared(tmp_path):
