@@ -35,6 +35,8 @@ least ``stats.MIN_FRAMES`` frames; otherwise it says "not decided" and what woul
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pandas as pd
 
@@ -347,7 +349,10 @@ def _decide(best: pd.Series, runner: pd.Series, figure: verdict.Figure, n_col: s
         return decision
     what = "tags" if figure is ACCURACY else "frames"
     thin = f"only {fewest} {what} lie behind one of them (fewer than {stats.MIN_FRAMES})"
-    body = decision.sentence.split(": ", 1)[1]
+    body = decision.sentence.split(": ", 1)[1].replace("frames per candidate would", f"{what} per candidate would")
+    # the bootstrap projection can ask for fewer than the rule's floor: the floor is what is needed
+    body = re.sub(r"about (\d+) (tags|frames) per candidate",
+                  lambda m: f"about {max(int(m.group(1)), stats.MIN_FRAMES)} {m.group(2)} per candidate", body)
     if decision.decided:
         return verdict.Decision(False, f"not decided: {body}; {thin}", decision.margin)
     return verdict.Decision(False, f"not decided: {body.replace('; the 95 % intervals overlap', f'; {thin} and the 95 % intervals overlap', 1)}",
@@ -568,7 +573,7 @@ def _plots(report: Report, table: pd.DataFrame, facts: dict, min_recall: float, 
                  f"{stats.MIN_FRAMES} tags in the bin.", collapsed=True)
 
     report.section("Corner error and host time")
-    with style.figure(1, 2, size=(11.0, 0.9 + 0.38 * len(table))) as (fig, axes):
+    with style.figure(1, 2, size=(12.5, 0.9 + 0.38 * len(table))) as (fig, axes):
         y = np.arange(len(table))
         # one colour per candidate within its family, as in the recall panels
         colours = [style.colour(i) for i in table.groupby("marker_family").cumcount()]
@@ -578,17 +583,19 @@ def _plots(report: Report, table: pd.DataFrame, facts: dict, min_recall: float, 
             ax.errorbar(v, y, xerr=[(v - table[f"{col}_lo"]).clip(lower=0).fillna(0),
                                     (table[f"{col}_hi"] - v).clip(lower=0).fillna(0)], fmt=marker, color="k",
                         ecolor="grey", capsize=2, label=name, mfc="white" if marker == "s" else "k")
-        ax.set_yticks(y, table["label"])
+        ax.set_yticks(y, [label.replace(" [", "\n[") for label in table["label"]], fontsize=7.5)
         ax.invert_yaxis()
         ax.set_xlabel("corner error against the truth (px, RMS of 4 corners)")
         ax.legend(loc="lower right", fontsize=7)
         ax = axes[0, 1]
         med = table["host_time_median_ms"]
-        ax.barh(y, med, color=colours, xerr=[(med - table["host_time_median_ms_lo"]).clip(lower=0).fillna(0),
+        ax.barh(y, med, color=colours, xerr=[(med - table["host_time_median_ms_lo"]).clip(lower=0).fillna(0)
+                                             .clip(upper=0.99 * med),
                                              (table["host_time_median_ms_hi"] - med).clip(lower=0).fillna(0)], capsize=3)
         ax.set_yticks(y, [""] * len(y))
         ax.invert_yaxis()
-        ax.set_xlabel("host time per frame (ms, median)")
+        ax.set_xscale("log")  # detectors differ a thousandfold
+        ax.set_xlabel("host time per frame (ms, median; log scale)")
         report.figure("corner_error_and_host_time", fig,
                       "Left: median and 95th-percentile corner error of every detection against the rendered truth "
                       "(bootstrap 95 % intervals over detected tags). Right: median host time per frame of the "

@@ -28,7 +28,9 @@
 # main verdict (longest reliable range among the tag36h11 detectors, the pick against another
 # detector's best) is decided when the two reliable-range intervals part: a bin of 20 frames
 # passes 0.95 at 19 or 20 detected, and on face-on frames (bench/speed/detect_compare_speed.py)
-# the detectors' limits lie one to three range bins apart.
+# the detectors' limits lie one to three range bins apart. Run end to end at `--frames 15
+# --negatives 2` (32 renders, 5 libapriltag configurations emulated on the A33, 2 families);
+# not yet run at full size.
 name: detector-compare
 description: Every detector on the same frames, tag36h11 and the thesis array, 0.5-20 m, tilt 0-60 deg, sun, spray.
 seed: 1818
