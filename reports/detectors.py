@@ -11,7 +11,7 @@ Per candidate: array recall with its Clopper-Pearson interval, per range bin and
 pixels per cell (tag recall, fully visible tags); the largest reliable range (recall at or
 above ``min_recall``) with its bootstrap interval; corner error against the rendered truth
 (RMS of the four corners, pixels; median and 95th percentile, bootstrap over detected tags)
-over all its detections and over the tags every candidate of the group detected; pose error
+over all its detections and over the tags every candidate in the running (below) detected; pose error
 of the joint pose; false detections per frame without the marker and per candidate quad where
 the detector counts quads; host time per frame (the bench's timing of each detect call on this
 machine, in the same run, on the same frames; median with its bootstrap interval); and the
@@ -23,11 +23,14 @@ best candidate of another detector:
 
 - longest reliable range within the budget: candidates whose costed frame rate fails the
   budget are out; a not-costed pick is named with its budget state "not costed";
-- most accurate: lowest 95th-percentile corner error on the tags every candidate detected
-  (the same tags, so a detector that finds only the easy ones gains nothing), at least
-  ``stats.MIN_FRAMES`` of them;
-- fastest: lowest median host time per frame among the candidates whose recall is not
-  decidedly below the best recall (their intervals overlap or lie above).
+- most accurate: lowest 95th-percentile corner error on the tags every candidate in the
+  running detected (the same tags, so a detector that finds only the easy ones gains
+  nothing), at least ``stats.MIN_FRAMES`` of them;
+- fastest: lowest median host time per frame among the candidates in the running.
+
+In the running (``in_running``): a candidate whose recall is not decidedly below the family's
+best (its interval reaches the best's lower end); one that finds far fewer tags is neither
+the most accurate nor the fastest detector to fly.
 
 A verdict is decided when the two intervals do not overlap and the bins behind them hold at
 least ``stats.MIN_FRAMES`` frames; otherwise it says "not decided" and what would decide it.
@@ -269,6 +272,14 @@ def _labels(cand: pd.DataFrame) -> list[str]:
     return out
 
 
+def in_running(table: pd.DataFrame) -> pd.Series:
+    """Whether each candidate's recall is not decidedly below its family's best: its
+    Clopper-Pearson interval reaches the best's lower end (the module's "in the running")."""
+    best = table.loc[table.groupby("marker_family")["recall"].idxmax(), ["marker_family", "recall_lo"]]
+    floor = table["marker_family"].map(dict(zip(best["marker_family"], best["recall_lo"])))
+    return table["recall_hi"] >= floor
+
+
 def comparison_table(data: BenchData, *, budget_hz: float, min_recall: float) -> tuple[pd.DataFrame, dict]:
     """One row per (detector configuration, marker family), with every figure, its interval and n."""
     groups = marker_families(data)
@@ -285,7 +296,9 @@ def comparison_table(data: BenchData, *, budget_hz: float, min_recall: float) ->
         "min_detected_px_per_cell")
     table = table.merge(smallest, on="config_id", how="left")
     table = table.merge(corner_error_stats(tags), on="config_id", how="left")
-    common = common_tags(tags, groups)
+    table["in_running"] = in_running(table)
+    running = groups[groups.index.isin(table.loc[table["in_running"], "config_id"])]
+    common = common_tags(tags[tags["config_id"].isin(running.index)], running)
     table = table.merge(corner_error_stats(common, "common_corner_err"), on="config_id", how="left")
     method = measure.pick_pose_method(data.poses)
     pose_cols = ["poses", "trans_err_median_m", "trans_err_p95_m", "trans_err_p95_m_lo", "trans_err_p95_m_hi",
@@ -323,7 +336,8 @@ def comparison_table(data: BenchData, *, budget_hz: float, min_recall: float) ->
 
 
 RANGE = verdict.Figure("largest reliable range", "max_reliable_range_m", "frames_with_marker", True, 1.0, " m")
-ACCURACY = verdict.Figure("95th-percentile corner error on the tags all detected", "common_corner_err_p95_px",
+ACCURACY = verdict.Figure("95th-percentile corner error on the tags all in the running detected",
+                          "common_corner_err_p95_px",
                           "common_corner_err_tags", False, 1.0, " px")
 SPEED = verdict.Figure("median host time per frame", "host_time_median_ms", "host_frames", False, 1.0, " ms")
 
@@ -369,15 +383,10 @@ def use_verdicts(table: pd.DataFrame, facts: dict) -> pd.DataFrame:
         uses.append(("longest reliable range within the budget", RANGE, _rank(eligible, RANGE, "recall"),
                      "range_fewest_frames"))
         # most accurate, on the same tags
-        acc = g[g["common_corner_err_tags"].fillna(0) > 0]
+        acc = g[g["in_running"].astype(bool) & (g["common_corner_err_tags"].fillna(0) > 0)]
         uses.append(("most accurate", ACCURACY, _rank(acc, ACCURACY), "common_corner_err_tags"))
         # fastest among those whose recall is not decidedly below the best
-        if g["recall"].notna().any():
-            best_lo = g.loc[g["recall"].idxmax(), "recall_lo"]
-            fast = g[g["recall_hi"] >= best_lo]
-        else:
-            fast = g
-        uses.append(("fastest", SPEED, _rank(fast, SPEED), "host_frames"))
+        uses.append(("fastest", SPEED, _rank(g[g["in_running"].astype(bool)], SPEED), "host_frames"))
         for use, figure, ranked, n_col in uses:
             ranked = ranked[ranked[figure.column].notna()]
             row = {"marker_family": family, "use": use, "figure": figure.name, "candidates": len(ranked)}
@@ -482,7 +491,7 @@ def build_detectors_report(data: BenchData, *, budget_hz: float = 48.0, min_reca
     columns = ["marker_family", "label", "detector", "family", "corner_refinement", "aruco_params",
                "frames_with_marker", "recall", "recall_lo", "recall_hi",
                "max_reliable_range_m", "max_reliable_range_m_lo", "max_reliable_range_m_hi", "range_bins",
-               "range_fewest_frames", "max_detected_range_m", "min_detected_px_per_cell",
+               "range_fewest_frames", "max_detected_range_m", "min_detected_px_per_cell", "in_running",
                "corner_err_tags", "corner_err_median_px", "corner_err_median_px_lo", "corner_err_median_px_hi",
                "corner_err_p95_px", "corner_err_p95_px_lo", "corner_err_p95_px_hi",
                "common_corner_err_tags", "common_corner_err_median_px", "common_corner_err_p95_px",
@@ -502,8 +511,9 @@ def build_detectors_report(data: BenchData, *, budget_hz: float = 48.0, min_reca
                  f"Clopper-Pearson; reliable range: the largest range bin with recall ≥ {100 * min_recall:g} %, "
                  f"bootstrap over each bin's frames; min_detected_px_per_cell: the smallest cell (pixels) of a fully "
                  f"visible tag it decoded. Corner error: RMS over the four corners against the rendered truth, "
-                 f"pixels, of every detection (corner_err_*) and of the tags every candidate of the family detected "
-                 f"(common_corner_err_*), bootstrap over tags. Pose: the {facts['pose_method']} method. False "
+                 f"pixels, of every detection (corner_err_*) and of the tags every candidate in the running detected "
+                 f"(common_corner_err_*; in_running: recall not decidedly below the family's best), bootstrap over "
+                 f"tags. Pose: the {facts['pose_method']} method. False "
                  f"positives: detections on frames without the marker, per frame (fp_frame_fraction: frames with "
                  f"any, Clopper-Pearson) and per million candidate quads where the detector counts them "
                  f"(quads_counted; libapriltag does, WPILib, rapidtag and Napa do not); fp_per_positive_frame: "

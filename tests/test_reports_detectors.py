@@ -171,7 +171,9 @@ def _row(label, *, rng, rng_lo, rng_hi, recall=1.0, recall_lo=0.9, recall_hi=1.0
 
 
 def _verdicts(*rows, emulated=False):
-    return dr.use_verdicts(pd.DataFrame(rows), {"emulated": emulated}).set_index("use")
+    table = pd.DataFrame(rows)
+    table["in_running"] = dr.in_running(table)
+    return dr.use_verdicts(table, {"emulated": emulated}).set_index("use")
 
 
 def test_a_decided_and_a_not_decided_range():
@@ -219,6 +221,8 @@ def test_accuracy_and_speed_verdicts():
     # fastest of all, but its recall is decidedly below the best: not in the running for speed
     c = _row("rapidtag-c", rng=2.0, rng_lo=1.0, rng_hi=3.0, recall=0.3, recall_lo=0.2, recall_hi=0.4, ms=1.0,
              ms_lo=0.9, ms_hi=1.1, err=0.5, err_lo=0.45, err_hi=0.55)
+    # c's recall [20, 40] % lies wholly below the best's lower end (90 %): out of the running
+    assert list(dr.in_running(pd.DataFrame([a, b, c]))) == [True, True, False]
     v = _verdicts(a, b, c)
     acc, fast = v.loc["most accurate"], v.loc["fastest"]
     assert acc["pick"] == "apriltag-a" and acc["runner_up"] == "aruco-b" and acc["decided"]
