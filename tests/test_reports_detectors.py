@@ -265,3 +265,24 @@ def test_emulated_cost_and_frames_not_shared(tmp_path):
     assert t.loc["apriltag", "budget_state"] == "meets" and t.loc["wpilib", "budget_state"] == "not costed"
     assert any("share none of their 72 positive frames" in m for m in rep.missing)
     assert (t["frames_with_marker"] == 36).all()
+
+
+THIN = {"one_layout": dict(layouts={"single36h11": fx.LAYOUTS["single36h11"]}), "no_negatives": dict(negatives=0),
+        "nothing_detected": dict(threshold_px_per_bit=1000.0), "only_negatives": dict(ranges_m=()),
+        "no_poses": {}, "no_results": {}}
+
+
+@pytest.mark.parametrize("case", list(THIN))
+def test_thin_data_gives_a_report_that_says_what_is_missing(tmp_path, case):
+    # the fixture's model: two layouts of other families, few frames, each case taking something away
+    small = dict(layouts={k: fx.LAYOUTS[k] for k in ("single36h11", "aruco_grid")}, ranges_m=(0.5, 2.0, 6.0),
+                 frames_per_range=2)
+    folder = fx.write_folder(tmp_path / "run", fx.make_tables(**{**small, **THIN[case]}))
+    if case in ("no_poses", "no_results"):
+        (folder / f"{case[3:]}.parquet").unlink()
+    rep = dr.build_detectors_report(load_results(folder))
+    page = fx.check_page(rep, rep.write(tmp_path / "detectors.html"))
+    if case != "nothing_detected":
+        assert page.missing, case
+    if case in ("only_negatives", "nothing_detected"):
+        assert "not decided" in page.answer or page.answer.startswith("No comparison")
