@@ -14,7 +14,7 @@ elevation drawn from 70-90 degrees and an azimuth from 0-360 degrees.
 Speed: every detector runs on one thread (``cv2.setNumThreads(1)``, rapidtag's pool of 1),
 each frame's calls interleaved in a fresh random order, ``--repeats`` times; a frame's time is
 its median over the repeats, and the figures are the median over frames of those (``ms``) and
-the median over frames of the per-frame ratio of rapidtag's time to OpenCV's in the same
+the median over frames of the per-frame speed-up (OpenCV's time over rapidtag's) in the same
 corner-refinement mode (``CORNER_REFINE_SUBPIX``, OpenCV's best practice and deckmark's
 default for ``aruco``; and ``CORNER_REFINE_APRILTAG``), with the share of frames where the two
 gave the same ids.
