@@ -74,7 +74,7 @@ SCENARIOS_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 """The ready scenarios of a source checkout (``tiny-test.yaml``, ``thesis-hover.yaml`` ...),
 their scenes (``render/``) and marker arrays (``markers/``)."""
 
-REPORT_KINDS = ("layout", "sweep", "lens", "thesis")
+REPORT_KINDS = ("layout", "sweep", "lens", "thesis", "detectors")
 """The reports :func:`make_report` builds, as ``deckmark report KIND``."""
 
 _CANDIDATE = ("config_id",)
@@ -946,9 +946,9 @@ def make_report(kind: str, results: BenchData | str | Path | Sequence[str | Path
 
     Parameters
     ----------
-    kind : {"layout", "sweep", "lens", "thesis"}
-        Layout selection, detector parameter sweep, camera and lens sizing, or the thesis's
-        numbers side by side.
+    kind : {"layout", "sweep", "lens", "thesis", "detectors"}
+        Layout selection, detector parameter sweep, camera and lens sizing, the thesis's
+        numbers side by side, or every detector of a run on the same frames.
     results : BenchData, str, Path or sequence of them
         What :func:`load_results` gives, or one or more bench folders.
     out : str or Path
@@ -961,6 +961,9 @@ def make_report(kind: str, results: BenchData | str | Path | Sequence[str | Path
           ``budget_hz`` (emulated frame-rate budget, Hz; default 48), ``min_recall``
           (fraction; default 0.95);
         - sweep: ``budget_hz``, ``range_min_m``, ``range_max_m`` (default all ranges);
+        - layout, sweep and lens: ``pose_axis`` (``"clip"``: outliers drawn as marked points at
+          the axis's edge; ``"log"``; ``"linear"``);
+        - detectors: ``budget_hz``, ``min_recall``;
         - lens: ``cell_m`` (largest tag's cell side, metres), ``marker_width_m``,
           ``range_min_m``, ``range_max_m``, ``min_recall``, ``array_name``, ``cameras``
           (presets, files or CameraModels), ``inner_marker_width_m``, ``sensor_width_mm``;
@@ -981,15 +984,16 @@ def make_report(kind: str, results: BenchData | str | Path | Sequence[str | Path
     >>> dm.make_report("sweep", "out/tiny-test", "out/tiny-test", budget=48)
     Traceback (most recent call last):
     ...
-    deckmark.errors.DeckmarkError: make_report, field 'budget': unknown option for the sweep report; expected some of ['budget_hz', 'range_max_m', 'range_min_m']
+    deckmark.errors.DeckmarkError: make_report, field 'budget': unknown option for the sweep report; expected some of ['budget_hz', 'pose_axis', 'range_max_m', 'range_min_m']
     """
+    from deckmark.reports.detectors import build_detectors_report
     from deckmark.reports.layout import build_layout_report
     from deckmark.reports.lens import build_lens_report
     from deckmark.reports.sweep import build_sweep_report
     from deckmark.reports.thesis import build_thesis_report
 
     builders = {"layout": build_layout_report, "sweep": build_sweep_report, "lens": build_lens_report,
-                "thesis": build_thesis_report}
+                "thesis": build_thesis_report, "detectors": build_detectors_report}
     if kind not in builders:
         raise DeckmarkError(f"unknown report {kind!r}; expected one of {list(REPORT_KINDS)}", source="make_report",
                             field="kind")

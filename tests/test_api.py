@@ -238,6 +238,7 @@ def test_make_report_builds_every_kind_with_its_options(tmp_path):
         "lens": api.make_report("lens", run.out_dir, tmp_path / "reports", cameras=["jevois-60deg"],
                                 cell_m=0.6096 / 10, marker_width_m=0.6096),
         "thesis": api.make_report("thesis", run.out_dir, tmp_path / "reports"),
+        "detectors": api.make_report("detectors", run.out_dir, tmp_path / "reports", budget_hz=30.0),
     }
     assert sorted(pages) == sorted(api.REPORT_KINDS)
     assert pages["sweep"] == tmp_path / "reports" / "sweep.html"
