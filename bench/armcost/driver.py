@@ -154,17 +154,9 @@ def read_image(item: Any, index: int) -> tuple[np.ndarray, str]:
         if path.suffix.lower() not in (".pgm", ".png"):
             raise DeckmarkError(f"unsupported image type {path.suffix!r}; expected an 8-bit grayscale .pgm or .png",
                                 source=where, field="format")
-        import cv2
+        from deckmark.images import imread_quiet
 
-        # a broken file is our one line, without OpenCV's own log line before it
-        level = cv2.utils.logging.getLogLevel()
-        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
-        try:
-            image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-        except cv2.error:  # a header claiming more pixels than OpenCV will decode
-            image = None
-        finally:
-            cv2.utils.logging.setLogLevel(level)
+        image = imread_quiet(path)
         if image is None:
             raise DeckmarkError("not a readable image; expected an 8-bit grayscale PGM or PNG", source=where,
                                 field="format")

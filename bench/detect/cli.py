@@ -22,6 +22,7 @@ import numpy as np
 from deckmark.cli import refuse_renamed
 from deckmark.errors import DeckmarkError
 from deckmark.frames import matrix_to_euler321
+from deckmark.images import imread_quiet
 from deckmark.store import check_output_file
 
 from .config import CONFIG_SOURCE, CORNER_REFINEMENTS, PARAMETER_HELP, RENAMED_FLAGS, DetectorConfig
@@ -38,15 +39,7 @@ def read_image(path: str) -> np.ndarray:
     if not p.is_file():
         raise DeckmarkError("no such image file; expected an 8-bit image (PNG, JPEG, PGM, TIFF ...)", source=path,
                             field="image")
-    # a broken file is our one line, without OpenCV's own log line before it
-    level = cv2.utils.logging.getLogLevel()
-    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
-    try:
-        img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
-    except cv2.error:  # a header claiming more pixels than OpenCV will decode
-        img = None
-    finally:
-        cv2.utils.logging.setLogLevel(level)
+    img = imread_quiet(p)
     if img is None:
         raise DeckmarkError("cannot read the image (expected PNG, JPEG, PGM, TIFF ... of at most 2^30 pixels)",
                             source=path, field="image")
