@@ -183,7 +183,10 @@ def _make_class():
 
         def __init__(self, props):
             mi.Sensor.__init__(self, props)
-            model = _PENDING.pop(props["deckmark_key"])
+            self.set_model(_PENDING.pop(props["deckmark_key"]))
+
+        def set_model(self, model: RayModel):
+            """Take a frame's camera; render/sequence.py calls it to move a loaded camera."""
             c = model.camera
             self.W, self.H = float(c.width_px), float(c.height_px)
             self.fx, self.fy, self.cx, self.cy = c.fx, c.fy, c.cx, c.cy
@@ -211,21 +214,26 @@ def _make_class():
                 x, y, valid = xd, yd, mi.Bool(True)
             n = dr.rsqrt(x * x + y * y + 1.0)
             d = mi.Vector3f(mi.Float(x * n), mi.Float(y * n), mi.Float(n))
-            o = mi.Point3f(*self.p0)
+            # the pose and motion as opaque values, not literals: a camera moved between frames
+            # (render/sequence.py) reuses the compiled kernel instead of compiling a new one
+            def op(value):
+                return dr.opaque(mi.Float, value)
+            p0 = [op(x) for x in self.p0]
+            R = [[op(x) for x in row] for row in self.R0]
+            o = mi.Point3f(*p0)
             if self.timed or self.line_time > 0:
                 row = dr.floor(sample2.y * self.H)
-                t = time - 0.5 * self.exposure + (row - 0.5 * (self.H - 1.0)) * self.line_time
+                t = time - 0.5 * op(self.exposure) + (row - 0.5 * (self.H - 1.0)) * op(self.line_time)
                 if self.w_norm > 0:
-                    ang = t * self.w_norm
+                    ang = t * op(self.w_norm)
                     s, cth = dr.sin(ang), dr.cos(ang)
-                    kv = mi.Vector3f(*self.k)
+                    kv = mi.Vector3f(*[op(x) for x in self.k])
                     d = d * cth + dr.cross(kv, d) * s + kv * (dr.dot(kv, d) * (1.0 - cth))
-                vx, vy, vz = self.v
+                vx, vy, vz = (op(x) for x in self.v)
                 o = mi.Point3f(
-                    self.p0[0] + t * (self.R0[0][0] * vx + self.R0[0][1] * vy + self.R0[0][2] * vz),
-                    self.p0[1] + t * (self.R0[1][0] * vx + self.R0[1][1] * vy + self.R0[1][2] * vz),
-                    self.p0[2] + t * (self.R0[2][0] * vx + self.R0[2][1] * vy + self.R0[2][2] * vz))
-            R = self.R0
+                    p0[0] + t * (R[0][0] * vx + R[0][1] * vy + R[0][2] * vz),
+                    p0[1] + t * (R[1][0] * vx + R[1][1] * vy + R[1][2] * vz),
+                    p0[2] + t * (R[2][0] * vx + R[2][1] * vy + R[2][2] * vz))
             dw = mi.Vector3f(R[0][0] * d.x + R[0][1] * d.y + R[0][2] * d.z,
                              R[1][0] * d.x + R[1][1] * d.y + R[1][2] * d.z,
                              R[2][0] * d.x + R[2][1] * d.y + R[2][2] * d.z)
