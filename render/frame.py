@@ -146,7 +146,7 @@ def _record(out: Path, fid: str, truth: dict, **kw) -> FrameRecord:
 
 
 def render_frame(scene: SceneSpec | str | Path | dict, out_dir: str | Path, *, spp: int | None = None,
-                 variant: str | None = None) -> FrameRecord:
+                 variant: str | None = None, renderer=None) -> FrameRecord:
     """Render a frame into ``out_dir/frames/`` (or return it if already there).
 
     Parameters
@@ -157,6 +157,9 @@ def render_frame(scene: SceneSpec | str | Path | dict, out_dir: str | Path, *, s
         Samples per pixel; default the scene's ``render.spp``.
     variant : str, optional
         Mitsuba variant for this process (the first call decides; see ``variant.py``).
+    renderer : sequence.SequenceRenderer, optional
+        Renders the radiance by moving the scene it loaded for the previous frame of a
+        sequence (``render/sequence.py``) instead of loading this one afresh.
 
     Returns
     -------
@@ -181,13 +184,14 @@ def render_frame(scene: SceneSpec | str | Path | dict, out_dir: str | Path, *, s
         truth = cached_truth(out, fid, report=False) if rec_json.exists() else None
         if truth is not None:
             return _record(out, fid, truth, rendered=False, total_s=time.perf_counter() - t_start)
-        return _render_new(scene, out, fid, v, spp, array, t_start)
+        return _render_new(scene, out, fid, v, spp, array, t_start, renderer)
 
 
-def _render_new(scene: SceneSpec, out: Path, fid: str, v: str, spp: int, array, t_start: float) -> FrameRecord:
+def _render_new(scene: SceneSpec, out: Path, fid: str, v: str, spp: int, array, t_start: float,
+                renderer=None) -> FrameRecord:
     rec_json = out / f"{fid}.json"
     geo = scene_geometry(scene, array)
-    radiance, render_s = render_radiance(scene, geo, spp)
+    radiance, render_s = (renderer.render if renderer is not None else render_radiance)(scene, geo, spp)
     radiance = env.apply_dome_drops(radiance, geo.dome_drops)
     # the sensor meters the render (auto-exposure) and reads it out; its choice goes to the truth
     exposure = choose_exposure(radiance, scene, geo.exposure_s)

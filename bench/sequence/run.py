@@ -1,0 +1,233 @@
+"""Run a sequence scenario: render each approach frame by frame, detect, estimate, score.
+
+A sequence scenario (``scenarios/thesis-hover-sequence.yaml``) names a base scene, a
+detector, a pose method, a ``trajectory:`` and the thesis's wave conditions (``"5.2:3"``:
+Table 5.2's row 3). For each condition this runs one sequence: the trajectory's frames
+(bench/sequence/frames.py) rendered through one moved Mitsuba scene (render/sequence.py),
+libapriltag on each, the array pose (bench/detect/pose.py, ``largest_tag`` as the thesis,
+or ``joint``) through the camera mount of eqs. 4.6-4.7 as the measurement, the simulated
+IMU (bench/sequence/imu.py) at 200 Hz, and the chapter-4 UKF (bench/sequence/ukf.py).
+
+Output, one row per frame (``OUT/sequences.parquet``): the frame's time, range, ids
+detected, false positives, raw and filtered pose errors (the thesis's eqs. 5.7-5.10: the
+norm of the position error and of the Euler-angle error), the filter's NEES and position
+sigma, whether it updated, was locked, and its resets. ``OUT/sequence_summary.csv``: one
+row per sequence (bench/sequence/metrics.py).
+
+Resumable: a sequence is cut into parts of ``part_frames`` frames; each part writes its
+rows (``part-NNNNN.parquet``) and then, last, the filter's state after its last frame with
+the part's content hash (``part-NNNNN.state.json``: state, covariance, clock, lock and
+reset counters, the held IMU sample). A rerun skips every part whose state file matches and
+starts the next part's filter from that state, so the estimate goes on as if never cut
+(tests/test_sequence_ukf.py ``test_sequence_parts_hand_the_filter_state_on``). Frames are
+cached by content as every render is.
+
+Run::
+
+    .venv/bin/python -m deckmark.bench.sequence.run scenarios/thesis-hover-sequence.yaml OUT
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import yaml
+
+from deckmark.errors import DeckmarkError
+from deckmark.store import content_hash, write_json
+
+from ..results import write_csv, write_parquet
+from .imu import ImuModel, simulate_imu
+from .metrics import sequence_summary
+from .trajectory import KINDS, THESIS_FRAME_RATE_HZ, Sway
+from .ukf import DeckUkf, measurement_from_pose, state_error, true_state
+
+SEQUENCE_VERSION = 1
+TRAJECTORY_KEYS = {"kind", "stride", "rate_hz", "sway", "wave_seed"}
+
+
+def load_sequence_scenario(path) -> dict:
+    """The scenario as a dict, checked: the fields this module reads, each with its meaning."""
+    path = Path(path)
+    try:
+        sc = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise DeckmarkError(f"cannot read the sequence scenario ({exc.__class__.__name__})", source=str(path))
+    if not isinstance(sc, dict) or "trajectory" not in sc:
+        raise DeckmarkError("expected a mapping with a 'trajectory:' section", source=str(path))
+    tr = sc["trajectory"]
+    if tr.get("kind") not in KINDS:
+        raise DeckmarkError(f"expected one of {', '.join(KINDS)}, got {tr.get('kind')!r}", source=str(path),
+                            field="trajectory.kind")
+    sc.setdefault("conditions", ["5.2:0"])
+    sc.setdefault("pose_method", "largest_tag")
+    sc.setdefault("part_frames", 48)
+    sc.setdefault("seed", 0)
+    sc["_source"] = str(path)
+    for c in sc["conditions"]:
+        _condition(c, str(path))
+    return sc
+
+
+def _condition(name: str, source: str | None = None):
+    from deckmark.render.seastate import THESIS_TABLE_5_2, THESIS_TABLE_6_1
+
+    tables = {"5.2": THESIS_TABLE_5_2, "6.1": THESIS_TABLE_6_1}
+    try:
+        table, row = str(name).split(":")
+        return tables[table][int(row)]
+    except (ValueError, KeyError, IndexError):
+        raise DeckmarkError(f"expected a thesis wave row like '5.2:3' or '6.1:6', got {name!r}", source=source,
+                            field="conditions") from None
+
+
+def build_trajectory(tr: dict, wave, seed: int):
+    """The trajectory object of a scenario's ``trajectory:`` section for one wave condition."""
+    kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in tr.items() if k not in TRAJECTORY_KEYS}
+    sway = tr.get("sway", {})
+    sway = Sway(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in sway.items()}, seed=seed) \
+        if sway is not None else Sway(sigma_m=(0.0, 0.0, 0.0))
+    try:
+        return KINDS[tr["kind"]](wave=wave, sway=sway, wave_seed=int(tr.get("wave_seed", seed)), **kw)
+    except TypeError as exc:
+        raise DeckmarkError(f"unexpected trajectory field ({exc})", field="trajectory") from None
+
+
+def _euler_err_deg(e: np.ndarray) -> float:
+    return float(np.degrees(np.linalg.norm(e)))
+
+
+def run_sequences(path, out_dir, *, conditions: list[str] | None = None, max_frames: int | None = None,
+                  progress: bool = False) -> pd.DataFrame:
+    """Run every sequence of a scenario into ``out_dir``; the per-frame table of them all."""
+    import cv2
+
+    from deckmark.render.frame import render_frame
+    from deckmark.render.load import load_scene
+    from deckmark.render.scene import load_marker
+    from deckmark.render.sequence import SequenceRenderer
+
+    from .. import metrics as bench_metrics
+    from ..detect.pose import T_vehicle_cam_thesis, deck_pose_in_vehicle, estimate_array_pose
+    from ..detect.registry import make_detector
+    from .frames import frame_scene
+
+    sc = load_sequence_scenario(path)
+    out = Path(out_dir)
+    base = load_scene({**sc["scene"], "seed": int(sc["seed"]),
+                       "render": {**sc["scene"].get("render", {}), "spp": int(sc.get("spp", 4))}})
+    array = load_marker(base)
+    T_V_C = T_vehicle_cam_thesis()
+    tr = sc["trajectory"]
+    stride, rate = int(tr.get("stride", 1)), float(tr.get("rate_hz", THESIS_FRAME_RATE_HZ))
+    imu_model = ImuModel(**{k: tuple(v) if isinstance(v, list) else v for k, v in (sc.get("imu") or {}).items()})
+    all_rows = []
+    summaries = []
+    with make_detector(dict(sc.get("detector") or {})) as detector:
+        for cname in conditions or sc["conditions"]:
+            wave = _condition(cname, sc["_source"])
+            seq_seed = int(sc["seed"]) * 1000 + wave.row + (0 if wave.table == "5.2" else 100)
+            traj = build_trajectory(tr, wave, seq_seed)
+            times = traj.frame_times(rate_hz=rate, stride=stride)
+            if max_frames is not None:
+                times = times[:max_frames]
+            motion = traj.at(times)
+            x_true = true_state(motion)
+            imu = simulate_imu(traj, 0.0, float(times[-1]), imu_model, seed=seq_seed)
+            ukf = DeckUkf(wave=wave, **({"reset_after_s": sc["reset_after_s"]} if "reset_after_s" in sc else {}))
+            renderer = SequenceRenderer()
+            folder = out / "sequences" / sc["name"] / cname.replace(":", "-")
+            pf = int(sc["part_frames"])
+            seq_rows = []
+            for p0 in range(0, len(times), pf):
+                idx = range(p0, min(p0 + pf, len(times)))
+                key = content_hash(SEQUENCE_VERSION, {k: v for k, v in sc.items() if k != "_source"}, cname,
+                                   p0, len(idx))
+                part = folder / f"part-{p0 // pf:05d}.parquet"
+                state = folder / f"part-{p0 // pf:05d}.state.json"
+                saved = json.loads(state.read_text()) if state.exists() else None
+                if saved is not None and saved.get("key") == key and part.exists():
+                    ukf.load_state(saved["ukf"])
+                    seq_rows.append(pd.read_parquet(part))
+                    continue
+                rows = []
+                for i in idx:
+                    t = float(times[i])
+                    t_prev = float(times[i - 1]) if i > 0 else -math.inf
+                    for k in np.flatnonzero((imu.t_s > t_prev) & (imu.t_s <= t + 1e-12)):
+                        ukf.imu(imu.t_s[k], imu.accel_mps2[k], imu.gyro_rps[k], imu.gravity_V_mps2[k])
+                    spec = frame_scene(base, motion, i, T_V_C, wave)
+                    rec = render_frame(spec, out, renderer=renderer)
+                    image = cv2.imread(str(rec.png_path), cv2.IMREAD_UNCHANGED)
+                    fd = detector.detect(image)
+                    truth = rec.truth
+                    scores, false, _ = bench_metrics.match_detections(truth.get("tags") or [], fd.detections)
+                    camera = spec.camera_model()
+                    pose = estimate_array_pose(fd.detections, array, camera, method=sc["pose_method"])
+                    y = None
+                    if pose is not None:
+                        T_V_D = deck_pose_in_vehicle(pose.T_cam_array, T_vehicle_cam=T_V_C,
+                                                     T_deck_array=np.asarray(truth["T_deck_array"], float))
+                        y = measurement_from_pose(T_V_D)
+                    updated = bool(ukf.measure(t, y)) if y is not None else False
+                    e_raw = state_error(x_true[i, :6], y) if y is not None else np.full(6, np.nan)
+                    e_f = state_error(x_true[i], ukf.x)
+                    rows.append({
+                        "sequence": sc["name"], "condition": cname, "amplitude_m": wave.amplitude_m,
+                        "frame_index": i, "t_s": t, "frame_id": rec.frame_id,
+                        "range_m": float(np.linalg.norm(np.asarray(truth["T_cam_array"])[:3, 3])),
+                        "detected": pose is not None,
+                        "tags_detected": int(sum(s.detected for s in scores)),
+                        "ids_detected": ",".join(str(d.id) for d in sorted(fd.detections, key=lambda d: d.id)),
+                        "false_positives": len(false),
+                        "raw_pos_err_m": float(np.linalg.norm(e_raw[:3])),
+                        "raw_rot_err_deg": _euler_err_deg(e_raw[3:6]),
+                        "filt_pos_err_m": float(np.linalg.norm(e_f[:3])),
+                        "filt_rot_err_deg": _euler_err_deg(e_f[3:6]),
+                        "filt_vel_err_mps": float(np.linalg.norm(e_f[6:9])),
+                        "sigma_pos_m": float(math.sqrt(np.trace(ukf.P[:3, :3]))),
+                        "sigma_rot_deg": float(np.degrees(math.sqrt(np.trace(ukf.P[3:6, 3:6])))),
+                        "nees": ukf.nees(x_true[i]), "updated": updated, "locked": ukf.locked,
+                        "resets": ukf.resets})
+                    if progress:
+                        print(f"{cname} frame {i + 1}/{len(times)}", file=sys.stderr)
+                df = pd.DataFrame(rows)
+                folder.mkdir(parents=True, exist_ok=True)
+                write_parquet(part, df)
+                write_json(state, {"key": key, "ukf": ukf.state_dict()})   # last: it vouches for the part
+                seq_rows.append(df)
+            seq = pd.concat(seq_rows, ignore_index=True)
+            all_rows.append(seq)
+            summaries.append({"sequence": sc["name"], "condition": cname, "amplitude_m": wave.amplitude_m,
+                              "pose_method": sc["pose_method"], "stride": stride, "frame_rate_hz": rate / stride,
+                              **sequence_summary(seq)})
+    table = pd.concat(all_rows, ignore_index=True)
+    write_parquet(out / "sequences.parquet", table)
+    write_csv(out / "sequence_summary.csv", pd.DataFrame(summaries))
+    return table
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description="Run a sequence scenario (trajectory, renders, detector, UKF).")
+    ap.add_argument("scenario")
+    ap.add_argument("out")
+    ap.add_argument("--condition", action="append", help="only this wave row (e.g. 5.2:3); repeatable")
+    ap.add_argument("--max-frames", type=int, default=None, help="only the first N frames of each sequence")
+    ap.add_argument("--progress", action="store_true")
+    a = ap.parse_args(argv)
+    try:
+        run_sequences(a.scenario, a.out, conditions=a.condition, max_frames=a.max_frames, progress=a.progress)
+    except DeckmarkError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

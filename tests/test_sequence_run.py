@@ -1,0 +1,77 @@
+"""A tiny rendered sequence end to end: frames, libapriltag, the UKF, the tidy table, resuming."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+from deckmark.bench.sequence.metrics import dropouts, sequence_summary
+from deckmark.bench.sequence.run import load_sequence_scenario, run_sequences
+from deckmark.errors import DeckmarkError
+
+TINY = {
+    "name": "tiny-sequence", "seed": 3, "spp": 4,
+    "scene": {"camera": {"preset": "jevois-ar0135-125deg", "width_px": 160, "height_px": 120},
+              "marker": {"array": "tag36h11_24in"}, "sun": {"elevation_deg": 60.0, "azimuth_deg": 135.0}},
+    "detector": {"family": "tag36h11", "nthreads": 1},
+    "pose_method": "largest_tag",
+    # 1 m behind and above the array (the camera about 1.25 m from it): the mount's 45 degrees puts it mid-image
+    "trajectory": {"kind": "hover", "duration_s": 0.5, "point_m": [-1.0, 0.0, -1.0], "stride": 6,
+                   "sway": {"sigma_m": [0.02, 0.02, 0.01]}},
+    "conditions": ["5.2:2"],
+    "part_frames": 2,
+}
+
+
+def test_dropouts_are_runs_without_updates():
+    t = np.arange(8) * 0.1
+    upd = np.array([0, 1, 1, 0, 0, 1, 0, 0], bool)
+    got = dropouts(t, upd)
+    assert len(got) == 2 and got[0][0] == pytest.approx(0.3) and got[0][1] == pytest.approx(0.2)
+    assert got[1][1] == pytest.approx(0.1)
+
+
+def test_tiny_sequence_runs_scores_and_resumes(tmp_path):
+    path = tmp_path / "tiny.yaml"
+    path.write_text(yaml.safe_dump(TINY))
+    table = run_sequences(path, tmp_path / "out")
+    assert len(table) == 5 and list(table["frame_index"]) == list(range(5))
+    assert np.allclose(np.diff(table["t_s"]), 6 / 48)
+    # the 24-inch tag at 1.25 m is seen in every frame: the filter locks at once and follows
+    assert table["detected"].all() and table["updated"].all() and (table["ids_detected"] == "0").all()
+    assert (table["raw_pos_err_m"] < 0.1).all() and (table["range_m"].between(1.1, 1.4)).all()
+    # the first update pulls the estimate from eq. 4.11's start to the measurement
+    assert table["filt_pos_err_m"].iloc[-1] < 0.1 and table["sigma_pos_m"].iloc[-1] < table["sigma_pos_m"].iloc[0] * 1.01
+    parts = sorted((tmp_path / "out" / "sequences" / "tiny-sequence" / "5.2-2").glob("part-*.parquet"))
+    assert len(parts) == 3
+    summary = pd.read_csv(tmp_path / "out" / "sequence_summary.csv")
+    assert summary.loc[0, "frames"] == 5 and summary.loc[0, "time_to_first_lock_s"] == 0.0
+    # a rerun renders nothing and gives the same table; a part whose state is gone is redone
+    state = parts[1].with_suffix("").with_suffix(".state.json")
+    saved = json.loads(state.read_text())
+    shutil.rmtree(tmp_path / "out" / "frames")
+    again = run_sequences(path, tmp_path / "out")
+    pd.testing.assert_frame_equal(again, table)
+    assert not (tmp_path / "out" / "frames").exists()
+    state.unlink()
+    redone = run_sequences(path, tmp_path / "out")
+    pd.testing.assert_frame_equal(redone, table)
+    assert len(list((tmp_path / "out" / "frames").glob("*.png"))) == 2     # part 1's two frames only
+    assert json.loads(state.read_text()) == saved
+    row = sequence_summary(table)
+    assert row["filt_pos_err_m_n"] == 5 and row["filt_pos_err_m_mean_lo"] <= row["filt_pos_err_m_mean"]
+
+
+def test_sequence_scenario_checks(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump({**TINY, "conditions": ["5.9:1"]}))
+    with pytest.raises(DeckmarkError):
+        load_sequence_scenario(bad)
+    bad.write_text(yaml.safe_dump({**TINY, "trajectory": {"kind": "loop"}}))
+    with pytest.raises(DeckmarkError):
+        load_sequence_scenario(bad)
