@@ -178,3 +178,15 @@ def thesis_cmd(results, out):
     data = load_results(*results)
     report = build_thesis_report(data)
     _done(report.write(path), report)
+
+
+@cli.command("sequence")
+@click.argument("run", type=click.Path(file_okay=False))
+@_out
+def sequence_cmd(run, out):
+    """Landing approaches as time series (a bench/sequence run folder): timelines, Table 5.3 like-for-like."""
+    from .sequence import build_sequence_report
+
+    path = _check_out(out)
+    report = build_sequence_report(run)
+    _done(report.write(path), report)
