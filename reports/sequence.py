@@ -95,6 +95,35 @@ def _timeline(report: Report, name: str, f: pd.DataFrame, caption: str) -> None:
         report.figure(name, fig, caption)
 
 
+def _key_frames(report: Report, folder: Path, frames: pd.DataFrame) -> None:
+    """A sheet of each sequence's key frames from its overlays: first, first lock, worst filtered error, last."""
+    import matplotlib.image as mpimg
+
+    sheets = []
+    for (seq, cond), f in frames.groupby(["sequence", "condition"], sort=False):
+        f = f.sort_values("t_s").reset_index(drop=True)
+        picks = {"first": 0, "first lock": int(f["updated"].to_numpy().argmax()),
+                 "worst filtered": int(f["filt_pos_err_m"].to_numpy().argmax()), "last": len(f) - 1}
+        paths = {k: folder / "sequences" / seq / cond.replace(":", "-") / "overlay" / f"{int(f.loc[i, 'frame_index']):05d}.png"
+                 for k, i in picks.items()}
+        if all(p.exists() for p in paths.values()):
+            sheets.append((seq, cond, f, picks, paths))
+    if not sheets:
+        report.note_missing("no frame overlays in the run folder (video: false): no key-frame sheet")
+        return
+    report.section("Key frames", "Truth corners green, detected corners and ids orange, the array where the "
+                   "filter puts it blue (bench/sequence/video.py); each sequence is also an MP4 beside its parts.")
+    with style.figure(len(sheets), 4, size=(12.0, 2.4 * len(sheets))) as (fig, axes):
+        for r, (seq, cond, f, picks, paths) in enumerate(sheets):
+            for c, (label, i) in enumerate(picks.items()):
+                ax = axes[r, c]
+                ax.imshow(mpimg.imread(paths[label]))
+                ax.set_axis_off()
+                ax.set_title(f"{cond} {label}, t {f.loc[i, 't_s']:.2f} s", fontsize=9)
+        report.figure("key_frames", fig, f"Key frames of {len(sheets)} sequences (one row each): the first, the "
+                      "first with a measurement update, the one with the largest filtered position error, the last.")
+
+
 def build_sequence_report(folder) -> Report:
     """The sequence report of a run folder."""
     frames, summary = load_sequence_run(folder)
@@ -129,6 +158,7 @@ def build_sequence_report(folder) -> Report:
                   f"{seq}, condition {cond}: range, ids detected (crosses at -1: frames with a false positive), "
                   f"raw and filtered errors (thesis eqs. 5.9-5.10) and the filter's 3 sigma against time; "
                   f"n = {len(f)} frames.")
+    _key_frames(report, Path(folder), frames)
     with style.figure(1, 2, size=(9.6, 3.4)) as (fig, axes):
         axes[0, 0].plot(frames["range_m"], 100 * frames["raw_pos_err_m"], ".", ms=3, color=style.colour(5), label="raw")
         axes[0, 0].plot(frames["range_m"], 100 * frames["filt_pos_err_m"], ".", ms=3, color=style.colour(0),

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from deckmark.bench.detect.pose import T_vehicle_cam_thesis
 from deckmark.bench.sequence.frames import T_deck_cam_of, camera_angles, frame_scene

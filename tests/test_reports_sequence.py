@@ -31,5 +31,6 @@ def test_report_from_a_tiny_run(tmp_path):
     report = build_sequence_report(tmp_path / "run")
     assert "table_5_3" in report.tables and "timeline_tiny-sequence_5_2-2" in report.figures
     assert "n = 3 frames" in report.figures["timeline_tiny-sequence_5_2-2"] and "error_vs_range" in report.figures
+    assert "key_frames" in report.figures
     out = report.write(tmp_path / "seq.html")
     assert out.exists() and (tmp_path / "seq.table_5_3.csv").exists()

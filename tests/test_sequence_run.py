@@ -49,6 +49,9 @@ def test_tiny_sequence_runs_scores_and_resumes(tmp_path):
     assert table["filt_pos_err_m"].iloc[-1] < 0.1 and table["sigma_pos_m"].iloc[-1] < table["sigma_pos_m"].iloc[0] * 1.01
     parts = sorted((tmp_path / "out" / "sequences" / "tiny-sequence" / "5.2-2").glob("part-*.parquet"))
     assert len(parts) == 3
+    import cv2
+    video = cv2.VideoCapture(str(tmp_path / "out" / "sequences" / "tiny-sequence" / "5.2-2.mp4"))
+    assert video.get(cv2.CAP_PROP_FRAME_COUNT) == 5 and video.get(cv2.CAP_PROP_FPS) == pytest.approx(8.0)
     summary = pd.read_csv(tmp_path / "out" / "sequence_summary.csv")
     assert summary.loc[0, "frames"] == 5 and summary.loc[0, "time_to_first_lock_s"] == 0.0
     # a rerun renders nothing and gives the same table; a part whose state is gone is redone

@@ -12,7 +12,9 @@ Output, one row per frame (``OUT/sequences.parquet``): the frame's time, range, 
 detected, false positives, raw and filtered pose errors (the thesis's eqs. 5.7-5.10: the
 norm of the position error and of the Euler-angle error), the filter's NEES and position
 sigma, whether it updated, was locked, and its resets. ``OUT/sequence_summary.csv``: one
-row per sequence (bench/sequence/metrics.py).
+row per sequence (bench/sequence/metrics.py). With ``video: true`` (the default) each
+frame's overlay (bench/sequence/video.py) goes to ``.../<condition>/overlay/`` and the
+sequence to ``OUT/sequences/<name>/<condition>.mp4``.
 
 Resumable: a sequence is cut into parts of ``part_frames`` frames; each part writes its
 rows (``part-NNNNN.parquet``) and then, last, the filter's state after its last frame with
@@ -47,6 +49,7 @@ from .imu import ImuModel, simulate_imu
 from .metrics import sequence_summary
 from .trajectory import KINDS, THESIS_FRAME_RATE_HZ, Sway
 from .ukf import DeckUkf, measurement_from_pose, state_error, true_state
+from .video import filtered_T_cam_array, overlay_frame, write_mp4
 
 SEQUENCE_VERSION = 1
 TRAJECTORY_KEYS = {"kind", "stride", "rate_hz", "sway", "wave_seed"}
@@ -69,6 +72,7 @@ def load_sequence_scenario(path) -> dict:
     sc.setdefault("pose_method", "largest_tag")
     sc.setdefault("part_frames", 48)
     sc.setdefault("seed", 0)
+    sc.setdefault("video", True)
     sc["_source"] = str(path)
     for c in sc["conditions"]:
         _condition(c, str(path))
@@ -195,6 +199,13 @@ def run_sequences(path, out_dir, *, conditions: list[str] | None = None, max_fra
                         "sigma_rot_deg": float(np.degrees(math.sqrt(np.trace(ukf.P[3:6, 3:6])))),
                         "nees": ukf.nees(x_true[i]), "updated": updated, "locked": ukf.locked,
                         "resets": ukf.resets})
+                    if sc["video"]:
+                        T_f = filtered_T_cam_array(ukf.x, T_V_C, np.asarray(truth["T_deck_array"], float))
+                        text = (f"t {t:5.2f} s  range {rows[-1]['range_m']:.2f} m  raw {100 * rows[-1]['raw_pos_err_m']:.1f} cm"
+                                f"  UKF {100 * rows[-1]['filt_pos_err_m']:.1f} cm")
+                        (folder / "overlay").mkdir(parents=True, exist_ok=True)
+                        cv2.imwrite(str(folder / "overlay" / f"{i:05d}.png"),
+                                    overlay_frame(image, truth, fd.detections, camera, T_f, array, text))
                     if progress:
                         print(f"{cname} frame {i + 1}/{len(times)}", file=sys.stderr)
                 df = pd.DataFrame(rows)
@@ -203,6 +214,9 @@ def run_sequences(path, out_dir, *, conditions: list[str] | None = None, max_fra
                 write_json(state, {"key": key, "ukf": ukf.state_dict()})   # last: it vouches for the part
                 seq_rows.append(df)
             seq = pd.concat(seq_rows, ignore_index=True)
+            overlays = [folder / "overlay" / f"{i:05d}.png" for i in range(len(times))]
+            if sc["video"] and all(o.exists() for o in overlays):
+                write_mp4(overlays, folder.parent / f"{folder.name}.mp4", rate / stride)
             all_rows.append(seq)
             summaries.append({"sequence": sc["name"], "condition": cname, "amplitude_m": wave.amplitude_m,
                               "pose_method": sc["pose_method"], "stride": stride, "frame_rate_hz": rate / stride,

@@ -9,8 +9,10 @@ neither: by ``render.sequence.SequenceRenderer`` (the loaded scene moved through
 afresh), both on the camera plugin, both timed from the scene spec to the radiance
 (geometry, dictionary, load or update, render). Printed: frames per second of each, their
 ratio, how many frames the sequence renderer had to load afresh, how many frames were not
-bit-identical between the two ways and the largest difference (float32 rounding of vertices
-moved in place, a few 1e-7 of the brightest pixel).
+bit-identical between the two ways, the largest share of a frame's pixels that differ by more
+than 1e-5 of its brightest, and the largest difference. Vertices moved in place round in
+float32 differently from a fresh build's; most pixels agree to a few 1e-7, and now and then
+a sample grazing an edge lands on its other side (one of a pixel's samples changes).
 
 The camera plugin's pose and motion are opaque Dr.Jit values (render/camera_sensor.py), so
 neither way compiles a new kernel for a moved camera; before that change each frame of a
@@ -62,7 +64,7 @@ def main(argv=None) -> None:
     T_V_C = T_vehicle_cam_thesis()
     seq = SequenceRenderer()
     t_seq = t_fresh = 0.0
-    unequal, worst = 0, 0.0
+    unequal, worst, share = 0, 0.0, 0.0
     for i in range(len(motion.t_s)):
         spec = frame_scene(base, motion, i, T_V_C, wave)
         t0 = time.perf_counter()
@@ -72,15 +74,17 @@ def main(argv=None) -> None:
         t2 = time.perf_counter()
         t_seq += t1 - t0
         t_fresh += t2 - t1
-        worst = max(worst, float(np.abs(moved - fresh).max() / max(float(fresh.max()), 1e-12)))
+        diff = np.abs(moved - fresh) / max(float(fresh.max()), 1e-12)
+        worst = max(worst, float(diff.max()))
+        share = max(share, float(np.mean(diff > 1e-5)))
         unequal += int(not np.array_equal(moved, fresh))
     n = len(motion.t_s)
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs; variant {variant}; "
           f"{n} frames {a.width}x{a.height} at {a.spp} spp")
     print(f"moved in place: {n / t_seq:.2f} frames/s ({seq.rebuilds} loaded afresh, {seq.updates} moved)")
     print(f"built one by one: {n / t_fresh:.2f} frames/s")
-    print(f"ratio: {t_fresh / t_seq:.2f}x; frames not bit-identical: {unequal} of {n}, largest difference "
-          f"{worst:.1e} of the frame's brightest pixel (float32 rounding of the moved vertices)")
+    print(f"ratio: {t_fresh / t_seq:.2f}x; frames not bit-identical: {unequal} of {n}; at most {100 * share:.3f} % "
+          f"of a frame's pixels differ by more than 1e-5 of its brightest, the largest by {worst:.1e}")
 
 
 if __name__ == "__main__":
