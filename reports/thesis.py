@@ -261,6 +261,25 @@ def _pose_figure(report: Report, pose_stats: pd.DataFrame, prov: str) -> None:
                       f"(dashed) and its 5 m limit (dotted). Measured on {prov}.")
 
 
+def _table_5_3_section(report: Report, data: BenchData) -> None:
+    """Table 5.3 like-for-like, where a folder also holds a sequence run (bench/sequence/run.py)."""
+    from .sequence import WHY_DIFFERENT, table_5_3
+
+    found = [f / "sequence_summary.csv" for f in data.sources if (f / "sequence_summary.csv").exists()]
+    report.section("Table 5.3: filtered pose error in hover, like-for-like",
+                   "Thesis: the UKF's relative deck pose error over hovers in each Table 5.2 wave condition, "
+                   "against motion capture. Here: the same estimator (its chapter 4) on rendered hover sequences "
+                   "(scenarios/thesis-hover-sequence.yaml), against the render's truth. " + WHY_DIFFERENT)
+    t = table_5_3(pd.concat([pd.read_csv(f) for f in found], ignore_index=True)) if found else pd.DataFrame()
+    if t.empty:
+        report.note_missing("no hover sequence run in these folders (sequence_summary.csv with Table 5.2 rows): "
+                            "Table 5.3 is not compared; run scenarios/thesis-hover-sequence.yaml into the folder")
+        return
+    report.table("table_5_3", t, "Thesis Table 5.3 beside the filtered errors of the hover sequences, means and "
+                                 "standard deviations with 95 % block-bootstrap intervals and n frames "
+                                 f"(reports/sequence.py). Measured on {', '.join(str(f.parent) for f in found)}.")
+
+
 def build_thesis_report(data: BenchData) -> Report:
     """The thesis-reproduction report."""
     report = Report("thesis", "Thesis reproduction (Nicholson 2022)")
@@ -384,6 +403,8 @@ def build_thesis_report(data: BenchData) -> Report:
                      "printed digit (3 significant figures for frequencies, 2 for amplitudes); rows over 1.5 are "
                      "flagged. Table 6.1 prints its frequency column with the unit 'm'; it is Hz.",
                      flag_column="flag")
+
+    _table_5_3_section(report, data)
 
     if data.frames["sea_state"].max() >= 0:
         report.section("Detection by sea state")

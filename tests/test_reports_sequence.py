@@ -34,3 +34,23 @@ def test_report_from_a_tiny_run(tmp_path):
     assert "key_frames" in report.figures
     out = report.write(tmp_path / "seq.html")
     assert out.exists() and (tmp_path / "seq.table_5_3.csv").exists()
+
+
+def test_thesis_report_gains_table_5_3_from_a_sequence_summary(tmp_path):
+    import reports_fixture as fx
+    from deckmark.reports.load import load_results
+    from deckmark.reports.thesis import build_thesis_report
+
+    folder = fx.write_folder(tmp_path / "run", fx.make_tables(emulated=False, negatives=0))
+    report = build_thesis_report(load_results(folder))
+    assert "table_5_3" not in report.tables and any("Table 5.3" in m for m in report.missing)
+    row = {"condition": "5.2:4", "frames": 181, "frame_rate_hz": 6.0, "filt_pos_err_m_n": 181}
+    for col, v in (("filt_pos_err_m_mean", 0.02), ("filt_pos_err_m_std", 0.005), ("filt_rot_err_deg_mean", 0.4),
+                   ("filt_rot_err_deg_std", 0.1)):
+        row.update({col: v, f"{col}_lo": 0.9 * v, f"{col}_hi": 1.1 * v})
+    pd.DataFrame([row]).to_csv(folder / "sequence_summary.csv", index=False)
+    report = build_thesis_report(load_results(folder))
+    t = report.tables["table_5_3"]
+    # Table 5.3's 0.24 m row: 0.113 m and 3.137 degrees
+    assert list(t["condition"]) == ["5.2:4"] and t.loc[0, "thesis_pos_err_mean_m"] == pytest.approx(0.113)
+    assert t.loc[0, "rot_ratio_to_thesis"] == pytest.approx(0.4 / 3.137)
