@@ -5,7 +5,7 @@ rest (render/geometry.py: range, azimuth, elevation, the camera's heading, pitch
 and moves the deck to ``motion.time_s``; its rolling shutter and motion blur take the
 camera's velocity in L and angular velocity in the camera frame. This module writes a
 trajectory's camera pose and motion at each frame time in those terms, so the rendered
-frame's ground truth is the trajectory's own (tests/test_sequence_frames.py).
+frame's ground truth is the trajectory's own (tests/test_render_sequence.py).
 
 Seeds: a regular or calm sea does not depend on the scene's seed, so frame ``i`` takes
 ``seed + i`` (its own Monte Carlo and sensor noise); an irregular sea's phases come from

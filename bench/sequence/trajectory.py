@@ -132,8 +132,7 @@ class MotionState:
 
     def T_V_D(self, i: int) -> np.ndarray:
         """The relative deck pose the thesis estimates (its eq. 4.3's first six states)."""
-        T = np.linalg.solve(self.T_L_V(i), self.T_L_D(i))
-        return T
+        return np.linalg.solve(self.T_L_V(i), self.T_L_D(i))
 
     def camera_motion(self, T_V_C: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """T_L_C (n, 4, 4), velocity (m/s) and angular velocity (rad/s) in the camera frame, (n, 3).
@@ -213,28 +212,26 @@ class Trajectory:
         one = np.ones_like(t)
         return one, 0 * one, 0 * one
 
-    def at(self, time_s) -> MotionState:
-        """The vehicle and deck state at the given times (s)."""
-        t = np.atleast_1d(np.asarray(time_s, float))
+    def _vehicle(self, t: np.ndarray):
+        """The deck's state and the vehicle's position, velocity and acceleration in L (path plus sway)."""
         deck = _deck_state(self.wave, t, self.wave_seed)
         p, v, a = self.path(t, deck)
         sp, sv, sa = self.sway.at(t)
         w, wd, wdd = (x[:, None] for x in self._sway_weight(t))
-        p, v, a = p + w * sp, v + wd * sp + w * sv, a + wdd * sp + 2 * wd * sv + w * sa
+        return deck, p + w * sp, v + wd * sp + w * sv, a + wdd * sp + 2 * wd * sv + w * sa
+
+    def at(self, time_s) -> MotionState:
+        """The vehicle and deck state at the given times (s)."""
+        t = np.atleast_1d(np.asarray(time_s, float))
+        deck, p, v, a = self._vehicle(t)
         heading = math.radians(self.heading_deg)
         R = _attitude_from_force(a, heading)
-        omega = self._body_rate(t, heading)
+        omega = self._body_rate(t, heading, R)
         return MotionState(t, p, v, a, R, omega, *deck)
 
-    def _body_rate(self, t: np.ndarray, heading: float, h: float = 1e-5) -> np.ndarray:
+    def _body_rate(self, t: np.ndarray, heading: float, R0: np.ndarray, h: float = 1e-5) -> np.ndarray:
         """omega_V from R^T dR/dt by central differences of the closed-form attitude."""
-        def R_at(tt):
-            deck = _deck_state(self.wave, tt, self.wave_seed)
-            p, v, a = self.path(tt, deck)
-            sp, sv, sa = self.sway.at(tt)
-            w, wd, wdd = (x[:, None] for x in self._sway_weight(tt))
-            return _attitude_from_force(a + wdd * sp + 2 * wd * sv + w * sa, heading)
-        R0, Rm, Rp = R_at(t), R_at(t - h), R_at(t + h)
+        Rm, Rp = (_attitude_from_force(self._vehicle(t + d)[3], heading) for d in (-h, h))
         W = np.einsum("nji,njk->nik", R0, (Rp - Rm) / (2 * h))
         return 0.5 * np.stack([W[:, 2, 1] - W[:, 1, 2], W[:, 0, 2] - W[:, 2, 0], W[:, 1, 0] - W[:, 0, 1]], axis=1)
 
