@@ -32,9 +32,11 @@ Run::
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import sys
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -53,6 +55,16 @@ from .video import filtered_T_cam_array, overlay_frame, write_mp4
 
 SEQUENCE_VERSION = 1
 TRAJECTORY_KEYS = {"kind", "stride", "rate_hz", "sway", "wave_seed"}
+
+
+@lru_cache(maxsize=1)
+def code_version() -> str:
+    """Hash of this package's source: a code change makes new parts (frames have their own)."""
+    h = hashlib.sha256()
+    for p in sorted(Path(__file__).parent.glob("*.py")):
+        h.update(p.name.encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()[:12]
 
 
 def load_sequence_scenario(path) -> dict:
@@ -151,8 +163,9 @@ def run_sequences(path, out_dir, *, conditions: list[str] | None = None, max_fra
             seq_rows = []
             for p0 in range(0, len(times), pf):
                 idx = range(p0, min(p0 + pf, len(times)))
-                key = content_hash(SEQUENCE_VERSION, {k: v for k, v in sc.items() if k != "_source"}, cname,
-                                   p0, len(idx))
+                # the IMU's random draws depend on the sequence's length, so it is part of the key
+                key = content_hash(SEQUENCE_VERSION, code_version(), {k: v for k, v in sc.items() if k != "_source"},
+                                   cname, len(times), p0, len(idx))
                 part = folder / f"part-{p0 // pf:05d}.parquet"
                 state = folder / f"part-{p0 // pf:05d}.state.json"
                 saved = json.loads(state.read_text()) if state.exists() else None
