@@ -2,7 +2,9 @@
 
 A sequence scenario (``scenarios/thesis-hover-sequence.yaml``) names a base scene, a
 detector, a pose method, a ``trajectory:`` and the thesis's wave conditions (``"5.2:3"``:
-Table 5.2's row 3). For each condition this runs one sequence: the trajectory's frames
+Table 5.2's row 3); optionally ``imu:`` (bench/sequence/imu.py ImuModel's fields),
+``measurement_sigma_m`` and ``measurement_sigma_deg`` (eq. 4.10's 0.05 m and 1 degree by
+default), ``reset_after_s`` (7 s) and ``gate_probability`` (none), ``video`` (true). For each condition this runs one sequence: the trajectory's frames
 (bench/sequence/frames.py) rendered through one moved Mitsuba scene (render/sequence.py),
 libapriltag on each, the array pose (bench/detect/pose.py, ``largest_tag`` as the thesis,
 or ``joint``) through the camera mount of eqs. 4.6-4.7 as the measurement, the simulated
@@ -143,6 +145,9 @@ def run_sequences(path, out_dir, *, conditions: list[str] | None = None, max_fra
     tr = sc["trajectory"]
     stride, rate = int(tr.get("stride", 1)), float(tr.get("rate_hz", THESIS_FRAME_RATE_HZ))
     imu_model = ImuModel(**{k: tuple(v) if isinstance(v, list) else v for k, v in (sc.get("imu") or {}).items()})
+    # eq. 4.10 unless the scenario says otherwise (a joint-array pose may deserve less)
+    noise = np.diag([float(sc.get("measurement_sigma_m", 0.05)) ** 2] * 3
+                    + [math.radians(float(sc.get("measurement_sigma_deg", 1.0))) ** 2] * 3)
     all_rows = []
     summaries = []
     with make_detector(dict(sc.get("detector") or {})) as detector:
@@ -156,7 +161,8 @@ def run_sequences(path, out_dir, *, conditions: list[str] | None = None, max_fra
             motion = traj.at(times)
             x_true = true_state(motion)
             imu = simulate_imu(traj, 0.0, float(times[-1]), imu_model, seed=seq_seed)
-            ukf = DeckUkf(wave=wave, **({"reset_after_s": sc["reset_after_s"]} if "reset_after_s" in sc else {}))
+            ukf = DeckUkf(wave=wave, measurement_noise=noise,
+                          **{k: sc[k] for k in ("reset_after_s", "gate_probability") if k in sc})
             renderer = SequenceRenderer()
             folder = out / "sequences" / sc["name"] / cname.replace(":", "-")
             pf = int(sc["part_frames"])
