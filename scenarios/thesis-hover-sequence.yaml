@@ -7,7 +7,9 @@
 #
 # Differences from the thesis, on purpose: frames every 8th of the camera's 48 Hz (6 Hz
 # measurements; the thesis's filter had 48) so the seven sequences (7 x 181 frames) fit in
-# under 30 minutes on 2 cores; 30 s, not its 35 s averages; sway from deckmark's stated model
+# under 30 minutes on 2 cores (one sequence, 5.2:4, took 4.9 CPU-minutes, 12 min wall at load
+# 10-12: about 34 CPU-minutes for all seven, 17-20 min on 2 idle cores; the whole set was not
+# run end to end); 30 s, not its 35 s averages; sway from deckmark's stated model
 # (bench/sequence/trajectory.py Sway), as the thesis did not characterise its vehicle's.
 name: thesis-hover-sequence
 description: >-
