@@ -78,3 +78,12 @@ def test_sequence_scenario_checks(tmp_path):
     bad.write_text(yaml.safe_dump({**TINY, "trajectory": {"kind": "loop"}}))
     with pytest.raises(DeckmarkError):
         load_sequence_scenario(bad)
+
+
+def test_irregular_sea_renders_the_trajectory_deck(tmp_path):
+    # an irregular sea's phases come from the scene's seed: the run hands it to the trajectory,
+    # and checks every rendered frame's deck and camera against the trajectory's
+    path = tmp_path / "irregular.yaml"
+    path.write_text(yaml.safe_dump({**TINY, "conditions": ["5.2:5"], "video": False}))
+    table = run_sequences(path, tmp_path / "out", max_frames=2)
+    assert len(table) == 2 and table["detected"].all() and (table["raw_pos_err_m"] < 0.1).all()

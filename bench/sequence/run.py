@@ -56,7 +56,7 @@ from .ukf import DeckUkf, measurement_from_pose, state_error, true_state
 from .video import filtered_T_cam_array, overlay_frame, write_mp4
 
 SEQUENCE_VERSION = 1
-TRAJECTORY_KEYS = {"kind", "stride", "rate_hz", "sway", "wave_seed"}
+TRAJECTORY_KEYS = {"kind", "stride", "rate_hz", "sway"}
 
 
 @lru_cache(maxsize=1)
@@ -105,14 +105,18 @@ def _condition(name: str, source: str | None = None):
                             field="conditions") from None
 
 
-def build_trajectory(tr: dict, wave, seed: int):
-    """The trajectory object of a scenario's ``trajectory:`` section for one wave condition."""
+def build_trajectory(tr: dict, wave, seed: int, wave_seed: int = 0):
+    """The trajectory object of a scenario's ``trajectory:`` section for one wave condition.
+
+    ``seed`` draws the sway; ``wave_seed`` must be the rendered scene's seed, which draws an
+    irregular sea's phases (render/geometry.py), so that the trajectory's deck is the rendered one.
+    """
     kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in tr.items() if k not in TRAJECTORY_KEYS}
     sway = tr.get("sway", {})
     sway = Sway(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in sway.items()}, seed=seed) \
         if sway is not None else Sway(sigma_m=(0.0, 0.0, 0.0))
     try:
-        return KINDS[tr["kind"]](wave=wave, sway=sway, wave_seed=int(tr.get("wave_seed", seed)), **kw)
+        return KINDS[tr["kind"]](wave=wave, sway=sway, wave_seed=wave_seed, **kw)
     except TypeError as exc:
         raise DeckmarkError(f"unexpected trajectory field ({exc})", field="trajectory") from None
 
@@ -154,7 +158,7 @@ def run_sequences(path, out_dir, *, conditions: list[str] | None = None, max_fra
         for cname in conditions or sc["conditions"]:
             wave = _condition(cname, sc["_source"])
             seq_seed = int(sc["seed"]) * 1000 + wave.row + (0 if wave.table == "5.2" else 100)
-            traj = build_trajectory(tr, wave, seq_seed)
+            traj = build_trajectory(tr, wave, seq_seed, wave_seed=base.seed)
             times = traj.frame_times(rate_hz=rate, stride=stride)
             if max_frames is not None:
                 times = times[:max_frames]
@@ -190,6 +194,11 @@ def run_sequences(path, out_dir, *, conditions: list[str] | None = None, max_fra
                     image = cv2.imread(str(rec.png_path), cv2.IMREAD_UNCHANGED)
                     fd = detector.detect(image)
                     truth = rec.truth
+                    # the scored truth is the trajectory's: the render must have put deck and camera there
+                    if not (np.allclose(truth["T_L_deck"], motion.T_L_D(i), atol=1e-6)
+                            and np.allclose(truth["T_L_cam"], motion.camera_motion(T_V_C)[0][i], atol=1e-6)):
+                        raise DeckmarkError(f"frame {i}: the rendered deck or camera is not the trajectory's",
+                                            source=str(rec.json_path))
                     scores, false, _ = bench_metrics.match_detections(truth.get("tags") or [], fd.detections)
                     camera = spec.camera_model()
                     pose = estimate_array_pose(fd.detections, array, camera, method=sc["pose_method"])
