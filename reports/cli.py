@@ -205,3 +205,15 @@ def detectors_cmd(results, out, budget_hz, min_recall):
     data = load_results(*results)
     report = build_detectors_report(data, budget_hz=budget_hz, min_recall=min_recall)
     _done(report.write(path), report)
+
+
+@cli.command("sequence")
+@click.argument("run", type=click.Path(file_okay=False))
+@_out
+def sequence_cmd(run, out):
+    """Landing approaches as time series (a bench/sequence run folder): timelines, Table 5.3 like-for-like."""
+    from .sequence import build_sequence_report
+
+    path = _check_out(out)
+    report = build_sequence_report(run)
+    _done(report.write(path), report)
