@@ -228,6 +228,9 @@ class SeaSpec(_Model):
     # wind at 12.5 m above the sea (m/s); None: the middle of the sea state's WMO wind range, else 5
     wind_speed_mps: float | None = Field(None, ge=0.0, le=60.0)
     waves: bool = True      # draw the motion's waves as surface slopes (a normal map)
+    # the waves' random phases; None: the scene's seed. The frames of one sequence keep one, so
+    # they see one sea moving on in time, while each frame's own noise follows its seed
+    wave_seed: int | None = Field(None, ge=0, lt=2**31)
 
 
 class MarkerSpec(_Model):

@@ -53,6 +53,43 @@ def _same(a, b) -> bool:
     return a is b
 
 
+def _param_name(path: str) -> str:
+    """The ``mi.traverse`` name of a scene-dictionary path (Mitsuba names a BSDF's nested BSDF
+    ``nested_bsdf`` where the dictionary says ``bsdf``)."""
+    keys = path.split(".")
+    return ".".join([keys[0]] + ["nested_bsdf" if k == "bsdf" and i > 0 and keys[i] == "bsdf" else k
+                                 for i, k in enumerate(keys[1:])])
+
+
+def _alike(a, b, path: str, names, changes: list) -> bool:
+    """``_same``, except where the loaded scene can take the new value in place: a number or a
+    bitmap of one size and format that is a parameter of the loaded scene (in ``names``, its
+    ``mi.traverse`` keys). Each such change is appended to ``changes`` as (name, value): the
+    sea's wave map and its roughness move on every frame."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_alike(a[k], b[k], f"{path}.{k}", names, changes) for k in a)
+    if _is_bitmap(a) and _is_bitmap(b) and a is not b:
+        new, old = np.asarray(a), np.asarray(b)
+        name = _param_name(path.rsplit(".", 1)[0]) + ".data"
+        if new.shape != old.shape or new.dtype != old.dtype or a.pixel_format() != b.pixel_format() \
+                or name not in names:
+            return False
+        if not np.array_equal(new, old):
+            changes.append((name, new))
+        return True
+    if isinstance(a, float) and isinstance(b, float) and a != b:
+        name = _param_name(path)
+        if name not in names:
+            return False
+        changes.append((name, a))
+        return True
+    return _same(a, b)
+
+
+def _is_bitmap(v) -> bool:
+    return type(v).__name__ == "Bitmap" and hasattr(v, "pixel_format")
+
+
 def _without(d: dict, *keys) -> dict:
     return {k: v for k, v in d.items() if k not in keys}
 
@@ -70,6 +107,7 @@ class SequenceRenderer:
         self._scene = None
         self._dict: dict | None = None
         self._local: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self._changes: list = []
         self.updates = 0
         self.rebuilds = 0
 
@@ -78,7 +116,10 @@ class SequenceRenderer:
         old = self._dict
         if old is None or old.keys() != d.keys():
             return None
-        moved = []
+        import mitsuba as mi
+
+        names = set(mi.traverse(self._scene).keys())
+        moved, self._changes = [], []
         for key, new in d.items():
             prev = old[key]
             if key == "camera":
@@ -87,12 +128,12 @@ class SequenceRenderer:
                                   _without(prev, "deckmark_key", "shutter_close"))):
                     return None
                 continue
-            if isinstance(new, dict) and new.get("type") in _POSED and _same(_without(new, "to_world"),
-                                                                              _without(prev, "to_world")):
+            if isinstance(new, dict) and new.get("type") in _POSED and _alike(
+                    _without(new, "to_world"), _without(prev, "to_world"), key, names, self._changes):
                 if not _same(new["to_world"], prev["to_world"]):
                     moved.append(key)
                 continue
-            if not _same(new, prev):
+            if not _alike(new, prev, key, names, self._changes):
                 return None
         return moved
 
@@ -125,6 +166,8 @@ class SequenceRenderer:
             params[f"{key}.vertex_positions"] = mi.Float((P_local @ T[:3, :3].T + T[:3, 3]).astype(np.float32).ravel())
             # a rigid move: the normals turn with the rotation part alone
             params[f"{key}.vertex_normals"] = mi.Float((N_local @ _rotation(T).T).astype(np.float32).ravel())
+        for name, value in self._changes:
+            params[name] = mi.TensorXf(value) if isinstance(value, np.ndarray) else value
         params["camera.shutter_open_time"] = float(max(exposure_s, 0.0))
         params.update()
         self._scene.sensors()[0].set_model(model)

@@ -48,6 +48,25 @@ def test_frame_scene_puts_the_trajectory_camera_and_deck_in_the_render():
         assert spec.seed == base.seed + i and geo.ray_model.moves
 
 
+def test_a_sequence_sees_one_sea_moving_on_in_time():
+    # frame i has its own seed (its noise), but the waves keep the base seed's phases: the
+    # map of frame i is the base sea at t_i, so the water moves rather than jumping each frame
+    from deckmark.render import water
+
+    motion = _frames()
+    base = load_scene(BASE)
+    T_V_C = T_vehicle_cam_thesis()
+    maps = []
+    for i in range(3):
+        spec = frame_scene(base, motion, i, T_V_C, WAVE)
+        sea = water.sea_state_description(spec)
+        wave, direction = water.scene_wave(spec)
+        expected, _ = water.wave_field(wave, direction, float(motion.t_s[i]), base.seed)
+        assert spec.sea.wave_seed == base.seed and np.array_equal(sea["slopes"], expected)
+        maps.append(sea["slopes"])
+    assert not np.array_equal(maps[0], maps[1])   # and it did move on
+
+
 def test_moved_scene_renders_as_a_fresh_build():
     ensure_variant(None)
     motion = _frames()

@@ -10,7 +10,9 @@ frame's ground truth is the trajectory's own (tests/test_render_sequence.py).
 Seeds: a regular or calm sea does not depend on the scene's seed, so frame ``i`` takes
 ``seed + i`` (its own Monte Carlo and sensor noise); an irregular sea's phases come from
 the scene's seed (render/seastate.py), so its frames share ``seed`` (and with it the
-sensor's noise pattern), and the trajectory must carry the same ``wave_seed``.
+sensor's noise pattern), and the trajectory must carry the same ``wave_seed``. The sea's
+drawn waves (render/water.py) take the base scene's seed on every frame (``sea.wave_seed``),
+so a sequence sees one sea moving on in time.
 """
 
 from __future__ import annotations
@@ -69,6 +71,9 @@ def frame_scene(base: SceneSpec, motion: MotionState, i: int, T_V_C: np.ndarray,
     upd = {
         "name": name or f"{base.name}-f{i:05d}",
         "seed": int(base.seed if irregular else base.seed + i),
+        # one sea for the whole sequence, moving on in time (render/water.py)
+        "sea": base.sea.model_copy(update={"wave_seed": base.seed if base.sea.wave_seed is None
+                                            else base.sea.wave_seed}),
         "pose": base.pose.model_copy(update={"range_m": rng, "azimuth_deg": azimuth, "elevation_deg": elevation,
                                              "camera_pitch_deg": math.degrees(pitch), "camera_yaw_deg": yaw,
                                              "camera_roll_deg": math.degrees(roll)}),
