@@ -23,6 +23,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "detect": ("deckmark.bench.detect.cli", "Run a detector on images and estimate tag and array poses."),
     "armcost": ("deckmark.bench.armcost.cli", "Emulated JeVois A33 (Cortex-A7) cost of a detector configuration."),
     "bench": ("deckmark.bench.cli", "Render, detect and score a scenario; write tidy results."),
+    "sequence": ("deckmark.bench.sequence.cli", "Landing approaches as image sequences: trajectory, IMU, the thesis's UKF."),
     "falsepos": ("deckmark.bench.fpharness.cli", "False positives per candidate quad on images with no marker."),
     "report": ("deckmark.reports.cli", "HTML reports: layout selection, parameter sweep, lens sizing, thesis."),
     "export": ("deckmark.bench.export.cli", "A render folder or bench run as a COCO keypoints or BOP data set."),

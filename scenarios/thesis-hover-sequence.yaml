@@ -3,7 +3,7 @@
 # (the mount of eqs. 4.6-4.7 looks 45 degrees down), over the deck in each wave condition of
 # Table 5.2, the chapter-4 UKF fusing the largest tag's pose with the 200 Hz IMU.
 #
-# Run:  .venv/bin/python -m deckmark.bench.sequence.run scenarios/thesis-hover-sequence.yaml OUT
+# Run:  deckmark sequence scenarios/thesis-hover-sequence.yaml -o OUT
 #
 # Differences from the thesis, on purpose: frames every 8th of the camera's 48 Hz (6 Hz
 # measurements; the thesis's filter had 48) so the seven sequences (7 x 181 frames) fit in

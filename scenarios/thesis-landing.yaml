@@ -5,7 +5,7 @@
 # array leaves the frame and the outer tag gives way to the inner ones: the per-frame table
 # and the summary say when the estimate lost lock and how far it drifted.
 #
-# Run:  .venv/bin/python -m deckmark.bench.sequence.run scenarios/thesis-landing.yaml OUT
+# Run:  deckmark sequence scenarios/thesis-landing.yaml -o OUT
 #
 # deckmark's choices where the thesis gives none: tau dot 0.4 (in (0, 0.5): zero speed and
 # zero deceleration at touchdown), 10 s from the start point, the IMU 0.2 m above the deck at

@@ -33,7 +33,6 @@ Run::
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import json
 import math
@@ -253,23 +252,3 @@ def run_sequences(path, out_dir, *, conditions: list[str] | None = None, max_fra
     write_parquet(out / "sequences.parquet", table)
     write_csv(out / "sequence_summary.csv", pd.DataFrame(summaries))
     return table
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description="Run a sequence scenario (trajectory, renders, detector, UKF).")
-    ap.add_argument("scenario")
-    ap.add_argument("out")
-    ap.add_argument("--condition", action="append", help="only this wave row (e.g. 5.2:3); repeatable")
-    ap.add_argument("--max-frames", type=int, default=None, help="only the first N frames of each sequence")
-    ap.add_argument("--progress", action="store_true")
-    a = ap.parse_args(argv)
-    try:
-        run_sequences(a.scenario, a.out, conditions=a.condition, max_frames=a.max_frames, progress=a.progress)
-    except DeckmarkError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
