@@ -76,7 +76,7 @@ def deck_reflectance_map(spec) -> np.ndarray:
     x = -Lx / 2 + (np.arange(nx) + 0.5) * Lx / nx
     y = -Ly / 2 + (np.arange(ny) + 0.5) * Ly / ny
     X, Y = np.meshgrid(x, y)
-    rng = np.random.default_rng([int(spec.seed), 20])
+    rng = np.random.default_rng([int(spec.world_rng_seed), 20])
     refl = np.full(X.shape, d.reflectance, np.float32)
     if d.texture is not None:
         import cv2
@@ -119,7 +119,7 @@ def marker_occluder(spec, geo) -> Rect | None:
         return None
     o = m.occlusion
     W, H = geo.array.width_m, geo.array.height_m
-    rng = np.random.default_rng([int(spec.seed), 21])
+    rng = np.random.default_rng([int(spec.world_rng_seed), 21])
     if o.kind == "chain":
         # a strip across the print at a random angle, through a point near its middle; its
         # width is the share of the area over the chord it cuts

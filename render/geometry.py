@@ -123,7 +123,7 @@ def _deck_state(spec: SceneSpec, t: float) -> tuple[float, float, float, dict]:
         info = {"sea_state": seastate.sea_state_code(seastate.froude_scale(w.amplitude_m, w.frequency_hz)[0]),
                 "wave": dict(wave)}
     if wave is not None:
-        dm = seastate.deck_motion(t, seed=spec.seed, **wave)
+        dm = seastate.deck_motion(t, seed=spec.world_rng_seed, **wave)
         roll, pitch, heave = roll + float(dm.roll_rad[0]), pitch + float(dm.pitch_rad[0]), heave + float(dm.heave_m[0])
     return roll, pitch, heave, info
 
@@ -210,7 +210,7 @@ def _clutter(spec: SceneSpec, T_L_deck: np.ndarray, T_deck_array: np.ndarray, ar
     n = spec.deck.clutter
     if n == 0:
         return []
-    rng = rng_for(spec.seed, "clutter")
+    rng = rng_for(spec.world_rng_seed, "clutter")
     Lx, Ly = spec.deck.size_m
     keep_out = (max(array.width_m, array.height_m) / 2 * math.sqrt(2) + 0.05) if array is not None else 0.0
     c_arr = T_deck_array[:3, 3]
@@ -240,7 +240,7 @@ def _random_textures(spec: SceneSpec, T_L_deck: np.ndarray, T_deck_array: np.nda
     n = spec.deck.random_textures
     if n == 0:
         return []
-    rng = rng_for(spec.seed, "random_textures")
+    rng = rng_for(spec.world_rng_seed, "random_textures")
     black, white = ((spec.marker.black_reflectance, spec.marker.white_reflectance) if spec.marker is not None
                     else (0.04, 0.85))
     Lx, Ly = spec.deck.size_m
@@ -331,7 +331,7 @@ def scene_geometry(spec: SceneSpec, array=None) -> Geometry:
     depth = float(transform_points(invert_T(T_L_cam), geo.T_L_array[:3, 3][None])[0, 2])
     geo.drops = _drops(spec, camera, T_L_cam, depth)
     if spec.spray is not None and spec.spray.dome_drops:
-        rng = rng_for(spec.seed, "dome")
+        rng = rng_for(spec.world_rng_seed, "dome")
         k = spec.spray.dome_drops
         geo.dome_drops = np.stack([rng.uniform(0, camera.width_px, k), rng.uniform(0, camera.height_px, k),
                                    spec.spray.dome_drop_radius_px * rng.uniform(0.5, 1.5, k)], axis=1)

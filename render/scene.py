@@ -228,9 +228,6 @@ class SeaSpec(_Model):
     # wind at 12.5 m above the sea (m/s); None: the middle of the sea state's WMO wind range, else 5
     wind_speed_mps: float | None = Field(None, ge=0.0, le=60.0)
     waves: bool = True      # draw the motion's waves as surface slopes (a normal map)
-    # the waves' random phases; None: the scene's seed. The frames of one sequence keep one, so
-    # they see one sea moving on in time, while each frame's own noise follows its seed
-    wave_seed: int | None = Field(None, ge=0, lt=2**31)
 
 
 class MarkerSpec(_Model):
@@ -576,6 +573,11 @@ class RenderSpec(_Model):
 class SceneSpec(_Model):
     name: str = "scene"
     seed: int = Field(0, ge=0, lt=2**31)
+    # what belongs to the world rather than the frame draws from this seed (None: ``seed``): the
+    # waves' phases (deck motion and sea surface), the deck's texture, the occluder, clutter and
+    # its textures, the drops on the dome. The frames of one sequence keep one world seed, so
+    # they see one world moving on in time, while each frame's noise and spray follow ``seed``
+    world_seed: int | None = Field(None, ge=0, lt=2**31)
     camera: CameraSpec = CameraSpec()
     sensor: SensorSpec = SensorSpec()
     deck: DeckSpec = DeckSpec()
@@ -590,6 +592,11 @@ class SceneSpec(_Model):
     haze: HazeSpec | None = None
     render: RenderSpec = RenderSpec()
     source: str | None = Field(None, exclude=True)
+
+    @property
+    def world_rng_seed(self) -> int:
+        """The seed of the world's random draws: ``world_seed``, else ``seed``."""
+        return self.seed if self.world_seed is None else self.world_seed
 
     @model_validator(mode="after")
     def _bounded(self):

@@ -160,8 +160,7 @@ def sea_state_description(spec) -> dict:
     """The sea surface's parameters for the scene and the truth: wind, slopes, roughness, map."""
     m = spec.motion
     wave, direction = scene_wave(spec)
-    seed = spec.seed if spec.sea.wave_seed is None else spec.sea.wave_seed
-    field = wave_field(wave, direction, m.time_s, seed) if spec.sea.waves else None
+    field = wave_field(wave, direction, m.time_s, spec.world_rng_seed) if spec.sea.waves else None
     slopes, side = (field if field is not None else (None, 0.0))
     wind = wind_speed_mps(spec, scene_sea_state(spec))
     return {"surface": spec.sea.surface, "wind_speed_mps": wind, "cox_munk_mss": cox_munk_mss(wind),

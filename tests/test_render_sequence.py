@@ -49,8 +49,8 @@ def test_frame_scene_puts_the_trajectory_camera_and_deck_in_the_render():
 
 
 def test_a_sequence_sees_one_sea_moving_on_in_time():
-    # frame i has its own seed (its noise), but the waves keep the base seed's phases: the
-    # map of frame i is the base sea at t_i, so the water moves rather than jumping each frame
+    # frame i has its own seed (its noise), but the world keeps the base seed: the wave map of
+    # frame i is the base sea at t_i, so the water moves rather than jumping each frame
     from deckmark.render import water
 
     motion = _frames()
@@ -62,7 +62,8 @@ def test_a_sequence_sees_one_sea_moving_on_in_time():
         sea = water.sea_state_description(spec)
         wave, direction = water.scene_wave(spec)
         expected, _ = water.wave_field(wave, direction, float(motion.t_s[i]), base.seed)
-        assert spec.sea.wave_seed == base.seed and np.array_equal(sea["slopes"], expected)
+        assert spec.seed == base.seed + i and spec.world_seed == base.seed
+        assert np.array_equal(sea["slopes"], expected)
         maps.append(sea["slopes"])
     assert not np.array_equal(maps[0], maps[1])   # and it did move on
 

@@ -7,12 +7,11 @@ camera's velocity in L and angular velocity in the camera frame. This module wri
 trajectory's camera pose and motion at each frame time in those terms, so the rendered
 frame's ground truth is the trajectory's own (tests/test_render_sequence.py).
 
-Seeds: a regular or calm sea does not depend on the scene's seed, so frame ``i`` takes
-``seed + i`` (its own Monte Carlo and sensor noise); an irregular sea's phases come from
-the scene's seed (render/seastate.py), so its frames share ``seed`` (and with it the
-sensor's noise pattern), and the trajectory must carry the same ``wave_seed``. The sea's
-drawn waves (render/water.py) take the base scene's seed on every frame (``sea.wave_seed``),
-so a sequence sees one sea moving on in time.
+Seeds: frame ``i`` takes ``seed + i`` (its own Monte Carlo and sensor noise, and its own
+spray), and every frame the base scene's world seed (``world_seed``): the waves' phases of
+the deck's motion and of the sea surface, the deck's texture, the dome's drops, so the
+sequence sees one world moving on in time. The trajectory must carry the same seed as its
+``wave_seed`` (render/seastate.py draws an irregular sea's phases from it).
 """
 
 from __future__ import annotations
@@ -67,13 +66,11 @@ def frame_scene(base: SceneSpec, motion: MotionState, i: int, T_V_C: np.ndarray,
     yaw = (yaw + 180.0) % 360.0 - 180.0
     v_L = T_L_C[:3, :3] @ v_C
     wf = wave_fields(wave)
-    irregular = wf is not None and wf["kind"] == "irregular"
     upd = {
         "name": name or f"{base.name}-f{i:05d}",
-        "seed": int(base.seed if irregular else base.seed + i),
-        # one sea for the whole sequence, moving on in time (render/water.py)
-        "sea": base.sea.model_copy(update={"wave_seed": base.seed if base.sea.wave_seed is None
-                                            else base.sea.wave_seed}),
+        # each frame its own noise and spray; one world (waves, deck, dome) for the sequence
+        "seed": int(base.seed + i),
+        "world_seed": int(base.world_rng_seed),
         "pose": base.pose.model_copy(update={"range_m": rng, "azimuth_deg": azimuth, "elevation_deg": elevation,
                                              "camera_pitch_deg": math.degrees(pitch), "camera_yaw_deg": yaw,
                                              "camera_roll_deg": math.degrees(roll)}),

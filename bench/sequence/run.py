@@ -107,8 +107,8 @@ def _condition(name: str, source: str | None = None):
 def build_trajectory(tr: dict, wave, seed: int, wave_seed: int = 0):
     """The trajectory object of a scenario's ``trajectory:`` section for one wave condition.
 
-    ``seed`` draws the sway; ``wave_seed`` must be the rendered scene's seed, which draws an
-    irregular sea's phases (render/geometry.py), so that the trajectory's deck is the rendered one.
+    ``seed`` draws the sway; ``wave_seed`` must be the rendered scene's world seed, which draws
+    an irregular sea's phases (render/geometry.py), so that the trajectory's deck is the rendered one.
     """
     kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in tr.items() if k not in TRAJECTORY_KEYS}
     sway = tr.get("sway", {})
@@ -157,7 +157,7 @@ def run_sequences(path, out_dir, *, conditions: list[str] | None = None, max_fra
         for cname in conditions or sc["conditions"]:
             wave = _condition(cname, sc["_source"])
             seq_seed = int(sc["seed"]) * 1000 + wave.row + (0 if wave.table == "5.2" else 100)
-            traj = build_trajectory(tr, wave, seq_seed, wave_seed=base.seed)
+            traj = build_trajectory(tr, wave, seq_seed, wave_seed=base.world_rng_seed)
             times = traj.frame_times(rate_hz=rate, stride=stride)
             if max_frames is not None:
                 times = times[:max_frames]
