@@ -10,6 +10,18 @@ the film position it came from within 1e-4 px (measured on llvm_ad_mono: 3.5e-5 
 camera frame, 9.6e-5 px after the float32 rotation into the world;
 ``tests/test_render_raymodel.py``).
 
+Speed. The plugin's numbers (pose, motion, intrinsics, lens coefficients) reach the kernel
+as opaque Dr.Jit scalars, not literals, so every frame of a sweep reuses one compiled kernel:
+with literals each new pose was a new kernel, an LLVM build of 0.3-0.5 s per frame on 2 cores.
+The lens is inverted from a per-camera table: the undistorted position at every pixel corner
+(the full Newton iteration in float64, once per camera), interpolated bilinearly at the ray's
+film position and refined by Newton steps in float64 until each position's step is under 1e-10 (at most
+12, as many as from the distorted position before): the same fixed point, so the same
+exactness. Measured on the thesis lens (2 M random film positions) the start alone is within
+0.38 px of the ray inside 95 % of the fold radius and 3.9 px at the rim, 3.8e-5 px after 3 steps
+inside 99 % (``ray_mode="newton"``
+keeps the old way, for comparison).
+
 A camera with no distortion, square pixels, a centred principal point, a global shutter and
 no motion renders with Mitsuba's built-in ``perspective`` sensor instead (same geometry,
 no Python in the loop; essential on the scalar fallback, where a Python sensor is called once
@@ -24,6 +36,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 from itertools import count
 from types import SimpleNamespace
 
@@ -33,6 +46,7 @@ from deckmark.camera import CameraModel
 
 PLUGIN_NAME = "deckmark_camera"
 NEWTON_ITERATIONS = 12
+RAY_MODES = ("table", "newton")
 _PENDING: dict[str, "RayModel"] = {}
 _keys = count()
 
@@ -98,10 +112,29 @@ def _fold_r2(camera: CameraModel) -> float:
     return float(fold * fold) if math.isfinite(fold) else 1e6
 
 
-NUMPY_OPS = SimpleNamespace(select=np.where, abs=np.abs, sqrt=np.sqrt, maximum=np.maximum)
+def _numpy_while_loop(state, cond, body):
+    # Dr.Jit's while_loop semantics on numpy arrays: a position whose condition fails keeps its state
+    state = tuple(np.asarray(v) for v in state)
+    active = cond(*state)
+    while np.any(active):
+        state = tuple(np.where(active, n, o) for n, o in zip(body(*state), state))
+        active = active & cond(*state)
+    return state
 
 
-def undistort_newton(xd, yd, camera: CameraModel, ops=NUMPY_OPS, iterations: int = NEWTON_ITERATIONS):
+NUMPY_OPS = SimpleNamespace(select=np.where, abs=np.abs, sqrt=np.sqrt, maximum=np.maximum,
+                            while_loop=_numpy_while_loop)
+STEP_TOL2 = 1e-20   # squared Newton step (normalized) at which an iteration has converged
+
+
+def lens_coefficients(camera: CameraModel) -> SimpleNamespace:
+    """The lens's k1, k2, k3, p1, p2 and the squared fold radius ``r2_max`` (normalized units)."""
+    return SimpleNamespace(k1=camera.k1, k2=camera.k2, k3=camera.k3, p1=camera.p1, p2=camera.p2,
+                           r2_max=_fold_r2(camera))
+
+
+def undistort_newton(xd, yd, camera: CameraModel, ops=NUMPY_OPS, iterations: int = NEWTON_ITERATIONS,
+                     start=None, lens: SimpleNamespace | None = None, converge: bool = False):
     """Undistorted normalized (x, y) of distorted normalized (xd, yd), and whether each has a ray.
 
     Newton's method on the 2-D Brown-Conrady map of ``CameraModel.distort_normalized`` (its
@@ -119,33 +152,94 @@ def undistort_newton(xd, yd, camera: CameraModel, ops=NUMPY_OPS, iterations: int
     camera : CameraModel
     ops : namespace with ``select``, ``abs``, ``sqrt``, ``maximum``
         The array library's functions (``NUMPY_OPS`` or the ``drjit`` module).
+    iterations : int
+        Newton steps (12 from the distorted position; fewer from a good ``start``).
+    start : (x, y), optional
+        The first iterate (default the distorted position itself).
+    lens : namespace, optional
+        :func:`lens_coefficients` of ``camera``, or the same as opaque Dr.Jit scalars.
+    converge : bool
+        Stop each position's iteration once its step is under 1e-10 (normalized; the next is
+        then below float64's rounding), at most ``iterations`` steps (needs ``ops.while_loop``).
     """
-    k1, k2, k3, p1, p2 = camera.k1, camera.k2, camera.k3, camera.p1, camera.p2
-    r2_max = _fold_r2(camera)
-    x, y = xd, yd
-    for _ in range(iterations):
-        r2 = x * x + y * y
-        rad = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-        D = k1 + r2 * (2.0 * k2 + r2 * 3.0 * k3)        # d rad / d r2
-        fx = x * rad + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x) - xd
-        fy = y * rad + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y - yd
-        a = rad + 2.0 * x * x * D + 2.0 * p1 * y + 6.0 * p2 * x
-        b = 2.0 * x * y * D + 2.0 * p1 * x + 2.0 * p2 * y
-        d = rad + 2.0 * y * y * D + 6.0 * p1 * y + 2.0 * p2 * x
-        det = a * d - b * b
-        det = ops.select(ops.abs(det) > 1e-12, det, 1e-12)
-        x = x - (d * fx - b * fy) / det
-        y = y - (a * fy - b * fx) / det
-        # Keep the iterate on the lens's valid branch (inside the fold).
-        r2 = x * x + y * y
-        shrink = ops.select(r2 > r2_max, ops.sqrt(r2_max / ops.maximum(r2, 1e-20)) * 0.999, 1.0)
-        x, y = x * shrink, y * shrink
+    lens = lens if lens is not None else lens_coefficients(camera)
+    x, y = (xd, yd) if start is None else start
+    if converge:
+        def cond(i, x, y, step2):
+            return (i < iterations) & (step2 > STEP_TOL2)
+
+        def body(i, x, y, step2):
+            nx, ny = _newton_step(x, y, xd, yd, lens, ops)
+            return i + 1, nx, ny, (nx - x) * (nx - x) + (ny - y) * (ny - y)
+
+        zero = x * 0.0      # the step counter, as an array of the iterate's type
+        _, x, y, _ = ops.while_loop((zero, x, y, zero + 1.0), cond, body)
+    else:
+        for _ in range(iterations):
+            x, y = _newton_step(x, y, xd, yd, lens, ops)
+    k1, k2, k3, p1, p2, r2_max = lens.k1, lens.k2, lens.k3, lens.p1, lens.p2, lens.r2_max
     r2 = x * x + y * y
     rad = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
     ex = x * rad + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x) - xd
     ey = y * rad + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y - yd
     valid = (ex * ex + ey * ey < 1e-10) & (r2 < r2_max)
     return x, y, valid
+
+
+def _newton_step(x, y, xd, yd, lens: SimpleNamespace, ops):
+    """One Newton step of the Brown-Conrady map toward (xd, yd), the iterate kept inside the fold."""
+    k1, k2, k3, p1, p2, r2_max = lens.k1, lens.k2, lens.k3, lens.p1, lens.p2, lens.r2_max
+    r2 = x * x + y * y
+    rad = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    D = k1 + r2 * (2.0 * k2 + r2 * 3.0 * k3)        # d rad / d r2
+    fx = x * rad + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x) - xd
+    fy = y * rad + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y - yd
+    a = rad + 2.0 * x * x * D + 2.0 * p1 * y + 6.0 * p2 * x
+    b = 2.0 * x * y * D + 2.0 * p1 * x + 2.0 * p2 * y
+    d = rad + 2.0 * y * y * D + 6.0 * p1 * y + 2.0 * p2 * x
+    det = a * d - b * b
+    det = ops.select(ops.abs(det) > 1e-12, det, 1e-12)
+    x = x - (d * fx - b * fy) / det
+    y = y - (a * fy - b * fx) / det
+    # Keep the iterate on the lens's valid branch (inside the fold).
+    r2 = x * x + y * y
+    shrink = ops.select(r2 > r2_max, ops.sqrt(r2_max / ops.maximum(r2, 1e-20)) * 0.999, 1.0)
+    return x * shrink, y * shrink
+
+
+@lru_cache(maxsize=8)
+def lens_table(camera: CameraModel) -> np.ndarray:
+    """(H + 1, W + 1, 2) float32: the undistorted normalized (x, y) of every pixel corner.
+
+    Corner (j, i) is at OpenCV pixel position (i - 0.5, j - 0.5), film position (i / W, j / H).
+    Found by :func:`undistort_newton` in float64 (positions past the fold hold its clamped
+    iterate: a start, not a ray). Only a start for the plugin's Newton steps, so float32 is
+    enough.
+    """
+    jj, ii = np.mgrid[0:camera.height_px + 1, 0:camera.width_px + 1]
+    x, y, _ = undistort_newton((ii - 0.5 - camera.cx) / camera.fx, (jj - 0.5 - camera.cy) / camera.fy, camera)
+    return np.stack([x, y], axis=-1).astype(np.float32)
+
+
+def undistort_pixels(camera: CameraModel, u: np.ndarray, v: np.ndarray):
+    """Undistorted normalized (x, y) of OpenCV pixel positions (u, v), and whether each has a ray.
+
+    The plugin's own way, in numpy: the :func:`lens_table` start, then Newton steps until
+    converged, so both agree on which pixels are imaged and on their rays.
+    """
+    u, v = np.asarray(u, float), np.asarray(v, float)
+    xd, yd = (u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy
+    if not camera.has_distortion:
+        return xd, yd, np.ones(np.shape(xd), bool)
+    t = lens_table(camera)
+    gx = np.clip(u + 0.5, 0.0, camera.width_px)
+    gy = np.clip(v + 0.5, 0.0, camera.height_px)
+    i = np.minimum(np.floor(gx).astype(int), camera.width_px - 1)
+    j = np.minimum(np.floor(gy).astype(int), camera.height_px - 1)
+    fu, fv = (gx - i)[..., None], (gy - j)[..., None]
+    start = ((1 - fu) * (1 - fv) * t[j, i] + fu * (1 - fv) * t[j, i + 1]
+             + (1 - fu) * fv * t[j + 1, i] + fu * fv * t[j + 1, i + 1])
+    return undistort_newton(xd, yd, camera, start=(start[..., 0], start[..., 1]), converge=True)
 
 
 def perspective_ok(model: RayModel) -> bool:
@@ -156,9 +250,16 @@ def perspective_ok(model: RayModel) -> bool:
 
 
 def sensor_dict(model: RayModel, *, film: dict, sampler: dict, medium: object | None = None,
-                force_plugin: bool = False) -> dict:
-    """The Mitsuba sensor dictionary for this camera (built-in perspective when exact, else the plugin)."""
+                force_plugin: bool = False, ray_mode: str = "table") -> dict:
+    """The Mitsuba sensor dictionary for this camera (built-in perspective when exact, else the plugin).
+
+    ``ray_mode`` picks how the plugin inverts the lens (:data:`RAY_MODES`): ``"table"``
+    (default) or ``"newton"``, 12 steps from the distorted position, as before.
+    """
     import mitsuba as mi
+
+    if ray_mode not in RAY_MODES:
+        raise ValueError(f"ray_mode {ray_mode!r}; expected one of {RAY_MODES}")
 
     c = model.camera
     common = {"film": film, "sampler": sampler, "shutter_open": 0.0, "shutter_close": max(model.exposure_s, 0.0)}
@@ -170,7 +271,7 @@ def sensor_dict(model: RayModel, *, film: dict, sampler: dict, medium: object | 
                 "near_clip": 1e-3, "far_clip": 1e5,
                 "to_world": mi.ScalarTransform4f(np.asarray(model.T_world_cam @ flip, dtype=np.float64)), **common}
     key = f"cam{next(_keys)}"
-    _PENDING[key] = model
+    _PENDING[key] = (model, ray_mode)
     return {"type": PLUGIN_NAME, "deckmark_key": key, **common}
 
 
@@ -178,53 +279,95 @@ def _make_class():
     import drjit as dr
     import mitsuba as mi
 
+    jit = dr.is_jit_v(mi.Float)
+
+    def opaque(value, kind=mi.Float):
+        # a kernel input rather than a literal: a new pose or lens reuses the compiled kernel
+        return dr.opaque(kind, float(value)) if jit else float(value)
+
     class DeckmarkCamera(mi.Sensor):
         """Brown-Conrady pinhole with rolling shutter and rigid motion over the exposure."""
 
         def __init__(self, props):
             mi.Sensor.__init__(self, props)
-            model = _PENDING.pop(props["deckmark_key"])
+            model, ray_mode = _PENDING.pop(props["deckmark_key"])
             c = model.camera
-            self.W, self.H = float(c.width_px), float(c.height_px)
-            self.fx, self.fy, self.cx, self.cy = c.fx, c.fy, c.cx, c.cy
+            F64 = mi.Float64
+            self.W, self.H = opaque(c.width_px), opaque(c.height_px)
+            self.W64, self.H64 = opaque(c.width_px, F64), opaque(c.height_px, F64)
+            self.fx, self.fy, self.cx, self.cy = (opaque(v, F64) for v in (c.fx, c.fy, c.cx, c.cy))
+            self.name = f"{c.width_px}x{c.height_px}"
             self.lens = c
             self.distorted = c.has_distortion
-            self.R0 = [[float(v) for v in row] for row in model.T_world_cam[:3, :3]]
-            self.p0 = [float(v) for v in model.T_world_cam[:3, 3]]
-            self.exposure = float(model.exposure_s)
-            self.line_time = float(model.line_time_s)
-            self.v = [float(x) for x in model.velocity_cam_mps]
+            if self.distorted:
+                coef = lens_coefficients(c)
+                self.coef = SimpleNamespace(**{k: opaque(v, F64) for k, v in vars(coef).items()})
+            # the table needs gathers (JIT variants); the scalar fallback keeps the plain iteration
+            self.table = None
+            if self.distorted and ray_mode == "table" and jit:
+                self.table = mi.Float(lens_table(c).ravel())
+                self.table_w = c.width_px + 1
+                self.max_i, self.max_j = mi.UInt32(c.width_px - 1), mi.UInt32(c.height_px - 1)
+            self.R0 = [[opaque(v) for v in row] for row in model.T_world_cam[:3, :3]]
+            self.p0 = [opaque(v) for v in model.T_world_cam[:3, 3]]
+            self.p0_scalar = [float(v) for v in model.T_world_cam[:3, 3]]
+            self.exposure = opaque(model.exposure_s)
+            self.line_time = opaque(model.line_time_s)
+            self.v = [opaque(x) for x in model.velocity_cam_mps]
             w = np.asarray(model.angular_velocity_cam_rps, float)
-            self.w_norm = float(np.linalg.norm(w))
-            self.k = [float(x) for x in (w / self.w_norm if self.w_norm > 0 else w)]
-            self.timed = model.moves
+            w_norm = float(np.linalg.norm(w))
+            self.spins = w_norm > 0
+            self.w_norm = opaque(w_norm)
+            self.k = [opaque(x) for x in (w / w_norm if w_norm > 0 else w)]
+            self.timed = model.moves or model.line_time_s > 0
+
+        def _table_start(self, sx, sy):
+            # bilinear in the table's cell holding the film position (float32: a start only)
+            gx, gy = sx * self.W, sy * self.H
+            i = dr.minimum(mi.UInt32(dr.maximum(dr.floor(gx), 0.0)), self.max_i)
+            j = dr.minimum(mi.UInt32(dr.maximum(dr.floor(gy), 0.0)), self.max_j)
+            fu, fv = gx - mi.Float(i), gy - mi.Float(j)
+            k00 = (j * self.table_w + i) * 2
+            k10, k01 = k00 + 2, k00 + 2 * self.table_w
+            k11 = k01 + 2
+            w00, w10, w01, w11 = (1 - fu) * (1 - fv), fu * (1 - fv), (1 - fu) * fv, fu * fv
+            t = self.table
+            x = (w00 * dr.gather(mi.Float, t, k00) + w10 * dr.gather(mi.Float, t, k10)
+                 + w01 * dr.gather(mi.Float, t, k01) + w11 * dr.gather(mi.Float, t, k11))
+            y = (w00 * dr.gather(mi.Float, t, k00 + 1) + w10 * dr.gather(mi.Float, t, k10 + 1)
+                 + w01 * dr.gather(mi.Float, t, k01 + 1) + w11 * dr.gather(mi.Float, t, k11 + 1))
+            return mi.Float64(x), mi.Float64(y)
 
         def sample_ray(self, time, sample1, sample2, sample3, active=True):
             # The lens in double precision (float32 rounding alone leaves up to 1e-4 px between a
             # ray and its pixel), then the ray in the variant's float32.
             F64 = mi.Float64
-            xd = (F64(sample2.x) * self.W - 0.5 - self.cx) / self.fx
-            yd = (F64(sample2.y) * self.H - 0.5 - self.cy) / self.fy
-            if self.distorted:
-                x, y, valid = undistort_newton(xd, yd, self.lens, dr)
+            xd = (F64(sample2.x) * self.W64 - 0.5 - self.cx) / self.fx
+            yd = (F64(sample2.y) * self.H64 - 0.5 - self.cy) / self.fy
+            if self.table is not None:
+                x, y, valid = undistort_newton(xd, yd, self.lens, dr, start=self._table_start(sample2.x, sample2.y),
+                                               lens=self.coef, converge=True)
+            elif self.distorted:
+                x, y, valid = undistort_newton(xd, yd, self.lens, dr, lens=self.coef)
             else:
                 x, y, valid = xd, yd, mi.Bool(True)
             n = dr.rsqrt(x * x + y * y + 1.0)
             d = mi.Vector3f(mi.Float(x * n), mi.Float(y * n), mi.Float(n))
             o = mi.Point3f(*self.p0)
-            if self.timed or self.line_time > 0:
+            if self.timed:
                 row = dr.floor(sample2.y * self.H)
                 t = time - 0.5 * self.exposure + (row - 0.5 * (self.H - 1.0)) * self.line_time
-                if self.w_norm > 0:
+                if self.spins:
                     ang = t * self.w_norm
                     s, cth = dr.sin(ang), dr.cos(ang)
                     kv = mi.Vector3f(*self.k)
                     d = d * cth + dr.cross(kv, d) * s + kv * (dr.dot(kv, d) * (1.0 - cth))
                 vx, vy, vz = self.v
+                R0 = self.R0
                 o = mi.Point3f(
-                    self.p0[0] + t * (self.R0[0][0] * vx + self.R0[0][1] * vy + self.R0[0][2] * vz),
-                    self.p0[1] + t * (self.R0[1][0] * vx + self.R0[1][1] * vy + self.R0[1][2] * vz),
-                    self.p0[2] + t * (self.R0[2][0] * vx + self.R0[2][1] * vy + self.R0[2][2] * vz))
+                    self.p0[0] + t * (R0[0][0] * vx + R0[0][1] * vy + R0[0][2] * vz),
+                    self.p0[1] + t * (R0[1][0] * vx + R0[1][1] * vy + R0[1][2] * vz),
+                    self.p0[2] + t * (R0[2][0] * vx + R0[2][1] * vy + R0[2][2] * vz))
             R = self.R0
             dw = mi.Vector3f(R[0][0] * d.x + R[0][1] * d.y + R[0][2] * d.z,
                              R[1][0] * d.x + R[1][1] * d.y + R[1][2] * d.z,
@@ -237,10 +380,10 @@ def _make_class():
             return mi.RayDifferential3f(ray), weight
 
         def bbox(self):
-            return mi.ScalarBoundingBox3f(mi.ScalarPoint3f(*self.p0))
+            return mi.ScalarBoundingBox3f(mi.ScalarPoint3f(*self.p0_scalar))
 
         def to_string(self):
-            return f"DeckmarkCamera[{int(self.W)}x{int(self.H)}]"
+            return f"DeckmarkCamera[{self.name}]"
 
     return DeckmarkCamera
 

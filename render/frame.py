@@ -96,17 +96,13 @@ def pixel_directions(camera) -> tuple[np.ndarray, np.ndarray]:
     """(H, W, 3) unit ray directions of every pixel centre (camera frame), and (H, W) whether the
     lens images that pixel at all (inside its fold, where the renderer traces rays).
 
-    The same Newton iteration as the sensor plugin (``camera_sensor.undistort_newton``), in
-    float64, so the two agree on which pixels are imaged.
+    The same iteration as the sensor plugin (``camera_sensor.undistort_pixels``), in float64,
+    so the two agree on which pixels are imaged.
     """
-    from .camera_sensor import undistort_newton
+    from .camera_sensor import undistort_pixels
 
     vv, uu = np.mgrid[0:camera.height_px, 0:camera.width_px]
-    xd, yd = (uu - camera.cx) / camera.fx, (vv - camera.cy) / camera.fy
-    if camera.has_distortion:
-        x, y, imaged = undistort_newton(xd, yd, camera)
-    else:
-        x, y, imaged = xd, yd, np.ones(xd.shape, bool)
+    x, y, imaged = undistort_pixels(camera, uu, vv)
     d = np.stack([x, y, np.ones_like(x)], axis=-1)
     d /= np.linalg.norm(d, axis=-1, keepdims=True)
     return d, imaged
