@@ -9,7 +9,8 @@ Tasks
     Mitsuba uses every core for one frame, so a process renders one frame at a time.
     ``part-*``: one configuration over a chunk of ``part_frames`` frames of its layout (plus
     the negatives), written as one part (:mod:`bench.results`). A part whose id exists is
-    skipped: a rerun after an interruption does only what is missing.
+    skipped: a rerun after an interruption does only what is missing. Parts are submitted once
+    every frame is rendered (``render_first``), so scoring never takes cores from a render.
 
 The merged tables, the summaries and ``run.json`` are written last, each atomically.
 """
@@ -24,6 +25,7 @@ import os
 import platform
 import re
 import threading
+import time
 import uuid
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -485,6 +487,7 @@ class RunOutput:
     parts_written: int
     parts_skipped: int
     frames_rendered: int
+    render_wall_s: float = math.nan    # from submitting the tasks to the last frame rendered (s)
 
 
 def _armcost_sample(ranges_m: list[float], k: int) -> set[int]:
@@ -551,7 +554,7 @@ def part_tasks(plan: Plan, out_dir: Path) -> list[tuple[PartTask, list[int]]]:
 def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames: int | None = None,
                  negatives: int | None = None, scheduler: str | None = None, client: Any = None,
                  frames_dir: str | Path | None = None, spp: int | None = None, progress: bool = True,
-                 workers: int | None = None) -> RunOutput:
+                 workers: int | None = None, render_first: bool = True) -> RunOutput:
     """Render, detect, score and write a scenario's results into ``out_dir``.
 
     Parameters
@@ -572,6 +575,9 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames
         ``out_dir/frames``); several runs may share one.
     spp : int, optional
         Samples per pixel, overriding the scenario's.
+    render_first : bool
+        Run every render before any scoring (default); False scores a chunk as soon as its
+        frames exist, beside the next render (the order before, kept for comparison).
     """
     started = _dt.datetime.now(_dt.timezone.utc)
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
@@ -591,13 +597,26 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames
     frames_dir = frames_root / "frames"
     tasks = part_tasks(plan, out_dir.resolve())
 
+    timing: dict[str, float] = {}
+
     def run(c: Any) -> tuple[list[Any], list[dict]]:
+        t_submit = time.perf_counter()
         tag = uuid.uuid4().hex[:12]  # task keys unique to this run, on a shared scheduler too
         renders = [c.submit(render_task, scene, str(frames_root.resolve()), spp, key=f"render-{tag}-{i}", pure=False)
                    for i, scene in enumerate(plan.scenes)]
-        parts = [c.submit(score_part, task, *[renders[i] for i in chunk], key=f"part-{tag}-{j}", pure=False)
-                 for j, (task, chunk) in enumerate(tasks)]
+
+        def submit_parts() -> list[Any]:
+            return [c.submit(score_part, task, *[renders[i] for i in chunk], key=f"part-{tag}-{j}", pure=False)
+                    for j, (task, chunk) in enumerate(tasks)]
+
+        # Every render before any part: Dr.Jit's pool already uses every core, so a part scored
+        # beside a render (the detector's threads, the ARM emulator) only slows the render down.
+        # Dask's priorities cannot say this: its scheduler holds back the renders not yet running
+        # and hands a free thread the parts whose frames exist.
+        parts = [] if render_first else submit_parts()
         _wait(c, renders, "render", progress)
+        timing["render_s"] = time.perf_counter() - t_submit
+        parts = parts or submit_parts()
         outcomes = _wait(c, parts, "score", progress)
         return c.gather(renders), outcomes
 
@@ -627,7 +646,8 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames
                                                  (getattr(client, "scheduler", None) and str(client.scheduler.address))))
     written = sum(o["written"] for o in outcomes)
     return RunOutput(out_dir=out_dir, summary=summary, tables=tables, parts_written=written,
-                     parts_skipped=len(outcomes) - written, frames_rendered=rendered)
+                     parts_skipped=len(outcomes) - written, frames_rendered=rendered,
+                     render_wall_s=timing.get("render_s", math.nan))
 
 
 def write_tables(out_dir: Path, sc: Scenario, tables: dict[str, pd.DataFrame]) -> pd.DataFrame:

@@ -142,17 +142,14 @@ def _resume_scenario(tmp_path):
     return path
 
 
-def test_killed_run_resumes_to_the_same_results(tmp_path):
-    scenario = _resume_scenario(tmp_path)
-    out = tmp_path / "killed"
+def _kill_when(scenario, out, done) -> None:
+    """Start ``deckmark bench`` on ``scenario`` and SIGKILL it as soon as ``done()`` holds."""
     proc = subprocess.Popen(DECKMARK + ["bench", str(scenario), "-o", str(out), "--no-progress"], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     deadline = time.monotonic() + 240
     try:
         while time.monotonic() < deadline:
-            parts = [p for p in (out / "parts").glob("*") if not p.name.startswith(".")] \
-                if (out / "parts").is_dir() else []
-            if len(parts) >= 2 or proc.poll() is not None:
+            if done() or proc.poll() is not None:
                 break
             time.sleep(0.05)
         assert proc.poll() is None, "the run ended before it could be interrupted"
@@ -163,20 +160,37 @@ def test_killed_run_resumes_to_the_same_results(tmp_path):
             os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == -signal.SIGKILL
     assert not (out / "results.parquet").exists()
-    # a frame is finished once its truth JSON is written (last, see render.output); the kill
-    # may land between its PNG and its JSON, and such a frame is rightly rendered again
-    frames_done = {p: p.stat().st_mtime_ns for p in (out / "frames").glob("*.png")
-                   if p.with_suffix(".json").is_file()}
-    parts_done = {p: (p / "results.parquet").stat().st_mtime_ns
-                  for p in (out / "parts").glob("*") if not p.name.startswith(".")}
+
+
+def test_killed_run_resumes_to_the_same_results(tmp_path):
+    scenario = _resume_scenario(tmp_path)
+    out = tmp_path / "killed"
     total_frames = 3 * 2 + 2
-    assert len(frames_done) < total_frames and parts_done
+
+    def frames_done():
+        # a frame is finished once its truth JSON is written (last, see render.output); the kill
+        # may land between its PNG and its JSON, and such a frame is rightly rendered again
+        return {p: p.stat().st_mtime_ns for p in (out / "frames").glob("*.png") if p.with_suffix(".json").is_file()}
+
+    def parts_done():
+        return {p: (p / "results.parquet").stat().st_mtime_ns for p in (out / "parts").glob("*")
+                if not p.name.startswith(".") and (p / "results.parquet").is_file()} if (out / "parts").is_dir() else {}
+
+    # the bench renders every frame before it scores any: killed once while rendering, once
+    # while scoring (the second run renders only the frames the first did not finish)
+    _kill_when(scenario, out, lambda: len(frames_done()) >= 2)
+    first = frames_done()
+    assert 0 < len(first) < total_frames and not parts_done()
+    _kill_when(scenario, out, lambda: len(parts_done()) >= 2)
+    assert {p: t for p, t in frames_done().items() if p in first} == first
+    frames_kept, parts_kept = frames_done(), parts_done()
+    assert len(frames_kept) == total_frames and parts_kept
     resumed = run_scenario(scenario, out, progress=False)
     # nothing finished is rendered again or rewritten
-    assert resumed.frames_rendered == total_frames - len(frames_done)
-    assert {p: p.stat().st_mtime_ns for p in frames_done} == frames_done
-    assert {p: (p / "results.parquet").stat().st_mtime_ns for p in parts_done} == parts_done
-    assert resumed.parts_skipped >= len(parts_done)
+    assert resumed.frames_rendered == total_frames - len(frames_kept)
+    assert {p: p.stat().st_mtime_ns for p in frames_kept} == frames_kept
+    assert {p: (p / "results.parquet").stat().st_mtime_ns for p in parts_kept} == parts_kept
+    assert resumed.parts_skipped >= len(parts_kept)
     assert len(list((out / "frames").glob("*.png"))) == total_frames
     # an uninterrupted run on the same (cached) frames gives the same results
     clean = tmp_path / "clean"
