@@ -551,6 +551,18 @@ def part_tasks(plan: Plan, out_dir: Path) -> list[tuple[PartTask, list[int]]]:
     return sorted(tasks, key=lambda t: (t[1][0], t[0].layout))
 
 
+def _spp_by_noise(plan: Plan) -> int:
+    """Samples per pixel for every frame of a plan from the Monte Carlo noise measured on it
+    (``render.frame.spp_for_noise_ratio``, target ``render.samples.NOISE_RATIO``): its nearest
+    and farthest positive frames, or its first frame where there are none."""
+    from deckmark.render.frame import spp_for_noise_ratio
+
+    positives = [s for f, s in zip(plan.frames, plan.scenes) if not f.is_negative]
+    probes = ([min(positives, key=lambda s: s.pose.range_m), max(positives, key=lambda s: s.pose.range_m)]
+              if positives else plan.scenes[:1])
+    return spp_for_noise_ratio(probes, max_spp=MAX_SAMPLES_PER_PIXEL)[0]
+
+
 def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames: int | None = None,
                  negatives: int | None = None, scheduler: str | None = None, client: Any = None,
                  frames_dir: str | Path | None = None, spp: int | None = None, progress: bool = True,
@@ -573,8 +585,9 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames
     frames_dir : path, optional
         Folder whose ``frames/`` caches the rendered frames (default ``out_dir``, so
         ``out_dir/frames``); several runs may share one.
-    spp : int, optional
-        Samples per pixel, overriding the scenario's.
+    spp : int or "auto", optional
+        Samples per pixel, overriding the scenario's; ``"auto"``: the fewest that keep the Monte
+        Carlo noise under 0.4 of the sensor's, measured on the plan's nearest and farthest frames.
     render_first : bool
         Run every render before any scoring (default); False scores a chunk as soon as its
         frames exist, beside the next render (the order before, kept for comparison).
@@ -583,13 +596,17 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     if frames is not None or negatives is not None:
         sc = sc.with_frames(frames, negatives)
-    if spp is not None and (isinstance(spp, bool) or not isinstance(spp, int) or not 1 <= spp <= MAX_SAMPLES_PER_PIXEL):
-        raise DeckmarkError(f"expected a whole number of samples per pixel from 1 to {MAX_SAMPLES_PER_PIXEL}, "
-                            f"got {spp!r}", source="--spp")
+    auto_spp = spp == "auto"
+    if spp is not None and not auto_spp and (isinstance(spp, bool) or not isinstance(spp, int)
+                                             or not 1 <= spp <= MAX_SAMPLES_PER_PIXEL):
+        raise DeckmarkError(f"expected a whole number of samples per pixel from 1 to {MAX_SAMPLES_PER_PIXEL} "
+                            f"or 'auto', got {spp!r}", source="--spp")
     spp = spp if spp is not None else sc.spp
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise DeckmarkError(f"expected a positive number of worker threads, got {workers!r}", source="--workers")
     plan = build_plan(sc)  # validates every frame and configuration: nothing is written before
+    if auto_spp:
+        spp = _spp_by_noise(plan)
     out_dir = Path(out_dir)
     frames_root = Path(frames_dir) if frames_dir is not None else out_dir
     for folder, option in ((out_dir, "-o"), (frames_root, "--frames-dir")):

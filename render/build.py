@@ -9,6 +9,7 @@ import numpy as np
 from . import environment as env
 from .camera_sensor import sensor_dict
 from .geometry import Geometry, Rect
+from .samples import path_depth, sampler_dict
 from .scene import SceneSpec
 
 
@@ -87,16 +88,14 @@ def scene_dict(spec: SceneSpec, geo: Geometry, *, force_plugin: bool = False) ->
     medium_ref = mi.load_dict(env.haze_medium(haze)) if haze is not None else None
     ext = {"exterior": medium_ref} if haze is not None else {}
     d: dict = {"type": "scene"}
-    d["integrator"] = {"type": "volpath" if haze is not None else "path", "max_depth": spec.render.max_depth,
+    d["integrator"] = {"type": "volpath" if haze is not None else "path", "max_depth": path_depth(spec),
                        "hide_emitters": False}
     if distance_aov:   # Koschmieder haze needs each pixel's distance to the first surface
         d["integrator"] = {"type": "aov", "aovs": "dd:depth", "radiance": d["integrator"]}
     film = {"type": "hdrfilm", "width": cam.width_px, "height": cam.height_px, "rfilter": {"type": "box"},
             "pixel_format": "luminance", "component_format": "float32"}
-    # Multi-jittered samples: the Monte Carlo noise left at 16 spp is at edges (partial pixel
-    # coverage). Measured on thesis-hover, 640x480, llvm_ad_mono, two seeds: rms 0.24 DN against
-    # the sensor's 0.64 DN (ratio 0.38; independent samples gave 0.86 DN, ratio 1.35).
-    sampler = {"type": "multijitter", "sample_count": spec.render.spp}
+    # the sampler measured best per sample (samples.py; independent samples: 3.5x the noise)
+    sampler = sampler_dict(spec.render.spp)
     d["camera"] = sensor_dict(geo.ray_model, film=film, sampler=sampler, medium=medium_ref, force_plugin=force_plugin)
     d.update(env.emitters(spec, geo.sun_dir_L))
 

@@ -24,6 +24,7 @@ from .geometry import rng_for, scene_geometry
 from .groundtruth import ground_truth
 from .load import load_scene
 from .output import finite, write_exr, write_png, write_truth
+from .samples import NOISE_RATIO, PILOT_SPP, SAMPLER, noise_ratio, path_depth, spp_from_pilot
 from .scene import SceneSpec, load_marker
 from .sensor import choose_exposure, sensor_image
 from .variant import ensure_variant
@@ -89,6 +90,26 @@ def render_radiance(scene: SceneSpec, geo, spp: int, *, force_plugin: bool = Fal
         arr = env.koschmieder_haze(arr, distance, dirs @ geo.T_L_cam[:3, :3].T, scene, geo.sun_dir_L)
         arr[~imaged] = 0.0    # outside the lens's image circle no ray is traced
     return arr, elapsed
+
+
+def measured_noise_ratio(scene: SceneSpec, spp: int, geo=None) -> float:
+    """``samples.noise_ratio`` of a scene rendered at ``spp`` with its seed and another (two renders)."""
+    ensure_variant()
+    geo = geo if geo is not None else scene_geometry(scene)
+    a, _ = render_radiance(scene, geo, spp)
+    b, _ = render_radiance(scene.model_copy(update={"seed": (scene.seed + 7919) % 2**31}), geo, spp)
+    return noise_ratio(a, b, scene, geo.exposure_s)
+
+
+def spp_for_noise_ratio(scenes, target: float = NOISE_RATIO, *, max_spp: int = 64) -> tuple[int, float]:
+    """The fewest samples per pixel that keep every one of ``scenes`` under ``target`` Monte Carlo
+    noise over sensor noise, measured: two renders of each at ``samples.PILOT_SPP``.
+
+    Returns ``(spp, worst pilot ratio)``. A bench run passes its nearest and farthest frames
+    (edges, where the noise is, grow in number with range).
+    """
+    worst = max(measured_noise_ratio(s, PILOT_SPP) for s in scenes)
+    return spp_from_pilot(worst, target, max_spp=max_spp), worst
 
 
 @lru_cache(maxsize=8)
@@ -163,8 +184,10 @@ def render_frame(scene: SceneSpec | str | Path | dict, out_dir: str | Path, *, s
     t_start = time.perf_counter()
     v = ensure_variant(variant)
     spp = int(spp or scene.render.spp)
-    if spp != scene.render.spp:
-        scene = scene.model_copy(update={"render": scene.render.model_copy(update={"spp": spp})})
+    depth = path_depth(scene)
+    if spp != scene.render.spp or depth != scene.render.max_depth:
+        # the depth the content asks for, written out: the frame's id and truth name it
+        scene = scene.model_copy(update={"render": scene.render.model_copy(update={"spp": spp, "max_depth": depth})})
     out = Path(out_dir) / FRAMES_DIR
     array = load_marker(scene)
     fid = frame_id(scene, spp, v, array)
@@ -190,7 +213,8 @@ def _render_new(scene: SceneSpec, out: Path, fid: str, v: str, spp: int, array, 
     image = sensor_image(radiance, scene, exposure, rng=rng_for(scene.seed, "sensor"))
     exposure = dataclasses.replace(exposure, saturated_fraction=float(np.mean(image == 255)))
     truth = {"frame_id": fid, "scene": scene.to_dict(), **ground_truth(scene, geo, exposure),
-             "render": {"spp": spp, "variant": v, "code_version": code_version()},
+             "render": {"spp": spp, "max_depth": scene.render.max_depth, "sampler": SAMPLER, "variant": v,
+                        "code_version": code_version()},
              "files": {"png": f"{fid}.png", "exr": f"{fid}.exr"}}
     truth = finite(truth)
     write_exr(out / f"{fid}.exr", radiance)

@@ -506,7 +506,7 @@ class HazeSpec(_Model):
 
 class RenderSpec(_Model):
     spp: int = Field(16, ge=1, le=MAX_SAMPLES_PER_PIXEL)
-    max_depth: int = Field(4, ge=2, le=32)
+    max_depth: int | None = Field(None, ge=2, le=32)   # None: from the scene's content (samples.path_depth)
 
 
 class SceneSpec(_Model):

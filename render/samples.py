@@ -1,0 +1,108 @@
+"""How much a frame's render needs: its path depth from its content, its samples from its noise.
+
+Path depth (Mitsuba's ``max_depth``: 2 is direct light only, each step one more bounce). The
+light that further bounces add, measured on the ready scenes (``scenarios/render/*.yaml``,
+320x240, 16 spp, against ``max_depth`` 8; the 99.9th percentile pixel, in 8-bit numbers after
+the metered exposure, beside the sensor's noise of about 2.5 DN):
+
+================================  ========  ========  ========
+scene                             beyond 2  beyond 3  beyond 4
+================================  ========  ========  ========
+thesis-hover                      1.88      0.11      0.003
+thesis-faceon                     1.02      0.44      0.0007
+thesis-hover-shadow               1.78      0.35      0.004
+thesis-hover-seastate5            1.68      0.14      0.003
+thesis-hover-haze (Koschmieder)   0.49      0.04      0.0009
+thesis-hover-spray (drops)        11.2      9.8       0.19
+negative-deck (clutter, drops)    31.2      8.1       0.81
+================================  ========  ========  ========
+
+A bias is kept under the same share of the sensor's noise as the Monte Carlo noise (0.4 of it,
+about 1 DN): a sun-lit deck needs 3 (one bounce: the board's edges, the occluder's belly), a
+ray through a spray drop 4 (in and out of the drop, then the deck). A volume haze keeps 4
+(not measured here). A scene's own ``render.max_depth`` overrides the rule.
+
+Samples. Mitsuba's samplers, measured on thesis-hover (640x480, depth 3, llvm_ad_mono; the
+Monte Carlo noise's rms from two seeds over the sensor's noise's rms, at the metered exposure):
+
+=============  =====  =====  =====  ======
+sampler        4 spp  8 spp  9 spp  16 spp
+=============  =====  =====  =====  ======
+multijitter    0.765  0.406         0.194
+ldsampler      0.760  (16)          0.219
+orthogonal     0.789         0.378  (25: 0.148)
+stratified     0.936         0.562  0.346
+=============  =====  =====  =====  ======
+
+Multi-jittered samples are as good as the best per sample and take any count (the
+low-discrepancy sampler rounds to 4, 16, 64; the orthogonal one to squares of primes). The noise
+falls as spp^-0.91 from 4 to 8 and spp^-1.07 from 8 to 16 (edges, where the noise is, converge
+faster than 1/sqrt(spp) when stratified), so :func:`spp_from_pilot` extrapolates from two
+renders at :data:`PILOT_SPP` with the smaller exponent, :data:`SPP_EXPONENT`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .scene import SceneSpec
+
+SAMPLER = "multijitter"
+NOISE_RATIO = 0.4        # Monte Carlo noise over the sensor's own (rms), the default target
+PILOT_SPP = 4
+SPP_EXPONENT = 0.9
+DEPTH_SUNLIT = 3
+DEPTH_THROUGH_DROPS = 4
+DEPTH_VOLUME = 4
+
+
+def path_depth(spec: SceneSpec) -> int:
+    """Mitsuba ``max_depth`` for a scene: its ``render.max_depth`` if set, else by its content."""
+    if spec.render.max_depth is not None:
+        return int(spec.render.max_depth)
+    if spec.haze is not None and spec.haze.model == "volume":
+        return DEPTH_VOLUME
+    if spec.spray is not None and spec.spray.density_m3 > 0:
+        return DEPTH_THROUGH_DROPS
+    return DEPTH_SUNLIT
+
+
+def sampler_dict(spp: int) -> dict:
+    """The Mitsuba sampler of a frame at ``spp`` samples per pixel."""
+    return {"type": SAMPLER, "sample_count": int(spp)}
+
+
+def noise_ratio(a: np.ndarray, b: np.ndarray, spec: SceneSpec, shutter_s: float) -> float:
+    """Monte Carlo noise over the sensor's noise (rms over the imaged, unclipped pixels), in DN.
+
+    Parameters
+    ----------
+    a, b : (H, W) arrays
+        Linear radiance of one frame rendered with two seeds (W m^-2 sr^-1, the renderer's units).
+    spec : SceneSpec
+    shutter_s : float
+        The shutter the frame was traced with (s); the sensor then meters the frame.
+    """
+    from .sensor import choose_exposure, dn_per_electron, electrons, noise_std_dn
+
+    exposure = choose_exposure((a + b) / 2, spec, shutter_s)
+    g = dn_per_electron(spec, exposure.gain)
+    dn_a = electrons(a, spec, exposure.exposure_s) * g
+    dn_b = electrons(b, spec, exposure.exposure_s) * g
+    mean = (dn_a + dn_b) / 2
+    seen = (mean > 2) & (mean < 250)        # black outside the image circle, clipped highlights
+    if not np.any(seen):
+        return 0.0
+    mc = (dn_a - dn_b)[seen] / math.sqrt(2)    # the difference of two holds twice the variance
+    sensor = np.array([noise_std_dn(m, spec, gain=exposure.gain) for m in mean[seen][::7]])
+    return float(np.sqrt(np.mean(mc ** 2)) / np.sqrt(np.mean(sensor ** 2)))
+
+
+def spp_from_pilot(pilot_ratio: float, target: float = NOISE_RATIO, *, max_spp: int = 64) -> int:
+    """The fewest samples per pixel whose noise ratio stays under ``target``, from the ratio measured
+    at :data:`PILOT_SPP` (extrapolated as spp^-:data:`SPP_EXPONENT`)."""
+    if pilot_ratio <= target:
+        return PILOT_SPP
+    return min(max_spp, math.ceil(PILOT_SPP * (pilot_ratio / target) ** (1.0 / SPP_EXPONENT)))
