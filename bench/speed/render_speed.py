@@ -1,28 +1,40 @@
-"""Render speed: `deckmark render` against a bare `mi.render` of the same scene, side by side.
+"""Render speed: today's path against the new one, side by side, and our overhead on a bare `mi.render`.
 
-Prints medians (seconds and frames per second) of, at 640x480:
+The default run prints, at 640x480 on the active variant (llvm_ad_mono on the CPU), today's path
+(the code of ``--before``, a commit, exported into a temporary folder and imported from there)
+beside this checkout's, each measurement in its own subprocess with an empty Dr.Jit kernel
+cache (a sweep's frames are new frames), the two paths alternated, medians:
 
-- the base scene (thesis hover view, 3 m, camera pitched -45 deg; undistorted so that Mitsuba's
-  own perspective sensor is used) through ``render_frame`` (scene building, sensor model,
-  ground truth, EXR/PNG/JSON writing) and through a bare ``mi.load_dict`` + ``mi.render`` of
-  the same dictionary, at 16 and 64 spp: our overhead;
-- the cost of lens distortion (the Python Brown-Conrady sensor), of 3,000 spray drops and of
-  haze (path-traced volume, and Koschmieder's law per pixel), relative to the base, at 16 spp;
-- our own per-frame work stage by stage (sensor model, ground truth, scene dictionary, EXR,
-  PNG, JSON), each beside the way it was done before where that changed (PNG row filters,
-  OpenEXR's compression threads, the marker's texture rebuilt every frame), alternated in one
-  run, with the files' sizes;
-- the Monte Carlo noise of the default 16 spp against the sensor's own noise (shot + read), in
-  8-bit numbers, from two renders with different seeds.
+- one frame through ``render_frame``: the base (thesis hover view, 3 m, camera pitched -45 deg,
+  undistorted: Mitsuba's own perspective sensor), with the AR0135 lens (the Python
+  Brown-Conrady sensor), with ~3,000 spray drops, with a 20 m haze (volume and Koschmieder); today
+  at 16 spp and its scene's depth, the new path at the same 16 spp and the depth the scene's
+  content asks for (``render/samples.py``); each first render (kernel build) apart;
+- the thesis-hover bench run (``scenarios/thesis-hover.yaml``, the demo's 48 frames, the ARM
+  cost model off in both: it is not rendering) against a plain ``render_frame`` loop over the
+  same frames in one process: today at the scenario's 16 spp, the new path at the spp its
+  noise rule picks (``spp="auto"``), frames per second of the render stage and of the run;
+- image quality at those settings: the Monte Carlo noise over the sensor's noise (two seeds,
+  thesis hover with its lens) and libapriltag's corners on the face-on frame against its truth.
 
-Run: ``.venv/bin/python bench/speed/render_speed.py [--reps N] [--variant V] [--stages-only]``.
+``--overhead`` prints instead our own per-frame work against a bare ``mi.load_dict`` +
+``mi.render`` and stage by stage (sensor model, ground truth, scene dictionary, EXR, PNG, JSON),
+and the Monte Carlo noise of the default 16 spp.
+
+Run: ``.venv/bin/python bench/speed/render_speed.py [--before REV] [--reps N] [--frames N]
+[--overhead] [--stages-only]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
+import os
+import shutil
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -32,16 +44,263 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]
 
 
+BEFORE = "127af52"        # main when the render throughput work (issue 16) began
+HOVER_SCENE = ROOT / "scenarios/render/thesis-hover.yaml"
+FACEON_SCENE = ROOT / "scenarios/render/thesis-faceon.yaml"
+BENCH_SCENARIO = ROOT / "scenarios/thesis-hover.yaml"
+LINKED = ("render", "bench", "families", "markers", "reports")
+
+
 def main() -> None:
-    ap = argparse.ArgumentParser(description="Render speed of deckmark against a bare mi.render (medians).")
-    ap.add_argument("--reps", type=int, default=5,
-                    help="timed runs per measurement (the stage table uses 4x as many); default 5")
+    ap = argparse.ArgumentParser(description="Render speed: today's path against the new one (medians).")
+    ap.add_argument("--before", default=BEFORE, help=f"the commit whose code is today's path (default {BEFORE})")
+    ap.add_argument("--reps", type=int, default=3, help="timed frames per single-frame measurement (default 3)")
+    ap.add_argument("--rounds", type=int, default=1, help="alternated rounds of every measurement (default 1)")
+    ap.add_argument("--frames", type=int, default=None,
+                    help="positive frames of the bench run (default: the scenario's, 42 + 6 negatives)")
+    ap.add_argument("--skip-bench", action="store_true", help="single frames and quality only")
     ap.add_argument("--variant", default=None, help="Mitsuba variant (default: the best available here)")
     ap.add_argument("--width", type=int, default=640, help="image width in pixels (default 640)")
     ap.add_argument("--height", type=int, default=480, help="image height in pixels (default 480)")
+    ap.add_argument("--overhead", action="store_true", help="our own work against a bare mi.render instead")
     ap.add_argument("--stages-only", action="store_true", help="only the table of our own work by stage")
+    ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.worker:
+        print("RESULT " + json.dumps(worker(json.loads(args.worker))), flush=True)
+        return
+    if args.overhead or args.stages_only:
+        overhead(args)
+        return
+    compare(args)
 
+
+# -- today's path against the new one --------------------------------------------------------
+
+def snapshot(rev: str, into: Path) -> Path:
+    """The code of ``rev`` as an importable ``deckmark`` (the repository's layout, areas linked in)."""
+    root = into / "before"
+    root.mkdir()
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], check=True, capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(root)], input=archive, check=True)
+    for area in LINKED:            # deckmark.render is render/, as pyproject's package-dir maps it
+        (root / "deckmark" / area).symlink_to(root / area)
+    (root / ".cache").symlink_to(ROOT / ".cache")   # LLVM, the compiled AprilTag readout
+    return root
+
+
+def run_worker(job: dict, code_root: Path | None, home: Path) -> dict:
+    """One measurement in a fresh process: this checkout's code, or the snapshot's at ``code_root``."""
+    env = {**os.environ, "HOME": str(home)}          # an empty Dr.Jit kernel cache (~/.drjit)
+    script = Path(__file__).resolve()
+    if code_root is not None:
+        env["PYTHONPATH"] = str(code_root)           # found before the editable install's finder
+    out = subprocess.run([sys.executable, str(script), "--worker", json.dumps(job)], env=env, cwd=str(ROOT),
+                         capture_output=True, text=True)
+    for line in out.stdout.splitlines():
+        if line.startswith("RESULT "):
+            return json.loads(line[7:])
+    raise RuntimeError(f"worker {job['kind']} failed:\n{out.stderr[-3000:]}")
+
+
+def single_cases(width: int, height: int) -> dict[str, dict]:
+    size = {"camera.width_px": width, "camera.height_px": height}
+    flat = {**size, "camera.distortion": False}
+    return {
+        "base (thesis hover, pinhole)": flat,
+        "+ distortion (AR0135 lens)": size,
+        "+ spray (~3000 drops)": {**flat, "spray.density_m3": "DROPS3000"},
+        "+ haze (20 m, volume)": {**flat, "haze.visibility_m": 20},
+        "+ haze (20 m, Koschmieder)": {**flat, "haze.visibility_m": 20, "haze.model": "koschmieder"},
+    }
+
+
+def worker(job: dict) -> dict:
+    """Runs in the subprocess, on whichever code it imports (``deckmark`` of today or now)."""
+    from deckmark.render.frame import render_frame
+    from deckmark.render.load import load_scene
+    from deckmark.render.variant import ensure_variant
+
+    ensure_variant(job.get("variant"))
+    kind = job["kind"]
+    if kind == "frame":
+        overrides = dict(job["overrides"])
+        if overrides.get("spray.density_m3") == "DROPS3000":
+            from deckmark.render.geometry import scene_geometry
+
+            probe = load_scene(HOVER_SCENE, overrides={**overrides, "spray.density_m3": 1.0})
+            overrides["spray.density_m3"] = 3000 / scene_geometry(probe).drops.volume_m3
+            if job["today"]:
+                overrides["render.max_depth"] = 6     # what today's speed script gave spray
+        spec = load_scene(HOVER_SCENE, overrides=overrides)
+        times, first = [], None
+        with tempfile.TemporaryDirectory() as tmp:
+            for i in range(job["reps"] + 1):
+                seeded = spec.model_copy(update={"seed": spec.seed + i})   # a new frame each time
+                t0 = time.perf_counter()
+                rec = render_frame(seeded, tmp, spp=16)
+                (times.append if i else lambda t: None)(time.perf_counter() - t0)
+                first = first if i else time.perf_counter() - t0
+        return {"s": statistics.median(times), "first_s": first,
+                "max_depth": rec.truth.get("render", {}).get("max_depth", spec.render.max_depth)}
+    if kind in ("bench", "loop"):
+        from deckmark.bench.scenario_run import build_plan
+        from deckmark.scenario import load_scenario
+
+        sc = load_scenario(BENCH_SCENARIO)
+        sc = sc.model_copy(update={"armcost": sc.armcost.model_copy(update={"enabled": False})})
+        if job.get("frames"):
+            sc = sc.with_frames(job["frames"])
+        spp = job["spp"]
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            if kind == "loop":
+                plan = build_plan(sc)
+                t1 = time.perf_counter()
+                if spp == "auto":
+                    from deckmark.bench.sweep import _spp_by_noise
+
+                    spp = _spp_by_noise(plan)
+                t2 = time.perf_counter()
+                for scene in plan.scenes:
+                    render_frame(scene, tmp, spp=spp)
+                end = time.perf_counter()
+                return {"frames": len(plan.scenes), "render_s": end - t2, "spp_s": t2 - t1, "run_s": end - t0,
+                        "spp": spp}
+            import deckmark.bench.sweep as sweep
+
+            marks = {}
+            wait = sweep._wait
+
+            def timed_wait(client, futures, what, progress):   # today's RunOutput has no render time
+                result = wait(client, futures, what, progress)
+                marks.setdefault(what, time.perf_counter())
+                return result
+
+            sweep._wait = timed_wait
+            out = sweep.run_scenario(sc, tmp, spp=spp, progress=False)
+            end = time.perf_counter()
+            truth = json.loads(next(Path(tmp, "frames").glob("*.json")).read_text())
+            return {"frames": out.frames_rendered, "render_s": marks["render"] - t0, "run_s": end - t0,
+                    "spp": truth["render"]["spp"]}
+    if kind == "quality":
+        return quality(job)
+    raise ValueError(kind)
+
+
+def quality(job: dict) -> dict:
+    """The noise ratio on thesis hover (its lens) and libapriltag's face-on corners against the truth."""
+    import cv2
+
+    from deckmark.bench.detect import DetectorConfig, make_detector
+    from deckmark.render.frame import render_frame, render_radiance
+    from deckmark.render.geometry import scene_geometry
+    from deckmark.render.load import load_scene
+    from deckmark.render.sensor import choose_exposure, dn_per_electron, electrons, noise_std_dn
+
+    spp = job["spp"]
+    spec = load_scene(HOVER_SCENE)
+    geo = scene_geometry(spec)
+    a, _ = render_radiance(spec, geo, spp)
+    b, _ = render_radiance(spec.model_copy(update={"seed": spec.seed + 1000}), geo, spp)
+    exposure = choose_exposure((a + b) / 2, spec, geo.exposure_s)       # today's code has no samples.py
+    g = dn_per_electron(spec, exposure.gain)
+    da, db = electrons(a, spec, exposure.exposure_s) * g, electrons(b, spec, exposure.exposure_s) * g
+    mean = (da + db) / 2
+    seen = (mean > 2) & (mean < 250)
+    mc = (da - db)[seen] / math.sqrt(2)
+    sensor = np.array([noise_std_dn(m, spec, gain=exposure.gain) for m in mean[seen][::7]])
+    ratio = float(np.sqrt(np.mean(mc ** 2)) / np.sqrt(np.mean(sensor ** 2)))
+    with tempfile.TemporaryDirectory() as tmp:
+        rec = render_frame(load_scene(FACEON_SCENE), tmp, spp=spp)
+        image = cv2.imread(str(rec.png_path), cv2.IMREAD_GRAYSCALE)
+        with make_detector(DetectorConfig(family="tagCustom48h12[0-3]", bits_corrected=2)) as det:
+            found = det.detect(image)
+    truth = {t["id"]: np.asarray(t["corners_px"], float) for t in rec.truth["tags"]}
+    corners = {str(d.id): np.asarray(d.corners_px, float).tolist() for d in found if d.id in truth}
+    errors = [float(np.max(np.hypot(*(np.asarray(c) - truth[int(i)]).T))) for i, c in corners.items()]
+    return {"ratio": ratio, "corners": corners, "worst_corner_err_px": max(errors) if errors else math.nan,
+            "max_depth": rec.truth.get("render", {}).get("max_depth")}
+
+
+def compare(args) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        before = snapshot(args.before, tmp)
+
+        def run(job: dict, today: bool) -> dict:
+            home = tmp / f"home{time.monotonic_ns()}"
+            home.mkdir()
+            try:
+                return run_worker({**job, "today": today, "variant": args.variant}, before if today else None, home)
+            finally:
+                shutil.rmtree(home, ignore_errors=True)
+
+        print(f"render speed: today's path ({args.before}) against this checkout, {args.width}x{args.height}, "
+              f"load average {os.getloadavg()[0]:.1f} at the start; medians")
+        cases = single_cases(args.width, args.height)
+        rows: dict[str, dict[str, list]] = {name: {"today": [], "new": []} for name in cases}
+        for _ in range(args.rounds):
+            for name, overrides in cases.items():
+                for today in (True, False):      # alternated: load changes hit both alike
+                    rows[name]["today" if today else "new"].append(
+                        run({"kind": "frame", "overrides": overrides, "reps": args.reps}, today))
+        print(f"\n{'one frame, render_frame, 16 spp':<32}{'today s':>9}{'new s':>9}{'speed-up':>10}"
+              f"{'x base today':>14}{'x base new':>12}{'depth':>8}{'first frame s':>16}")
+        base = {k: statistics.median(r["s"] for r in rows[next(iter(cases))][k]) for k in ("today", "new")}
+        for name in cases:
+            t = statistics.median(r["s"] for r in rows[name]["today"])
+            n = statistics.median(r["s"] for r in rows[name]["new"])
+            depth = f"{rows[name]['today'][0]['max_depth']}->{rows[name]['new'][0]['max_depth']}"
+            first = f"{rows[name]['today'][0]['first_s']:.2f}/{rows[name]['new'][0]['first_s']:.2f}"
+            print(f"{name:<32}{t:>9.3f}{n:>9.3f}{t / n:>9.2f}x{t / base['today']:>14.2f}{n / base['new']:>12.2f}"
+                  f"{depth:>8}{first:>16}")
+
+        if not args.skip_bench:
+            runs: dict[str, list] = {k: [] for k in ("today loop", "today bench", "new loop", "new bench")}
+            for _ in range(args.rounds):
+                for key in runs:
+                    today = key.startswith("today")
+                    runs[key].append(run({"kind": key.split()[1], "spp": 16 if today else "auto",
+                                          "frames": args.frames}, today))
+            print(f"\nthesis-hover bench run (ARM cost off), load average {os.getloadavg()[0]:.1f} now")
+            print(f"{'':<14}{'frames':>7}{'spp':>5}{'render s':>10}{'render fps':>12}{'run s':>8}{'run fps':>9}"
+                  f"{'bench / loop':>14}")
+            fps = {}
+            for key, results in runs.items():
+                r = min(results, key=lambda x: x["render_s"]) if len(results) > 1 else results[0]
+                render_s = statistics.median(x["render_s"] for x in results)
+                run_s = statistics.median(x["run_s"] for x in results)
+                fps[key] = (r["frames"] / render_s, r["frames"] / run_s)
+                ratio = ""
+                if key.endswith("bench"):
+                    ratio = f"{fps[key][0] / fps[key.replace('bench', 'loop')][0]:.3f}"
+                print(f"{key:<14}{r['frames']:>7}{r['spp']:>5}{render_s:>10.1f}{fps[key][0]:>12.3f}{run_s:>8.1f}"
+                      f"{fps[key][1]:>9.3f}{ratio:>14}")
+            new_loop_spp = runs["new loop"][0]
+            print(f"new bench against today's bench: {fps['new bench'][0] / fps['today bench'][0]:.2f}x the render "
+                  f"frames per second, {fps['new bench'][1] / fps['today bench'][1]:.2f}x the run's "
+                  f"(the new spp rule's pilot renders: {new_loop_spp.get('spp_s', math.nan):.1f} s of the loop)")
+            spp_new = runs["new bench"][0]["spp"]
+        else:
+            spp_new = "auto"
+        q_today = run({"kind": "quality", "spp": 16}, True)
+        if spp_new == "auto":
+            spp_new = 16
+        q_new = run({"kind": "quality", "spp": spp_new}, False)
+        moved = [float(np.max(np.hypot(*(np.asarray(q_new["corners"][i]) - np.asarray(c)).T)))
+                 for i, c in q_today["corners"].items() if i in q_new["corners"]]
+        print(f"\nimage quality: Monte Carlo noise / sensor noise (thesis hover, its lens, two seeds): today "
+              f"{q_today['ratio']:.3f} at 16 spp, depth {q_today['max_depth']}; new {q_new['ratio']:.3f} at "
+              f"{spp_new} spp, depth {q_new['max_depth']}")
+        print(f"face-on libapriltag corners against the truth: worst today {q_today['worst_corner_err_px']:.3f} px, "
+              f"new {q_new['worst_corner_err_px']:.3f} px; corners moved between the two by at most "
+              f"{max(moved) if moved else math.nan:.3f} px over {len(moved)} tags")
+
+
+# -- our own work against a bare mi.render ----------------------------------------------------
+
+def overhead(args) -> None:
     from deckmark.render.build import scene_dict
     from deckmark.render.frame import render_frame, render_radiance
     from deckmark.render.geometry import scene_geometry
