@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 import time
 from dataclasses import dataclass
 from functools import lru_cache
@@ -24,7 +25,7 @@ from .geometry import rng_for, scene_geometry
 from .groundtruth import ground_truth
 from .load import load_scene
 from .output import finite, write_exr, write_png, write_truth
-from .samples import NOISE_RATIO, PILOT_SPP, SAMPLER, noise_ratio, path_depth, spp_from_pilot
+from .samples import NOISE_RATIO, PILOT_SPP, SAMPLER, SPP_EXPONENT, next_spp, noise_ratio, path_depth
 from .scene import SceneSpec, load_marker
 from .sensor import choose_exposure, sensor_image
 from .variant import ensure_variant
@@ -102,14 +103,22 @@ def measured_noise_ratio(scene: SceneSpec, spp: int, geo=None) -> float:
 
 
 def spp_for_noise_ratio(scenes, target: float = NOISE_RATIO, *, max_spp: int = 64) -> tuple[int, float]:
-    """The fewest samples per pixel that keep every one of ``scenes`` under ``target`` Monte Carlo
-    noise over sensor noise, measured: two renders of each at ``samples.PILOT_SPP``.
+    """The fewest samples per pixel found to keep every one of ``scenes`` under ``target`` Monte
+    Carlo noise over sensor noise, and the worst ratio measured at it.
 
-    Returns ``(spp, worst pilot ratio)``. A bench run passes its nearest and farthest frames
-    (edges, where the noise is, grow in number with range).
+    Two renders of each scene at ``samples.PILOT_SPP``, then at the count ``samples.next_spp``
+    extrapolates, measured again, until the ratio is met (or ``max_spp`` is reached). A bench run
+    passes its nearest and farthest frames (edges, where the noise is, grow in number with range).
     """
-    worst = max(measured_noise_ratio(s, PILOT_SPP) for s in scenes)
-    return spp_from_pilot(worst, target, max_spp=max_spp), worst
+    spp, ratio = PILOT_SPP, max(measured_noise_ratio(s, PILOT_SPP) for s in scenes)
+    exponent = SPP_EXPONENT
+    while ratio > target and spp < max_spp:
+        nxt = next_spp(spp, ratio, target, exponent, max_spp=max_spp)
+        worst = max(measured_noise_ratio(s, nxt) for s in scenes)
+        if 0 < worst < ratio:        # the exponent seen between the two counts, for the next step
+            exponent = math.log(ratio / worst) / math.log(nxt / spp)
+        spp, ratio = nxt, worst
+    return spp, ratio
 
 
 @lru_cache(maxsize=8)

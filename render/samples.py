@@ -37,8 +37,11 @@ stratified     0.936         0.562  0.346
 Multi-jittered samples are as good as the best per sample and take any count (the
 low-discrepancy sampler rounds to 4, 16, 64; the orthogonal one to squares of primes). The noise
 falls as spp^-0.91 from 4 to 8 and spp^-1.07 from 8 to 16 (edges, where the noise is, converge
-faster than 1/sqrt(spp) when stratified), so :func:`spp_from_pilot` extrapolates from two
-renders at :data:`PILOT_SPP` with the smaller exponent, :data:`SPP_EXPONENT`.
+faster than 1/sqrt(spp) when stratified), so :func:`next_spp` extrapolates from two renders
+at :data:`PILOT_SPP` with the smaller exponent, :data:`SPP_EXPONENT`, and then, measured again
+at the count it gives, with the exponent seen between the two counts. Sub-pixel cells converge
+more slowly (tiny-test's tag36h11 at 8 m, 160x120: 0.52 at 16 spp, 0.41 at 32), which is why
+the count is measured, not only extrapolated.
 """
 
 from __future__ import annotations
@@ -100,9 +103,9 @@ def noise_ratio(a: np.ndarray, b: np.ndarray, spec: SceneSpec, shutter_s: float)
     return float(np.sqrt(np.mean(mc ** 2)) / np.sqrt(np.mean(sensor ** 2)))
 
 
-def spp_from_pilot(pilot_ratio: float, target: float = NOISE_RATIO, *, max_spp: int = 64) -> int:
-    """The fewest samples per pixel whose noise ratio stays under ``target``, from the ratio measured
-    at :data:`PILOT_SPP` (extrapolated as spp^-:data:`SPP_EXPONENT`)."""
-    if pilot_ratio <= target:
-        return PILOT_SPP
-    return min(max_spp, math.ceil(PILOT_SPP * (pilot_ratio / target) ** (1.0 / SPP_EXPONENT)))
+def next_spp(spp: int, ratio: float, target: float = NOISE_RATIO, exponent: float = SPP_EXPONENT,
+             *, max_spp: int = 64) -> int:
+    """The sample count whose noise ratio should reach ``target``, from ``ratio`` measured at ``spp``
+    and the noise falling as spp^-``exponent``; at least one more than ``spp``, at most ``max_spp``."""
+    wanted = math.ceil(spp * (ratio / target) ** (1.0 / max(exponent, 0.25)))
+    return int(min(max_spp, max(wanted, spp + 1)))

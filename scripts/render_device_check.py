@@ -1,65 +1,175 @@
-"""Device check: the thesis face-on frame on cuda_ad_mono (if a GPU is here), timings and corner agreement.
+"""Device check: the ready frames on cuda_ad_mono (if a GPU is here) against llvm_ad_mono.
 
-Prints the variant, render seconds at 16 and 64 spp (640x480), and the largest distance between
-libapriltag's corners and the ground truth for each decoded tag. Run with
-``.venv/bin/python scripts/render_device_check.py`` (add ``--variant llvm_ad_mono`` to compare).
+Prints, for the base, distorted, spray and haze (volume and Koschmieder) frames of the thesis
+hover view (640x480 unless ``--width``/``--height``), the frames per second of ``render_frame`` on the device's variant and on
+the LLVM variant (each in its own process: Mitsuba keeps one variant per process), and how the
+two images differ at equal spp, statistically: each variant renders every frame with two seeds,
+the two means are compared pixel by pixel against their Monte Carlo noise (estimated from the
+seeds' differences), and the largest difference (8-bit numbers, linear, at the LLVM frame's
+metered exposure) is printed with the share of pixels beyond 5 standard deviations, which for
+agreeing renderers is a few in 10^5. Then the thesis face-on frame's libapriltag corners against
+its ground truth on the device's variant, as before.
+
+Run ``.venv/bin/python scripts/render_device_check.py`` (``--variant llvm_ad_mono`` compares the
+LLVM variant with itself: a check of this script, nothing more). Without a GPU it says so and
+compares llvm_ad_mono with itself.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
+import os
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+HOVER = ROOT / "scenarios/render/thesis-hover.yaml"
+CASES = {
+    "base": {"camera.distortion": False},
+    "distorted": {},
+    "spray": {"camera.distortion": False, "spray.density_m3": 300},
+    "haze (volume)": {"camera.distortion": False, "haze.visibility_m": 20},
+    "haze (Koschmieder)": {"camera.distortion": False, "haze.visibility_m": 20, "haze.model": "koschmieder"},
+}
+SIGMAS = 5.0
+
+
+def render_case(name: str, size: dict, spp: int, reps: int, out: Path) -> dict:
+    """In this process's variant: frames per second of ``render_frame`` and two seeds' radiance."""
+    from deckmark.render.frame import render_frame
+    from deckmark.render.load import load_scene
+    from deckmark.render.output import read_exr
+
+    spec = load_scene(HOVER, overrides={**size, **CASES[name]})
+    times = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(reps + 1):         # the first builds the kernels: not timed
+            t0 = time.perf_counter()
+            rec = render_frame(spec.model_copy(update={"seed": spec.seed + 100 + i}), tmp, spp=spp)
+            if i:
+                times.append(time.perf_counter() - t0)
+        images = []
+        for seed in (spec.seed, spec.seed + 1):
+            rec = render_frame(spec.model_copy(update={"seed": seed}), tmp, spp=spp)
+            images.append(read_exr(rec.exr_path).astype(np.float64))
+        np.save(out, np.stack(images))
+        exposure = rec.truth["exposure"]
+    return {"fps": 1.0 / statistics.median(times), "spp": spp, "exposure": exposure}
+
+
+def worker(variant: str, size: dict, spp: int, reps: int, folder: Path) -> dict:
+    from deckmark.render.variant import ensure_variant
+
+    got = ensure_variant(variant)
+    return {name: render_case(name, size, spp, reps, folder / f"{variant}-{i}.npy") | {"variant": got}
+            for i, name in enumerate(CASES)}
+
+
+def run_worker(variant: str, args, folder: Path) -> dict:
+    """The renders of ``variant`` in a process of their own; its images under ``folder/<variant>-<i>.npy``."""
+    folder.mkdir()
+    out = subprocess.run([sys.executable, __file__, "--worker", variant, "--spp", str(args.spp), "--reps",
+                          str(args.reps), "--width", str(args.width), "--height", str(args.height),
+                          "--folder", str(folder)], capture_output=True, text=True, cwd=str(ROOT))
+    for line in out.stdout.splitlines():
+        if line.startswith("RESULT "):
+            return json.loads(line[7:])
+    raise SystemExit(f"the {variant} renders failed:\n{out.stderr[-3000:]}")
+
+
+def to_dn(radiance: np.ndarray, exposure: dict) -> np.ndarray:
+    """Linear 8-bit numbers of radiance at a frame's recorded exposure (no noise, no response curve)."""
+    from deckmark.render.load import load_scene
+    from deckmark.render.sensor import dn_per_electron, electrons
+
+    spec = load_scene(HOVER)
+    return electrons(radiance, spec, exposure["exposure_s"]) * dn_per_electron(spec, exposure["gain"])
+
+
+def compare(device: np.ndarray, llvm: np.ndarray, exposure: dict) -> tuple[float, float]:
+    """(largest |mean difference| in DN, share of pixels beyond SIGMAS standard deviations)."""
+    d, l_ = to_dn(device, exposure), to_dn(llvm, exposure)
+    diff = d.mean(axis=0) - l_.mean(axis=0)
+    # the variance of a two-seed mean is (a - b)^2 / 4 for each variant; their sum for the difference
+    var = ((d[0] - d[1]) ** 2 + (l_[0] - l_[1]) ** 2) / 4.0
+    sigma = np.sqrt(np.maximum(var, 1e-6))
+    return float(np.max(np.abs(diff))), float(np.mean(np.abs(diff) > SIGMAS * sigma))
+
+
+def corner_check(variant: str) -> bool:
+    import cv2
+
+    from deckmark.bench.detect import DetectorConfig, make_detector
+    from deckmark.render.frame import render_frame
+    from deckmark.render.load import load_scene
+    from deckmark.render.variant import ensure_variant
+
+    ensure_variant(variant)
+    with tempfile.TemporaryDirectory() as tmp:
+        rec = render_frame(load_scene(ROOT / "scenarios/render/thesis-faceon.yaml"), tmp, spp=16)
+        img = cv2.imread(str(rec.png_path), cv2.IMREAD_GRAYSCALE)
+        with make_detector(DetectorConfig(family="tagCustom48h12[0-3]", bits_corrected=2)) as det:
+            found = det.detect(img)
+    truth = {t["id"]: np.asarray(t["corners_px"], float) for t in rec.truth["tags"]}
+    worst = 0.0
+    for d in found:
+        if d.id in truth:
+            err = float(np.max(np.hypot(*(np.asarray(d.corners_px) - truth[d.id]).T)))
+            worst = max(worst, err)
+            print(f"tag {d.id}: hamming {d.hamming}, max corner error {err:.3f} px")
+    ok = bool(found) and worst < 0.3
+    print("corner agreement", "OK" if ok else "FAILED", f"(worst {worst:.3f} px, limit 0.3)")
+    return ok
 
 
 def main() -> int:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--variant", default=None, help="default: cuda_ad_mono when a GPU is present, else the best here")
+    ap.add_argument("--variant", default=None, help="default: cuda_ad_mono when a GPU is present, else llvm_ad_mono")
+    ap.add_argument("--spp", type=int, default=16, help="samples per pixel of every render (default 16)")
+    ap.add_argument("--reps", type=int, default=3, help="timed frames per case and variant (default 3)")
+    ap.add_argument("--width", type=int, default=640, help="image width in pixels (default 640)")
+    ap.add_argument("--height", type=int, default=480, help="image height in pixels (default 480)")
+    ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--folder", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.worker:
+        size = {"camera.width_px": args.width, "camera.height_px": args.height}
+        print("RESULT " + json.dumps(worker(args.worker, size, args.spp, args.reps, Path(args.folder))), flush=True)
+        return 0
     # importing deckmark.render (here via .variant) points Dr.Jit at LLVM >= 18 before it loads
-    from deckmark.render.variant import choose_variant, ensure_variant
+    from deckmark.render.variant import has_cuda
 
-    want = args.variant or ("cuda_ad_mono" if choose_variant().startswith("cuda") else None)
-    variant = ensure_variant(want)
-    import apriltag
-    import cv2
-    import numpy as np
-
-    from deckmark.render.frame import render_frame
-    from deckmark.render.load import load_scene
-
-    scene = load_scene(ROOT / "scenarios/render/thesis-faceon.yaml")
-    print(f"variant {variant}")
-    for spp in (16, 64):
-        times = []
-        for _ in range(4):
-            with tempfile.TemporaryDirectory() as tmp:
-                t0 = time.perf_counter()
-                rec = render_frame(scene, tmp, spp=spp)
-                times.append((time.perf_counter() - t0, rec.render_s))
-        steady = times[1:]
-        print(f"spp {spp}: render_frame median {statistics.median(t for t, _ in steady):.3f} s, "
-              f"mi.render median {statistics.median(r for _, r in steady):.3f} s (first call {times[0][0]:.3f} s)")
+    variant = args.variant or ("cuda_ad_mono" if has_cuda() else "llvm_ad_mono")
+    if not variant.startswith("cuda"):
+        print(f"no GPU here (or --variant {variant}): comparing {variant} with llvm_ad_mono checks this script only")
     with tempfile.TemporaryDirectory() as tmp:
-        rec = render_frame(scene, tmp, spp=16)
-        img = cv2.imread(str(rec.png_path), cv2.IMREAD_GRAYSCALE)
-        dets = apriltag.apriltag("tagCustom48h12").detect(img)
-    truth = {t["id"]: np.array(t["corners_px"]) for t in rec.truth["tags"]}
-    worst = 0.0
-    for d in dets:
-        err = float(np.max(np.abs(np.array(d["lb-rb-rt-lt"]) - 0.5 - truth[d["id"]])))
-        worst = max(worst, err)
-        print(f"tag {d['id']}: hamming {d['hamming']}, max corner error {err:.3f} px")
-    ok = bool(dets) and worst < 0.3
-    print("corner agreement", "OK" if ok else "FAILED", f"(worst {worst:.3f} px, limit 0.3)")
+        folder = Path(tmp)
+        dev = run_worker(variant, args, folder / "device")
+        ref = run_worker("llvm_ad_mono", args, folder / "reference")
+        print(f"{f'frame, {args.width}x{args.height}, {args.spp} spp':<26}{dev['base']['variant'] + ' fps':>18}"
+              f"{'llvm fps':>10}{'max |diff| DN':>15}{'> ' + str(SIGMAS) + ' sigma':>12}")
+        ok = True
+        for i, name in enumerate(CASES):
+            a = np.load(folder / "device" / f"{variant}-{i}.npy")
+            b = np.load(folder / "reference" / f"llvm_ad_mono-{i}.npy")
+            worst, share = compare(a, b, ref[name]["exposure"])
+            # agreeing renderers leave a few pixels in 10^5 beyond 5 sigma (heavy-tailed edge noise)
+            ok &= share < 1e-3 and math.isfinite(worst)
+            print(f"{name:<26}{dev[name]['fps']:>18.2f}{ref[name]['fps']:>10.2f}{worst:>15.2f}{share * 100:>11.3f}%")
+    ok &= corner_check(variant)
+    print("device check", "OK" if ok else "FAILED")
     return 0 if ok else 1
 
 
 if __name__ == "__main__":
+    os.environ.setdefault("PYTHONUNBUFFERED", "1")
     sys.exit(main())

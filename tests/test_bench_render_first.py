@@ -17,3 +17,24 @@ def test_every_frame_is_rendered_before_the_first_part_is_scored(tmp_path):
     assert out.frames_rendered == len(frames) == 6 and len(parts) == out.parts_written > 1
     assert min(parts) > max(frames)
     assert math.isfinite(out.render_wall_s) and out.render_wall_s > 0
+
+
+def test_auto_spp_renders_every_frame_at_the_measured_count(tmp_path):
+    # spp="auto": the fewest samples that keep the Monte Carlo noise under 0.4 of the sensor's
+    # on the plan's nearest and farthest frames, measured, and every frame rendered at it
+    import json
+
+    from deckmark.bench.scenario_run import build_plan
+    from deckmark.render.frame import measured_noise_ratio
+    from deckmark.render.samples import NOISE_RATIO
+    from deckmark.scenario import load_scenario
+
+    out = run_scenario(TINY, tmp_path, spp="auto", progress=False)
+    spps = {json.loads(p.read_text())["render"]["spp"] for p in (tmp_path / "frames").glob("*.json")}
+    assert out.frames_rendered == 6 and len(spps) == 1
+    spp = spps.pop()
+    plan = build_plan(load_scenario(TINY))
+    positives = [s for f, s in zip(plan.frames, plan.scenes) if not f.is_negative]
+    probes = [min(positives, key=lambda s: s.pose.range_m), max(positives, key=lambda s: s.pose.range_m)]
+    assert max(measured_noise_ratio(s, spp) for s in probes) <= NOISE_RATIO
+    assert spp == 4 or max(measured_noise_ratio(s, spp // 2) for s in probes) > NOISE_RATIO

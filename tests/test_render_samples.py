@@ -37,9 +37,9 @@ def test_spray_and_an_explicit_depth():
 
 def test_the_chosen_spp_meets_the_noise_target():
     spec = load_scene(HOVER, overrides=TINY)
-    spp, pilot = spp_for_noise_ratio([spec])
-    assert pilot > NOISE_RATIO and spp > 4        # 4 spp is too few here
-    assert measured_noise_ratio(spec, spp) <= NOISE_RATIO
+    spp, ratio = spp_for_noise_ratio([spec])
+    assert spp > 4 and measured_noise_ratio(spec, 4) > NOISE_RATIO        # 4 spp is too few here
+    assert abs(measured_noise_ratio(spec, spp) - ratio) < 1e-6 and ratio <= NOISE_RATIO
     assert measured_noise_ratio(spec, max(spp // 2, 1)) > NOISE_RATIO   # and half as many would not do
 
 

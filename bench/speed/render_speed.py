@@ -59,6 +59,7 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=None,
                     help="positive frames of the bench run (default: the scenario's, 42 + 6 negatives)")
     ap.add_argument("--skip-bench", action="store_true", help="single frames and quality only")
+    ap.add_argument("--skip-frames", action="store_true", help="the bench run and quality only")
     ap.add_argument("--variant", default=None, help="Mitsuba variant (default: the best available here)")
     ap.add_argument("--width", type=int, default=640, help="image width in pixels (default 640)")
     ap.add_argument("--height", type=int, default=480, help="image height in pixels (default 480)")
@@ -165,27 +166,26 @@ def worker(job: dict) -> dict:
                 for scene in plan.scenes:
                     render_frame(scene, tmp, spp=spp)
                 end = time.perf_counter()
-                return {"frames": len(plan.scenes), "render_s": end - t2, "spp_s": t2 - t1, "run_s": end - t0,
-                        "spp": spp}
-            import deckmark.bench.sweep as sweep
+                return {"frames": len(plan.scenes), "render_s": render_span(Path(tmp)), "spp_s": t2 - t1,
+                        "run_s": end - t0, "spp": spp}
+            from deckmark.bench.sweep import run_scenario
 
-            marks = {}
-            wait = sweep._wait
-
-            def timed_wait(client, futures, what, progress):   # today's RunOutput has no render time
-                result = wait(client, futures, what, progress)
-                marks.setdefault(what, time.perf_counter())
-                return result
-
-            sweep._wait = timed_wait
-            out = sweep.run_scenario(sc, tmp, spp=spp, progress=False)
+            out = run_scenario(sc, tmp, spp=spp, progress=False)
             end = time.perf_counter()
             truth = json.loads(next(Path(tmp, "frames").glob("*.json")).read_text())
-            return {"frames": out.frames_rendered, "render_s": marks["render"] - t0, "run_s": end - t0,
+            return {"frames": out.frames_rendered, "render_s": render_span(Path(tmp)), "run_s": end - t0,
                     "spp": truth["render"]["spp"]}
     if kind == "quality":
         return quality(job)
     raise ValueError(kind)
+
+
+def render_span(out: Path) -> float:
+    """Seconds the frames took to render, the same way for the loop and the bench: between the
+    first and the last truth JSON written (each written last), scaled by n / (n - 1) for the
+    first frame's own render. The cluster's start and the spp rule's pilot renders lie outside."""
+    stamps = sorted(p.stat().st_mtime for p in (out / "frames").glob("*.json"))
+    return (stamps[-1] - stamps[0]) * len(stamps) / max(len(stamps) - 1, 1)
 
 
 def quality(job: dict) -> dict:
@@ -223,6 +223,19 @@ def quality(job: dict) -> dict:
             "max_depth": rec.truth.get("render", {}).get("max_depth")}
 
 
+def print_frames(cases: dict, rows: dict) -> None:
+    print(f"\n{'one frame, render_frame, 16 spp':<32}{'today s':>9}{'new s':>9}{'speed-up':>10}"
+          f"{'x base today':>14}{'x base new':>12}{'depth':>8}{'first frame s':>16}")
+    base = {k: statistics.median(r["s"] for r in rows[next(iter(cases))][k]) for k in ("today", "new")}
+    for name in cases:
+        t = statistics.median(r["s"] for r in rows[name]["today"])
+        n = statistics.median(r["s"] for r in rows[name]["new"])
+        depth = f"{rows[name]['today'][0]['max_depth']}->{rows[name]['new'][0]['max_depth']}"
+        first = f"{rows[name]['today'][0]['first_s']:.2f}/{rows[name]['new'][0]['first_s']:.2f}"
+        print(f"{name:<32}{t:>9.3f}{n:>9.3f}{t / n:>9.2f}x{t / base['today']:>14.2f}{n / base['new']:>12.2f}"
+              f"{depth:>8}{first:>16}")
+
+
 def compare(args) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -240,26 +253,19 @@ def compare(args) -> None:
               f"load average {os.getloadavg()[0]:.1f} at the start; medians")
         cases = single_cases(args.width, args.height)
         rows: dict[str, dict[str, list]] = {name: {"today": [], "new": []} for name in cases}
-        for _ in range(args.rounds):
-            for name, overrides in cases.items():
-                for today in (True, False):      # alternated: load changes hit both alike
+        for r in range(0 if args.skip_frames else args.rounds):
+            for k, (name, overrides) in enumerate(cases.items()):
+                # alternated, and which goes first too: a load that rises or falls hits both alike
+                for today in ((True, False) if (r + k) % 2 == 0 else (False, True)):
                     rows[name]["today" if today else "new"].append(
                         run({"kind": "frame", "overrides": overrides, "reps": args.reps}, today))
-        print(f"\n{'one frame, render_frame, 16 spp':<32}{'today s':>9}{'new s':>9}{'speed-up':>10}"
-              f"{'x base today':>14}{'x base new':>12}{'depth':>8}{'first frame s':>16}")
-        base = {k: statistics.median(r["s"] for r in rows[next(iter(cases))][k]) for k in ("today", "new")}
-        for name in cases:
-            t = statistics.median(r["s"] for r in rows[name]["today"])
-            n = statistics.median(r["s"] for r in rows[name]["new"])
-            depth = f"{rows[name]['today'][0]['max_depth']}->{rows[name]['new'][0]['max_depth']}"
-            first = f"{rows[name]['today'][0]['first_s']:.2f}/{rows[name]['new'][0]['first_s']:.2f}"
-            print(f"{name:<32}{t:>9.3f}{n:>9.3f}{t / n:>9.2f}x{t / base['today']:>14.2f}{n / base['new']:>12.2f}"
-                  f"{depth:>8}{first:>16}")
+        if not args.skip_frames:
+            print_frames(cases, rows)
 
         if not args.skip_bench:
             runs: dict[str, list] = {k: [] for k in ("today loop", "today bench", "new loop", "new bench")}
-            for _ in range(args.rounds):
-                for key in runs:
+            for r in range(args.rounds):
+                for key in (list(runs) if r % 2 == 0 else list(runs)[::-1]):
                     today = key.startswith("today")
                     runs[key].append(run({"kind": key.split()[1], "spp": 16 if today else "auto",
                                           "frames": args.frames}, today))
