@@ -3,12 +3,13 @@
 Prints, for the base, distorted, spray and haze (volume and Koschmieder) frames of the thesis
 hover view (640x480 unless ``--width``/``--height``), the frames per second of ``render_frame`` on the device's variant and on
 the LLVM variant (each in its own process: Mitsuba keeps one variant per process), and how the
-two images differ at equal spp, statistically: each variant renders every frame with two seeds,
+two images differ at equal spp, statistically: each variant renders every frame with four seeds,
 the two means are compared pixel by pixel against their Monte Carlo noise (estimated from the
-seeds' differences), and the largest difference (8-bit numbers, linear, at the LLVM frame's
-metered exposure) is printed with the share of pixels beyond 5 standard deviations, which for
-agreeing renderers is a few in 10^5. Then the thesis face-on frame's libapriltag corners against
-its ground truth on the device's variant, as before.
+seeds' spread), and the largest difference (8-bit numbers, linear, at the LLVM frame's
+metered exposure) is printed with the share of pixels beyond 5 standard deviations (Welch's t
+over 4 seeds a variant) beside the share agreeing renderers give. Then the thesis face-on frame's
+libapriltag corners against its ground truth on both variants: the worst must agree within
+0.05 px.
 
 Run ``.venv/bin/python scripts/render_device_check.py`` (``--variant llvm_ad_mono`` compares the
 LLVM variant with itself: a check of this script, nothing more). Without a GPU it says so and
@@ -41,6 +42,8 @@ CASES = {
     "haze (Koschmieder)": {"camera.distortion": False, "haze.visibility_m": 20, "haze.model": "koschmieder"},
 }
 SIGMAS = 5.0
+SEEDS = 4           # renders per frame and variant: the noise's variance from 6 degrees of freedom
+CORNER_TOLERANCE_PX = 0.05
 
 
 def render_case(name: str, size: dict, spp: int, reps: int, out: Path) -> dict:
@@ -58,7 +61,7 @@ def render_case(name: str, size: dict, spp: int, reps: int, out: Path) -> dict:
             if i:
                 times.append(time.perf_counter() - t0)
         images = []
-        for seed in (spec.seed, spec.seed + 1):
+        for seed in range(spec.seed, spec.seed + SEEDS):
             rec = render_frame(spec.model_copy(update={"seed": seed}), tmp, spp=spp)
             images.append(read_exr(rec.exr_path).astype(np.float64))
         np.save(out, np.stack(images))
@@ -70,8 +73,9 @@ def worker(variant: str, size: dict, spp: int, reps: int, folder: Path) -> dict:
     from deckmark.render.variant import ensure_variant
 
     got = ensure_variant(variant)
-    return {name: render_case(name, size, spp, reps, folder / f"{variant}-{i}.npy") | {"variant": got}
-            for i, name in enumerate(CASES)}
+    result = {name: render_case(name, size, spp, reps, folder / f"{variant}-{i}.npy") | {"variant": got}
+              for i, name in enumerate(CASES)}
+    return {**result, "corners": face_on_corners(spp)}
 
 
 def run_worker(variant: str, args, folder: Path) -> dict:
@@ -95,40 +99,37 @@ def to_dn(radiance: np.ndarray, exposure: dict) -> np.ndarray:
     return electrons(radiance, spec, exposure["exposure_s"]) * dn_per_electron(spec, exposure["gain"])
 
 
-def compare(device: np.ndarray, llvm: np.ndarray, exposure: dict) -> tuple[float, float]:
-    """(largest |mean difference| in DN, share of pixels beyond SIGMAS standard deviations)."""
+def compare(device: np.ndarray, llvm: np.ndarray, exposure: dict) -> tuple[float, float, float]:
+    """(largest |mean difference| in DN, share of pixels beyond SIGMAS standard deviations, the
+    share expected of agreeing renderers): Welch's t per pixel over SEEDS renders a variant."""
+    from scipy.stats import t as student_t
+
     d, l_ = to_dn(device, exposure), to_dn(llvm, exposure)
+    k = d.shape[0]
     diff = d.mean(axis=0) - l_.mean(axis=0)
-    # the variance of a two-seed mean is (a - b)^2 / 4 for each variant; their sum for the difference
-    var = ((d[0] - d[1]) ** 2 + (l_[0] - l_[1]) ** 2) / 4.0
-    sigma = np.sqrt(np.maximum(var, 1e-6))
-    return float(np.max(np.abs(diff))), float(np.mean(np.abs(diff) > SIGMAS * sigma))
+    # a noise-free pixel (flat sky, black outside the lens) has sigma at the floor: any
+    # difference there counts against the renderers
+    sigma = np.sqrt(np.maximum((d.var(axis=0, ddof=1) + l_.var(axis=0, ddof=1)) / k, 1e-6))
+    expected = 2 * student_t.sf(SIGMAS, 2 * (k - 1))
+    return float(np.max(np.abs(diff))), float(np.mean(np.abs(diff) > SIGMAS * sigma)), float(expected)
 
 
-def corner_check(variant: str) -> bool:
+def face_on_corners(spp: int) -> dict:
+    """libapriltag's corners on the thesis face-on frame: each tag's worst distance to the truth (px)."""
     import cv2
 
     from deckmark.bench.detect import DetectorConfig, make_detector
     from deckmark.render.frame import render_frame
     from deckmark.render.load import load_scene
-    from deckmark.render.variant import ensure_variant
 
-    ensure_variant(variant)
     with tempfile.TemporaryDirectory() as tmp:
-        rec = render_frame(load_scene(ROOT / "scenarios/render/thesis-faceon.yaml"), tmp, spp=16)
+        rec = render_frame(load_scene(ROOT / "scenarios/render/thesis-faceon.yaml"), tmp, spp=spp)
         img = cv2.imread(str(rec.png_path), cv2.IMREAD_GRAYSCALE)
         with make_detector(DetectorConfig(family="tagCustom48h12[0-3]", bits_corrected=2)) as det:
             found = det.detect(img)
     truth = {t["id"]: np.asarray(t["corners_px"], float) for t in rec.truth["tags"]}
-    worst = 0.0
-    for d in found:
-        if d.id in truth:
-            err = float(np.max(np.hypot(*(np.asarray(d.corners_px) - truth[d.id]).T)))
-            worst = max(worst, err)
-            print(f"tag {d.id}: hamming {d.hamming}, max corner error {err:.3f} px")
-    ok = bool(found) and worst < 0.3
-    print("corner agreement", "OK" if ok else "FAILED", f"(worst {worst:.3f} px, limit 0.3)")
-    return ok
+    return {str(d.id): float(np.max(np.hypot(*(np.asarray(d.corners_px) - truth[d.id]).T)))
+            for d in found if d.id in truth}
 
 
 def main() -> int:
@@ -156,16 +157,24 @@ def main() -> int:
         dev = run_worker(variant, args, folder / "device")
         ref = run_worker("llvm_ad_mono", args, folder / "reference")
         print(f"{f'frame, {args.width}x{args.height}, {args.spp} spp':<26}{dev['base']['variant'] + ' fps':>18}"
-              f"{'llvm fps':>10}{'max |diff| DN':>15}{'> ' + str(SIGMAS) + ' sigma':>12}")
+              f"{'llvm fps':>10}{'max |diff| DN':>15}{'> ' + str(SIGMAS) + ' sigma':>12}{'expected':>10}")
         ok = True
         for i, name in enumerate(CASES):
             a = np.load(folder / "device" / f"{variant}-{i}.npy")
             b = np.load(folder / "reference" / f"llvm_ad_mono-{i}.npy")
-            worst, share = compare(a, b, ref[name]["exposure"])
-            # agreeing renderers leave a few pixels in 10^5 beyond 5 sigma (heavy-tailed edge noise)
-            ok &= share < 1e-3 and math.isfinite(worst)
-            print(f"{name:<26}{dev[name]['fps']:>18.2f}{ref[name]['fps']:>10.2f}{worst:>15.2f}{share * 100:>11.3f}%")
-    ok &= corner_check(variant)
+            worst, share, expected = compare(a, b, ref[name]["exposure"])
+            # edge pixels' noise is heavier-tailed than a normal's: allow twice the share, plus 0.1 %
+            ok &= share <= 2 * expected + 1e-3 and math.isfinite(worst)
+            print(f"{name:<26}{dev[name]['fps']:>18.2f}{ref[name]['fps']:>10.2f}{worst:>15.2f}{share * 100:>11.3f}%"
+                  f"{expected * 100:>9.3f}%")
+    # the face-on ground-truth check: each variant's worst corner error against the truth, alike
+    worst = {k: max(v["corners"].values(), default=math.nan) for k, v in (("device", dev), ("llvm", ref))}
+    same = set(dev["corners"]) == set(ref["corners"]) and bool(dev["corners"])
+    agree = same and abs(worst["device"] - worst["llvm"]) <= CORNER_TOLERANCE_PX
+    ok &= agree
+    print(f"face-on corners against the truth: worst {worst['device']:.3f} px on {variant}, {worst['llvm']:.3f} px on "
+          f"llvm_ad_mono (tags {sorted(dev['corners'])}, {sorted(ref['corners'])}): "
+          f"{'OK' if agree else 'FAILED'} within {CORNER_TOLERANCE_PX} px")
     print("device check", "OK" if ok else "FAILED")
     return 0 if ok else 1
 

@@ -177,7 +177,46 @@ def worker(job: dict) -> dict:
                     "spp": truth["render"]["spp"]}
     if kind == "quality":
         return quality(job)
+    if kind == "lens":
+        return lens(job)
     raise ValueError(kind)
+
+
+def lens(job: dict) -> dict:
+    """The lens's cost in one process, renders interleaved (this checkout's code): Mitsuba's pinhole,
+    the plugin inverting the lens as today (12 Newton steps from the distorted position) and
+    from its table; medians of ``reps`` renders of the same frame (kernels built beforehand)."""
+    import drjit as dr
+    import mitsuba as mi
+
+    from deckmark.render import build
+    from deckmark.render.geometry import scene_geometry
+    from deckmark.render.load import load_scene
+
+    size = {"camera.width_px": job["width"], "camera.height_px": job["height"]}
+    cases = {"pinhole": (load_scene(HOVER_SCENE, overrides={**size, "camera.distortion": False}), "table"),
+             "lens, Newton (today)": (load_scene(HOVER_SCENE, overrides=size), "newton"),
+             "lens, table (new)": (load_scene(HOVER_SCENE, overrides=size), "table")}
+    sensor_dict = build.sensor_dict
+
+    def render(spec, mode):
+        build.sensor_dict = lambda *a, **k: sensor_dict(*a, **{**k, "ray_mode": mode})
+        try:
+            d = build.scene_dict(spec, scene_geometry(spec))
+        finally:
+            build.sensor_dict = sensor_dict
+        t0 = time.perf_counter()
+        np.array(mi.render(mi.load_dict(d), seed=spec.seed, spp=16))
+        dr.sync_thread()
+        return time.perf_counter() - t0
+
+    for spec, mode in cases.values():
+        render(spec, mode)
+    times: dict[str, list[float]] = {name: [] for name in cases}
+    for _ in range(job["reps"]):
+        for name, (spec, mode) in cases.items():
+            times[name].append(render(spec, mode))
+    return {name: statistics.median(t) for name, t in times.items()}
 
 
 def render_span(out: Path) -> float:
@@ -261,6 +300,9 @@ def compare(args) -> None:
                         run({"kind": "frame", "overrides": overrides, "reps": args.reps}, today))
         if not args.skip_frames:
             print_frames(cases, rows)
+            medians = run({"kind": "lens", "reps": 3 * args.reps, "width": args.width, "height": args.height}, False)
+            print(f"lens in one process, renders interleaved, medians of {3 * args.reps}: " + ", ".join(
+                f"{name} {t:.3f} s ({t / medians['pinhole']:.2f}x)" for name, t in medians.items()))
 
         if not args.skip_bench:
             runs: dict[str, list] = {k: [] for k in ("today loop", "today bench", "new loop", "new bench")}
