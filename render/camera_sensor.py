@@ -15,12 +15,11 @@ as opaque Dr.Jit scalars, not literals, so every frame of a sweep reuses one com
 with literals each new pose was a new kernel, an LLVM build of 0.3-0.5 s per frame on 2 cores.
 The lens is inverted from a per-camera table: the undistorted position at every pixel corner
 (the full Newton iteration in float64, once per camera), interpolated bilinearly at the ray's
-film position and refined by Newton steps in float64 until each position's step is under 1e-10 (at most
-12, as many as from the distorted position before): the same fixed point, so the same
-exactness. Measured on the thesis lens (2 M random film positions) the start alone is within
-0.38 px of the ray inside 95 % of the fold radius and 3.9 px at the rim, 3.8e-5 px after 3 steps
-inside 99 % (``ray_mode="newton"``
-keeps the old way, for comparison).
+film position and refined by Newton steps in float64 until each position's step is under
+1e-10 (at most 12, as many as from the distorted position before): the same fixed point, so
+the same exactness. Measured on the thesis lens (2 M random film positions), the start alone
+lies within 0.38 px of the ray inside 95 % of the fold radius and 3.9 px at the rim; 3 steps
+leave 3.8e-5 px inside 99 %. ``ray_mode="newton"`` keeps the old way, for comparison.
 
 A camera with no distortion, square pixels, a centred principal point, a global shutter and
 no motion renders with Mitsuba's built-in ``perspective`` sensor instead (same geometry,
@@ -47,7 +46,7 @@ from deckmark.camera import CameraModel
 PLUGIN_NAME = "deckmark_camera"
 NEWTON_ITERATIONS = 12
 RAY_MODES = ("table", "newton")
-_PENDING: dict[str, "RayModel"] = {}
+_PENDING: dict[str, tuple["RayModel", str]] = {}
 _keys = count()
 
 
