@@ -9,7 +9,8 @@ Tasks
     Mitsuba uses every core for one frame, so a process renders one frame at a time.
     ``part-*``: one configuration over a chunk of ``part_frames`` frames of its layout (plus
     the negatives), written as one part (:mod:`bench.results`). A part whose id exists is
-    skipped: a rerun after an interruption does only what is missing.
+    skipped: a rerun after an interruption does only what is missing. Parts are submitted once
+    every frame is rendered (``render_first``), so scoring never takes cores from a render.
 
 The merged tables, the summaries and ``run.json`` are written last, each atomically.
 """
@@ -24,6 +25,7 @@ import os
 import platform
 import re
 import threading
+import time
 import uuid
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -503,6 +505,7 @@ class RunOutput:
     parts_written: int
     parts_skipped: int
     frames_rendered: int
+    render_wall_s: float = math.nan    # from submitting the tasks to the last frame rendered (s)
 
 
 def _armcost_sample(ranges_m: list[float], k: int) -> set[int]:
@@ -566,10 +569,22 @@ def part_tasks(plan: Plan, out_dir: Path) -> list[tuple[PartTask, list[int]]]:
     return sorted(tasks, key=lambda t: (t[1][0], t[0].layout))
 
 
+def _spp_by_noise(plan: Plan) -> int:
+    """Samples per pixel for every frame of a plan from the Monte Carlo noise measured on it
+    (``render.frame.spp_for_noise_ratio``, target ``render.samples.NOISE_RATIO``): its nearest
+    and farthest positive frames, or its first frame where there are none."""
+    from deckmark.render.frame import spp_for_noise_ratio
+
+    positives = [s for f, s in zip(plan.frames, plan.scenes) if not f.is_negative]
+    probes = ([min(positives, key=lambda s: s.pose.range_m), max(positives, key=lambda s: s.pose.range_m)]
+              if positives else plan.scenes[:1])
+    return spp_for_noise_ratio(probes, max_spp=MAX_SAMPLES_PER_PIXEL)[0]
+
+
 def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames: int | None = None,
                  negatives: int | None = None, scheduler: str | None = None, client: Any = None,
                  frames_dir: str | Path | None = None, spp: int | None = None, progress: bool = True,
-                 workers: int | None = None) -> RunOutput:
+                 workers: int | None = None, render_first: bool = True) -> RunOutput:
     """Render, detect, score and write a scenario's results into ``out_dir``.
 
     Parameters
@@ -588,16 +603,22 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames
     frames_dir : path, optional
         Folder whose ``frames/`` caches the rendered frames (default ``out_dir``, so
         ``out_dir/frames``); several runs may share one.
-    spp : int, optional
-        Samples per pixel, overriding the scenario's.
+    spp : int or "auto", optional
+        Samples per pixel, overriding the scenario's; ``"auto"``: the fewest that keep the Monte
+        Carlo noise under 0.4 of the sensor's, measured on the plan's nearest and farthest frames.
+    render_first : bool
+        Run every render before any scoring (default); False scores a chunk as soon as its
+        frames exist, beside the next render (the order before, kept for comparison).
     """
     started = _dt.datetime.now(_dt.timezone.utc)
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     if frames is not None or negatives is not None:
         sc = sc.with_frames(frames, negatives)
-    if spp is not None and (isinstance(spp, bool) or not isinstance(spp, int) or not 1 <= spp <= MAX_SAMPLES_PER_PIXEL):
-        raise DeckmarkError(f"expected a whole number of samples per pixel from 1 to {MAX_SAMPLES_PER_PIXEL}, "
-                            f"got {spp!r}", source="--spp")
+    auto_spp = spp == "auto"
+    if spp is not None and not auto_spp and (isinstance(spp, bool) or not isinstance(spp, int)
+                                             or not 1 <= spp <= MAX_SAMPLES_PER_PIXEL):
+        raise DeckmarkError(f"expected a whole number of samples per pixel from 1 to {MAX_SAMPLES_PER_PIXEL} "
+                            f"or 'auto', got {spp!r}", source="--spp")
     spp = spp if spp is not None else sc.spp
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
                                 or not 1 <= workers <= MAX_LOCAL_WORKERS):
@@ -606,6 +627,8 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames
     if scheduler is not None:
         check_scheduler_address(scheduler)  # an empty or malformed address, before any work
     plan = build_plan(sc)  # validates every frame and configuration: nothing is written before
+    if auto_spp:
+        spp = _spp_by_noise(plan)
     out_dir = Path(out_dir)
     frames_root = Path(frames_dir) if frames_dir is not None else out_dir
     for folder, option in ((out_dir, "-o"), (frames_root, "--frames-dir")):
@@ -613,13 +636,26 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames
     frames_dir = frames_root / "frames"
     tasks = part_tasks(plan, out_dir.resolve())
 
+    timing: dict[str, float] = {}
+
     def run(c: Any) -> tuple[list[Any], list[dict]]:
+        t_submit = time.perf_counter()
         tag = uuid.uuid4().hex[:12]  # task keys unique to this run, on a shared scheduler too
         renders = [c.submit(render_task, scene, str(frames_root.resolve()), spp, key=f"render-{tag}-{i}", pure=False)
                    for i, scene in enumerate(plan.scenes)]
-        parts = [c.submit(score_part, task, *[renders[i] for i in chunk], key=f"part-{tag}-{j}", pure=False)
-                 for j, (task, chunk) in enumerate(tasks)]
+
+        def submit_parts() -> list[Any]:
+            return [c.submit(score_part, task, *[renders[i] for i in chunk], key=f"part-{tag}-{j}", pure=False)
+                    for j, (task, chunk) in enumerate(tasks)]
+
+        # Every render before any part: Dr.Jit's pool already uses every core, so a part scored
+        # beside a render (the detector's threads, the ARM emulator) only slows the render down.
+        # Dask's priorities cannot say this: its scheduler holds back the renders not yet running
+        # and hands a free thread the parts whose frames exist.
+        parts = [] if render_first else submit_parts()
         _wait(c, renders, "render", progress)
+        timing["render_s"] = time.perf_counter() - t_submit
+        parts = parts or submit_parts()
         outcomes = _wait(c, parts, "score", progress)
         return c.gather(renders), outcomes
 
@@ -651,7 +687,8 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames
                                                  (getattr(client, "scheduler", None) and str(client.scheduler.address))))
     written = sum(o["written"] for o in outcomes)
     return RunOutput(out_dir=out_dir, summary=summary, tables=tables, parts_written=written,
-                     parts_skipped=len(outcomes) - written, frames_rendered=rendered)
+                     parts_skipped=len(outcomes) - written, frames_rendered=rendered,
+                     render_wall_s=timing.get("render_s", math.nan))
 
 
 def write_tables(out_dir: Path, sc: Scenario, tables: dict[str, pd.DataFrame]) -> pd.DataFrame:

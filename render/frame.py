@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 import time
 from dataclasses import dataclass
 from functools import lru_cache
@@ -24,6 +25,7 @@ from .geometry import rng_for, scene_geometry
 from .groundtruth import ground_truth
 from .load import load_scene
 from .output import finite, write_exr, write_png, write_truth
+from .samples import NOISE_RATIO, PILOT_SPP, SAMPLER, SPP_EXPONENT, next_spp, noise_ratio, path_depth
 from .scene import SceneSpec, load_marker
 from .sensor import choose_exposure, sensor_image
 from .variant import ensure_variant
@@ -95,22 +97,46 @@ def render_radiance(scene: SceneSpec, geo, spp: int, *, force_plugin: bool = Fal
     return arr, elapsed
 
 
+def measured_noise_ratio(scene: SceneSpec, spp: int, geo=None) -> float:
+    """``samples.noise_ratio`` of a scene rendered at ``spp`` with its seed and another (two renders)."""
+    ensure_variant()
+    geo = geo if geo is not None else scene_geometry(scene)
+    a, _ = render_radiance(scene, geo, spp)
+    b, _ = render_radiance(scene.model_copy(update={"seed": (scene.seed + 7919) % 2**31}), geo, spp)
+    return noise_ratio(a, b, scene, geo.exposure_s)
+
+
+def spp_for_noise_ratio(scenes, target: float = NOISE_RATIO, *, max_spp: int = 64) -> tuple[int, float]:
+    """The fewest samples per pixel found to keep every one of ``scenes`` under ``target`` Monte
+    Carlo noise over sensor noise, and the worst ratio measured at it.
+
+    Two renders of each scene at ``samples.PILOT_SPP``, then at the count ``samples.next_spp``
+    extrapolates, measured again, until the ratio is met (or ``max_spp`` is reached). A bench run
+    passes its nearest and farthest frames (edges, where the noise is, grow in number with range).
+    """
+    spp, ratio = PILOT_SPP, max(measured_noise_ratio(s, PILOT_SPP) for s in scenes)
+    exponent = SPP_EXPONENT
+    while ratio > target and spp < max_spp:
+        nxt = next_spp(spp, ratio, target, exponent, max_spp=max_spp)
+        worst = max(measured_noise_ratio(s, nxt) for s in scenes)
+        if 0 < worst < ratio:        # the exponent seen between the two counts, for the next step
+            exponent = math.log(ratio / worst) / math.log(nxt / spp)
+        spp, ratio = nxt, worst
+    return spp, ratio
+
+
 @lru_cache(maxsize=8)
 def pixel_directions(camera) -> tuple[np.ndarray, np.ndarray]:
     """(H, W, 3) unit ray directions of every pixel centre (camera frame), and (H, W) whether the
     lens images that pixel at all (inside its fold, where the renderer traces rays).
 
-    The same Newton iteration as the sensor plugin (``camera_sensor.undistort_newton``), in
-    float64, so the two agree on which pixels are imaged.
+    The same iteration as the sensor plugin (``camera_sensor.undistort_pixels``), in float64,
+    so the two agree on which pixels are imaged.
     """
-    from .camera_sensor import undistort_newton
+    from .camera_sensor import undistort_pixels
 
     vv, uu = np.mgrid[0:camera.height_px, 0:camera.width_px]
-    xd, yd = (uu - camera.cx) / camera.fx, (vv - camera.cy) / camera.fy
-    if camera.has_distortion:
-        x, y, imaged = undistort_newton(xd, yd, camera)
-    else:
-        x, y, imaged = xd, yd, np.ones(xd.shape, bool)
+    x, y, imaged = undistort_pixels(camera, uu, vv)
     d = np.stack([x, y, np.ones_like(x)], axis=-1)
     d /= np.linalg.norm(d, axis=-1, keepdims=True)
     return d, imaged
@@ -174,8 +200,10 @@ def render_frame(scene: SceneSpec | str | Path | dict, out_dir: str | Path, *, s
     t_start = time.perf_counter()
     v = ensure_variant(variant)
     spp = int(spp or scene.render.spp)
-    if spp != scene.render.spp:
-        scene = scene.model_copy(update={"render": scene.render.model_copy(update={"spp": spp})})
+    depth = path_depth(scene)
+    if spp != scene.render.spp or depth != scene.render.max_depth:
+        # the depth the content asks for, written out: the frame's id and truth name it
+        scene = scene.model_copy(update={"render": scene.render.model_copy(update={"spp": spp, "max_depth": depth})})
     out = Path(out_dir) / FRAMES_DIR
     array = load_marker(scene)
     fid = frame_id(scene, spp, v, array)
@@ -202,7 +230,8 @@ def _render_new(scene: SceneSpec, out: Path, fid: str, v: str, spp: int, array, 
     image = sensor_image(radiance, scene, exposure, rng=rng_for(scene.seed, "sensor"))
     exposure = dataclasses.replace(exposure, saturated_fraction=float(np.mean(image == 255)))
     truth = {"frame_id": fid, "scene": scene.to_dict(), **ground_truth(scene, geo, exposure),
-             "render": {"spp": spp, "variant": v, "code_version": code_version()},
+             "render": {"spp": spp, "max_depth": scene.render.max_depth, "sampler": SAMPLER, "variant": v,
+                        "code_version": code_version()},
              "files": {"png": f"{fid}.png", "exr": f"{fid}.exr"}}
     truth = finite(truth)
     write_exr(out / f"{fid}.exr", radiance)

@@ -170,7 +170,7 @@ class SequenceRenderer:
             params[name] = mi.TensorXf(value) if isinstance(value, np.ndarray) else value
         params["camera.shutter_open_time"] = float(max(exposure_s, 0.0))
         params.update()
-        self._scene.sensors()[0].set_model(model)
+        self._scene.sensors()[0].set_model(*model)
         self._dict = d
 
     def render(self, scene: SceneSpec, geo, spp: int) -> tuple[np.ndarray, float]:
