@@ -364,6 +364,9 @@ def load_scenario(path_or_dict: str | Path | dict[str, Any], *, source: str | No
         data = read_mapping(path_or_dict, what="scenario")
     if "source" in data:
         raise DeckmarkError("'source' is set by the loader, not by the file", source=src, field="source")
+    if "trajectory" in data:
+        raise DeckmarkError("a sequence scenario (a trajectory, not a grid of frames); run it with "
+                            "'deckmark sequence', not 'deckmark bench'", source=src, field="trajectory")
     try:
         return Scenario.model_validate({**data, "source": src})
     except ValidationError as exc:

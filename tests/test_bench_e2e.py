@@ -21,13 +21,13 @@ from deckmark.bench import schema
 from deckmark.bench.results import table_columns
 from deckmark.bench.sweep import run_scenario
 from deckmark.scenario import load_scenario
+from run_tables import assert_same_run
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ROOT / "scenarios" / "tiny-test.yaml"
 DECKMARK = [sys.executable, "-m", "deckmark"]
 
 # Columns that measure this machine's wall time, not the result: they differ run to run.
-TIMINGS = {"host_time_s", "host_time_median_s"}
 
 
 @pytest.fixture(scope="module")
@@ -122,15 +122,6 @@ def test_bad_scenario_writes_nothing(tmp_path):
     assert not out.exists()
 
 
-def _compare(a, b):
-    for name in ("results", "frames", "poses"):
-        x, y = pd.read_parquet(a / f"{name}.parquet"), pd.read_parquet(b / f"{name}.parquet")
-        drop = [c for c in x.columns if c in TIMINGS]
-        pd.testing.assert_frame_equal(x.drop(columns=drop), y.drop(columns=drop))
-    x, y = pd.read_csv(a / "summary.csv"), pd.read_csv(b / "summary.csv")
-    drop = [c for c in x.columns if c in TIMINGS]
-    pd.testing.assert_frame_equal(x.drop(columns=drop), y.drop(columns=drop))
-
 
 def _resume_scenario(tmp_path):
     # more, smaller parts than tiny-test so that the kill lands midway
@@ -196,7 +187,7 @@ def test_killed_run_resumes_to_the_same_results(tmp_path):
     clean = tmp_path / "clean"
     full = run_scenario(scenario, clean, frames_dir=out, progress=False)
     assert full.frames_rendered == 0 and full.parts_skipped == 0
-    _compare(out, clean)
+    assert_same_run(out, clean)
 
 
 def test_dask_local_cluster_of_processes_gives_the_same_results(tiny_run, tmp_path):
@@ -214,7 +205,7 @@ def test_dask_local_cluster_of_processes_gives_the_same_results(tiny_run, tmp_pa
     assert len(workers) == 2 and os.getpid() not in scored_on
     assert result.frames_rendered == 6 and result.parts_written == 6
     assert sorted(p.name for p in (other / "frames").glob("*.png")) == sorted(p.name for p in (out / "frames").glob("*.png"))
-    _compare(out, other)
+    assert_same_run(out, other)
     assert json.loads((other / "run.json").read_text())["scheduler"] == cluster.scheduler_address
 
 

@@ -13,9 +13,9 @@ from hypothesis import strategies as st
 from deckmark.errors import DeckmarkError
 from deckmark.scenario import load_scenario
 from deckmark.bench import scenario_run as sr
+from ready_scenarios import BENCH as READY, SEQUENCES, missing_extras
 
 ROOT = Path(__file__).resolve().parents[1]
-READY = sorted((ROOT / "scenarios").glob("*.yaml"))
 
 
 def _minimal(**extra):
@@ -128,14 +128,11 @@ def test_config_expansion_per_layout():
 
 @pytest.mark.parametrize("path", READY, ids=[p.stem for p in READY])
 def test_ready_scenarios_validate_against_the_render_and_detectors(path):
-    # every frame through the render's own load_scene, every configuration through DetectorConfig
-    from deckmark.bench.detect.registry import detector_info
-
+    # every frame through the render's own load_scene, every configuration through DetectorConfig;
     # a scenario of an optional extra's detector (Napa, a noncommercial licence) needs the extra
-    extras = {info.extra for info in (detector_info(c.settings.get("detector", "apriltag"))
-                                      for c in sr.config_plans(load_scenario(path))) if info.extra and not info.installed}
+    extras = missing_extras(path)
     if extras:
-        pytest.skip(f"{path.name} needs the optional extra(s) {sorted(extras)}, not installed here")
+        pytest.skip(f"{path.name} needs the optional extra(s) {extras}, not installed here")
     plan = sr.build_plan(load_scenario(path))
     sc = plan.scenario
     assert len(plan.frames) == len(plan.scenes) == sc.positive_frames_per_layout * len(sc.layouts) + sc.negatives.frames
@@ -143,6 +140,18 @@ def test_ready_scenarios_validate_against_the_render_and_detectors(path):
     for f, scene in zip(plan.frames, plan.scenes):
         assert (scene.marker is None) == f.is_negative
         assert scene.seed == f.overrides["seed"]
+
+
+@pytest.mark.parametrize("path", SEQUENCES, ids=[p.stem for p in SEQUENCES])
+def test_sequence_scenarios_load_as_sequences_and_are_refused_as_grids(path):
+    from deckmark.bench.sequence.run import load_sequence_scenario
+
+    sc = load_sequence_scenario(path)
+    assert sc["trajectory"]["kind"] and sc["conditions"]
+    # a grid run of a sequence scenario says what to run instead, in one line
+    with pytest.raises(DeckmarkError) as err:
+        load_scenario(path)
+    assert "deckmark sequence" in str(err.value) and err.value.field == "trajectory"
 
 
 def test_render_rejects_a_bad_override_naming_frame_and_field():

@@ -6,15 +6,14 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-import pandas as pd
 import pytest
 
 from deckmark import store
 from deckmark.bench.sweep import run_scenario
+from run_tables import assert_same_run
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ROOT / "scenarios" / "tiny-test.yaml"
-TIMINGS = {"host_time_s", "host_time_median_s"}
 
 
 def test_manifest_catches_truncation_replacement_and_absence(tmp_path):
@@ -48,11 +47,6 @@ def test_seal_round_trips_and_refuses_a_changed_record():
         store.unseal(keyed, name="b2")
 
 
-def _compare(a: Path, b: Path) -> None:
-    for name in ("results", "frames", "poses"):
-        x, y = pd.read_parquet(a / f"{name}.parquet"), pd.read_parquet(b / f"{name}.parquet")
-        drop = [c for c in x.columns if c in TIMINGS]
-        pd.testing.assert_frame_equal(x.drop(columns=drop), y.drop(columns=drop))
 
 
 @pytest.fixture(scope="module")
@@ -88,7 +82,7 @@ def test_damaged_parts_and_frames_are_redone_and_the_rerun_equals_a_clean_run(cl
     # that failed were set aside, not deleted
     assert result.frames_rendered == 3
     assert len(list((out / "parts" / ".failed").glob("*/*"))) == 2
-    _compare(out, clean)
+    assert_same_run(out, clean, summary=False)
     # a second rerun finds everything sound: nothing redone, nothing reported
     again = run_scenario(TINY, out, progress=False)
     assert again.frames_rendered == 0 and again.parts_written == 0
@@ -123,9 +117,7 @@ def test_damaged_merged_tables_are_made_again_from_the_parts(clean, tmp_path):
     (out / "run.json").write_text("{")
     result = run_scenario(TINY, out, progress=False)
     assert result.frames_rendered == 0 and result.parts_written == 0
-    _compare(out, clean)
-    pd.testing.assert_frame_equal(pd.read_csv(out / "summary.csv").drop(columns=list(TIMINGS), errors="ignore"),
-                                  pd.read_csv(clean / "summary.csv").drop(columns=list(TIMINGS), errors="ignore"))
+    assert_same_run(out, clean)
 
 
 @pytest.mark.parametrize("damage", ["truncated", "edited", "another-entry"])

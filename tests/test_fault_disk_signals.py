@@ -25,11 +25,11 @@ from deckmark import store
 from deckmark.bench.results import PART_FILES
 from deckmark.bench.sweep import run_scenario
 from deckmark.render.frame import cached_truth
+from run_tables import assert_same_run
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ROOT / "scenarios" / "tiny-test.yaml"
 DECKMARK = [sys.executable, "-m", "deckmark"]
-TIMINGS = {"host_time_s", "host_time_median_s"}
 FRAMES, PARTS = 4, 8   # 3 ranges and a negative, each scored with 2 settings, a part per frame
 
 
@@ -50,15 +50,6 @@ def clean(scenario, tmp_path_factory) -> Path:
     run_scenario(scenario, out, progress=False)
     return out
 
-
-def _same_tables(a: Path, b: Path) -> None:
-    for name in ("results", "frames", "poses"):
-        x, y = pd.read_parquet(a / f"{name}.parquet"), pd.read_parquet(b / f"{name}.parquet")
-        drop = [c for c in x.columns if c in TIMINGS]
-        pd.testing.assert_frame_equal(x.drop(columns=drop), y.drop(columns=drop))
-    x, y = pd.read_csv(a / "summary.csv"), pd.read_csv(b / "summary.csv")
-    drop = [c for c in x.columns if c in TIMINGS]
-    pd.testing.assert_frame_equal(x.drop(columns=drop), y.drop(columns=drop))
 
 
 def _nothing_half_written(out: Path) -> None:
@@ -128,7 +119,7 @@ def test_a_full_disk_is_one_line_and_the_rerun_after_freeing_space_equals_a_clea
     again = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=180)
     assert again.returncode == 0, again.stderr[-3000:]
     _nothing_half_written(out)
-    _same_tables(out, clean)
+    assert_same_run(out, clean)
 
 
 def test_render_on_a_full_disk_is_one_line_and_resumes(small_disk, tmp_path):
@@ -208,7 +199,7 @@ def test_a_signal_leaves_nothing_half_written_and_the_rerun_equals_a_clean_run(s
         == done_frames
     assert resumed.parts_skipped == len(done_parts)
     _nothing_half_written(out)
-    _same_tables(out, clean)
+    assert_same_run(out, clean)
     assert json.loads((out / "run.json").read_text())
 
 
@@ -265,4 +256,4 @@ def test_a_scheduler_killed_mid_run_is_one_line_and_the_rerun_equals_a_clean_run
     # resumed on the in-process cluster: only what is missing is done, equal to a clean run
     resumed = run_scenario(scenario, out, progress=False)
     assert resumed.frames_rendered < FRAMES
-    _same_tables(out, clean)
+    assert_same_run(out, clean)

@@ -24,9 +24,9 @@ from deckmark.render.output import read_exr
 from deckmark.render.sensor import (choose_exposure, decode, encode, exposure_for, noise_std_dn,
                                     responsivity_e_per_radiance_s, sensor_image)
 from deckmark.scenario import load_scenario
+from ready_scenarios import BENCH as READY, missing_extras
 
 ROOT = Path(__file__).resolve().parents[1]
-READY = sorted((ROOT / "scenarios").glob("*.yaml"))
 HOVER = ROOT / "scenarios/render/thesis-hover.yaml"
 SMALL = {"camera.width_px": 160, "camera.height_px": 120}
 
@@ -240,6 +240,8 @@ def test_ready_scenario_frames_are_exposed_like_a_camera(path, out):
     # all of them. Under the old sunlit-white exposure with linear numbers 36-94 % of these
     # pixels were under 10 DN (the sea at 5 DN); the 125-degree lens leaves its corners beyond
     # the fold black, 12 % of the image, whatever the exposure.
+    if missing_extras(path):
+        pytest.skip(f"{path.name} needs the optional extra(s) {missing_extras(path)}, not installed here")
     plan = sr.build_plan(load_scenario(path))
     scene = load_scene(plan.scenes[0].to_dict(), overrides={**SMALL, "render.spp": 4})
     rec = render_frame(scene, out)
