@@ -141,8 +141,11 @@ def _run_process(argv: list[str], cwd: Path, logs: Path) -> tuple[int, str, str,
     with open(out_path, "wb") as out, open(err_path, "wb") as err:
         proc = subprocess.Popen([sys.executable, "-m", "deckmark", *argv], cwd=cwd, stdout=out, stderr=err,
                                 start_new_session=True)
+    peak = 0
     while True:
-        # wait4 gives this child's own peak memory, measured by the kernel
+        # the kernel's high-water mark of the child's own memory (VmHWM), read while it runs:
+        # wait4's ru_maxrss would also count the test process it was forked from
+        peak = max(peak, _vm_hwm_bytes(proc.pid))
         pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
         if pid:
             break
@@ -154,7 +157,17 @@ def _run_process(argv: list[str], cwd: Path, logs: Path) -> tuple[int, str, str,
         time.sleep(0.02)
     proc.returncode = os.waitstatus_to_exitcode(status)
     return (proc.returncode, out_path.read_text(errors="replace"), err_path.read_text(errors="replace"),
-            time.monotonic() - t0, usage.ru_maxrss * 1024)
+            time.monotonic() - t0, peak)
+
+
+def _vm_hwm_bytes(pid: int) -> int:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError):
+        pass
+    return 0
 
 
 @pytest.mark.parametrize("c", CASES, ids=[c.id for c in CASES])

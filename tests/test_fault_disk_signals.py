@@ -167,8 +167,11 @@ PHASES = {
 def test_a_signal_leaves_nothing_half_written_and_the_rerun_equals_a_clean_run(scenario, clean, tmp_path, phase,
                                                                                sig):
     out = tmp_path / "run"
+    # Ctrl-C as a user's shell delivers it: a runner started in the background (a non-interactive
+    # shell's "cmd &") passes SIGINT on ignored, and the child would never see it
     proc = subprocess.Popen(DECKMARK + ["bench", str(scenario), "-o", str(out), "--no-progress"], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 240
     try:
         while proc.poll() is None and not PHASES[phase](out) and time.monotonic() < deadline:
