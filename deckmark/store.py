@@ -45,6 +45,16 @@ def content_hash(*parts: Any, length: int = 16) -> str:
     return digest[:length]
 
 
+def source_version(folder: str | os.PathLike, length: int = 12) -> str:
+    """Hash of the Python sources in ``folder`` (names and bytes): a stage's code version, so a
+    change to its code makes its cached outputs anew."""
+    h = hashlib.sha256()
+    for p in sorted(Path(folder).glob("*.py")):
+        h.update(p.name.encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()[:length]
+
+
 def _umask_mode() -> int:
     # mkstemp creates files 0600; a finished output should have the mode any new file gets.
     mask = os.umask(0)

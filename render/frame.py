@@ -8,7 +8,6 @@ on disk without rendering.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import math
 import time
@@ -18,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from deckmark.store import check_digests, claimed, content_hash, file_digest, report_redo
+from deckmark.store import check_digests, claimed, content_hash, file_digest, report_redo, source_version
 
 from . import environment as env
 from .geometry import rng_for, scene_geometry
@@ -48,11 +47,7 @@ class FrameRecord:
 @lru_cache(maxsize=1)
 def code_version() -> str:
     """Hash of this package's source: a code change makes new frames."""
-    h = hashlib.sha256()
-    for p in sorted(Path(__file__).parent.glob("*.py")):
-        h.update(p.name.encode())
-        h.update(p.read_bytes())
-    return h.hexdigest()[:12]
+    return source_version(Path(__file__).parent)
 
 
 def frame_id(scene: SceneSpec, spp: int, variant: str, array=None) -> str:

@@ -33,7 +33,6 @@ Run::
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import sys
@@ -45,7 +44,7 @@ import pandas as pd
 import yaml
 
 from deckmark.errors import DeckmarkError
-from deckmark.store import content_hash, write_json
+from deckmark.store import content_hash, source_version, write_json
 
 from ..results import write_csv, write_parquet
 from .imu import ImuModel, simulate_imu
@@ -61,11 +60,7 @@ TRAJECTORY_KEYS = {"kind", "stride", "rate_hz", "sway"}
 @lru_cache(maxsize=1)
 def code_version() -> str:
     """Hash of this package's source: a code change makes new parts (frames have their own)."""
-    h = hashlib.sha256()
-    for p in sorted(Path(__file__).parent.glob("*.py")):
-        h.update(p.name.encode())
-        h.update(p.read_bytes())
-    return h.hexdigest()[:12]
+    return source_version(Path(__file__).parent)
 
 
 def load_sequence_scenario(path) -> dict:
