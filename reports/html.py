@@ -30,7 +30,7 @@ h2{font-size:17px;margin:26px 0 6px;border-bottom:1px solid #ccc;padding-bottom:
 .missing{background:#fff8e1;border-left:6px solid #E69F00;padding:8px 12px;margin:8px 0}
 .meta{font-size:12px;color:#444}
 figure{margin:10px 0 18px}
-figure img{max-width:100%;border:1px solid #eee}
+figure img{max-width:100%;box-sizing:border-box;border:1px solid #eee}
 figcaption,.caption{font-size:12.5px;color:#333;margin-top:4px}
 div.table{margin:6px 0 16px;max-width:100%}
 table{border-collapse:collapse;font-size:12px;margin:6px 0;max-width:100%}

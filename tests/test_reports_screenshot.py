@@ -17,6 +17,7 @@ import pytest
 
 import reports_fixture as fx
 from deckmark.reports.layout import build_layout_report
+from deckmark.reports.detectors import build_detectors_report
 from deckmark.reports.lens import build_lens_report
 from deckmark.reports.load import load_results
 from deckmark.reports.sweep import build_sweep_report
@@ -27,7 +28,7 @@ pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="chromium not installed
                                                           "installs it as root: apt-get install chromium)")
 
 BUILDERS = {"layout": build_layout_report, "sweep": build_sweep_report, "lens": build_lens_report,
-            "thesis": build_thesis_report}
+            "thesis": build_thesis_report, "detectors": build_detectors_report}
 
 
 BROWSER = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
