@@ -46,7 +46,7 @@ from deckmark.families.theory import MAX_BITS_CORRECTED, decode_table_bytes
 
 from . import apriltag_frame
 from .config import CONFIG_SOURCE, DetectorConfig
-from .interface import Detection, FrameDetections, as_image_u8, homography_from_corners
+from .interface import Detection, FreedOnCollect, FrameDetections, as_image_u8, homography_from_corners
 from .refine import refine_detection
 
 # MAX_BITS_CORRECTED (3): apriltag.c quick_decode_init: "maxhamming beyond 3 not supported";
@@ -456,7 +456,7 @@ def family_image(family: Family, tag_id: int) -> np.ndarray:
         lib.image_u8_destroy(im)
 
 
-class AprilTagDetector:
+class AprilTagDetector(FreedOnCollect):
     """libapriltag's detector for one or more families.
 
     Parameters
@@ -701,18 +701,6 @@ class AprilTagDetector:
                 self._lib.apriltag_detector_destroy(self._td)
                 self._td = None
             self._cfamilies = []
-
-    def __enter__(self) -> "AprilTagDetector":
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-    def __del__(self) -> None:
-        try:
-            self.close()
-        except Exception:
-            pass
 
     def __repr__(self) -> str:
         names = ", ".join(f.name for f in self.families) if hasattr(self, "families") else "?"

@@ -39,7 +39,7 @@ import numpy as np
 from deckmark.errors import DeckmarkError
 
 from .config import CONFIG_SOURCE, DetectorConfig
-from .interface import (TAG_COORDS_APRILTAG, TAG_COORDS_ARUCO, Detection, FrameDetections, as_image_u8,
+from .interface import (TAG_COORDS_APRILTAG, TAG_COORDS_ARUCO, ClosedByWith, Detection, FrameDetections, as_image_u8,
                         homography_from_corners)
 from .refine import refine_detection
 
@@ -186,7 +186,7 @@ class _Dictionary:
         return Detection(self.family, tag_id, -1, float("nan"), c, centre[:2] / centre[2], H)
 
 
-class ArucoDetector:
+class ArucoDetector(ClosedByWith):
     """``cv2.aruco.ArucoDetector`` for one dictionary.
 
     Parameters
@@ -247,12 +247,6 @@ class ArucoDetector:
 
     def close(self) -> None:
         self._closed = True
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
 
 class CharucoDetector(ArucoDetector):

@@ -131,6 +131,27 @@ class FrameDetections:
                 "width_px": self.width_px, "height_px": self.height_px}
 
 
+class ClosedByWith:
+    """``with detector:`` closes it on the way out; the class's ``close`` must be idempotent."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+class FreedOnCollect(ClosedByWith):
+    """Also closed when garbage-collected: for detectors holding a native library's memory,
+    which a forgotten ``close`` would otherwise leak (a close that fails there is ignored)."""
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
 class Detector(Protocol):
     """What the registry, the sweep engine and ``deckmark detect`` expect of a detector class.
 

@@ -56,7 +56,7 @@ from deckmark.families.registry import load_family
 
 from .config import CONFIG_SOURCE, DetectorConfig
 from . import optional
-from .interface import TAG_COORDS_APRILTAG, Detection, FrameDetections, as_image_u8, homography_from_corners
+from .interface import TAG_COORDS_APRILTAG, Detection, FreedOnCollect, FrameDetections, as_image_u8, homography_from_corners
 from .refine import refine_detection
 
 NAME = "napa"
@@ -140,7 +140,7 @@ def napa_settings(config: DetectorConfig) -> dict[str, Any]:
     return settings
 
 
-class NapaDetector:
+class NapaDetector(FreedOnCollect):
     """Napa's ``NapaDetector`` for one family (needs ``pip install 'deckmark[napa]'``).
 
     Parameters
@@ -237,12 +237,6 @@ class NapaDetector:
             if self._detector is not None:
                 self._detector.close()
                 self._detector = None
-
-    def __enter__(self) -> "NapaDetector":
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
 
     def __repr__(self) -> str:
         return f"NapaDetector({self.config.family!r}, licence={LICENCE})"

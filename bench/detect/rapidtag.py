@@ -73,7 +73,7 @@ from deckmark.families.registry import load_family
 
 from .config import CONFIG_SOURCE, DetectorConfig
 from . import optional
-from .interface import (TAG_COORDS_APRILTAG, TAG_COORDS_ARUCO, Detection, FrameDetections, as_image_u8,
+from .interface import (TAG_COORDS_APRILTAG, TAG_COORDS_ARUCO, ClosedByWith, Detection, FrameDetections, as_image_u8,
                         homography_from_corners)
 from .refine import refine_detection
 
@@ -308,7 +308,7 @@ def _claim_pool(nthreads: int) -> None:
                                 source=CONFIG_SOURCE, field="nthreads")
 
 
-class RapidTagDetector:
+class RapidTagDetector(ClosedByWith):
     """rapidtag's ``detect_markers`` for one dictionary.
 
     Parameters
@@ -407,12 +407,6 @@ class RapidTagDetector:
 
     def close(self) -> None:
         self._closed = True
-
-    def __enter__(self) -> "RapidTagDetector":
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
 
     def __repr__(self) -> str:
         return f"RapidTagDetector({self.config.family!r})"

@@ -66,7 +66,7 @@ from deckmark.families.theory import MAX_BITS_CORRECTED, decode_table_bytes
 from .apriltag import MIN_DECIMATED_SIDE_PX, decode_table_limit_bytes
 from .config import CONFIG_SOURCE, DetectorConfig
 from . import optional
-from .interface import Detection, FrameDetections, as_image_u8
+from .interface import Detection, FreedOnCollect, FrameDetections, as_image_u8
 from .refine import refine_detection
 
 NAME = "wpilib"
@@ -142,7 +142,7 @@ def check_decode_table(family: Family, bits_corrected: int, max_decode_table_mb:
     return nbytes
 
 
-class WpilibAprilTagDetector:
+class WpilibAprilTagDetector(FreedOnCollect):
     """WPILib's ``AprilTagDetector`` (robotpy-apriltag) for one family.
 
     Parameters
@@ -265,18 +265,6 @@ class WpilibAprilTagDetector:
             if self._detector is not None:
                 self._detector.close()
                 self._detector = None
-
-    def __enter__(self) -> "WpilibAprilTagDetector":
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
-
-    def __del__(self) -> None:
-        try:
-            self.close()
-        except Exception:
-            pass
 
     def __repr__(self) -> str:
         return f"WpilibAprilTagDetector({self.config.family!r}, bits_corrected={self.config.bits_corrected})"
