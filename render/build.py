@@ -66,6 +66,28 @@ def _marker_bitmap(spec: SceneSpec, array):
     return entry[2], entry[0].shape, entry[1]
 
 
+_DECK_MAPS: dict = {}
+
+
+def _deck_bitmap(spec: SceneSpec, level: int):
+    """The deck map's mi.Bitmap at ``level``, built once per deck, world seed, user image and
+    level: the frames of a sequence at one level share one bitmap (``sequence.py`` sees it
+    unchanged) and the map (tens of ms) is not drawn again each frame."""
+    import mitsuba as mi
+
+    from .images import image_digests
+
+    key = (spec.deck.model_dump_json(), spec.world_rng_seed, spec.source,
+           image_digests(spec).get("deck.texture"), int(level))
+    if key not in _DECK_MAPS:
+        if len(_DECK_MAPS) > 8:
+            _DECK_MAPS.clear()
+        # its rows run along the deck's y and the rectangle's v along -y, so they are flipped
+        refl = np.flipud(deck_surface.deck_reflectance_map(spec, level))
+        _DECK_MAPS[key] = mi.Bitmap(np.ascontiguousarray(refl[:, :, None]))
+    return _DECK_MAPS[key]
+
+
 def _rect_shape(rect: Rect, bsdf: dict, **extra) -> dict:
     import mitsuba as mi
 
@@ -109,11 +131,10 @@ def scene_dict(spec: SceneSpec, geo: Geometry, *, force_plugin: bool = False) ->
     d["deck"] = _box(T_slab, (Lx / 2, Ly / 2, depth / 2), env.surface_bsdf(spec.deck.reflectance, wet=spec.deck.wet), **ext)
 
     if deck_surface.has_surface(spec.deck):
-        # paint, markings, wear, rust, the user's image: a map on the deck's top (``deck.py``);
-        # its rows run along the deck's y and the rectangle's v along -y, so they are flipped
-        refl = np.ascontiguousarray(np.flipud(deck_surface.deck_reflectance_map(spec))[:, :, None])
-        tex = {"type": "bitmap", "bitmap": mi.Bitmap(refl), "raw": True, "filter_type": "bilinear",
-               "wrap_mode": "clamp"}
+        # paint, markings, wear, rust, the user's image: a map on the deck's top (``deck.py``),
+        # box-averaged to the frame's pixel footprint (``deck.prefilter_level``)
+        tex = {"type": "bitmap", "bitmap": _deck_bitmap(spec, deck_surface.prefilter_level(spec, geo)), "raw": True,
+               "filter_type": "bilinear", "wrap_mode": "clamp"}
         d["deck_top"] = _rect_shape(deck_surface.deck_top_rect(spec, geo), env.surface_bsdf(tex, wet=spec.deck.wet),
                                     **ext)
 
@@ -128,7 +149,7 @@ def scene_dict(spec: SceneSpec, geo: Geometry, *, force_plugin: bool = False) ->
 
     if spec.marker is not None and geo.array is not None:
         if spec.marker.image is not None:   # the user's own print (``images.py``)
-            refl, A = marker_image(spec, geo.array)
+            refl, A = marker_image(spec, geo.array, deck_surface.marker_texel_m(spec, geo))
             bitmap, (Ht, Wt) = mi.Bitmap(np.ascontiguousarray(refl[:, :, None])), refl.shape
         else:
             bitmap, (Ht, Wt), A = _marker_bitmap(spec, geo.array)

@@ -15,6 +15,20 @@ and things lying on the marker.
   and each tag's visible fraction counts it.
 
 The user's images are read and checked by ``images.py``.
+
+Prefiltering. Mitsuba's ``bitmap`` texture has no mip-map: where a pixel covers many texels,
+each of its samples reads another texel and the pixel's mean needs very many samples. So the
+map is drawn at ``TEXEL_M`` and box-averaged (``prefilter_level``) to texels of about a third
+of the smallest pixel footprint on the visible deck (``min_footprint_m``: the ground-sample
+distance from the frame's camera intrinsics and distortion, range and incidence). That keeps
+each texel's mean, so a region's mean is unchanged, and changes what a pixel integrates by
+under 0.3 of the sensor's noise, rms (``FOOTPRINT_SHARE``); the grain's sigma per texel falls
+as ``averaged_sigma`` says. At 640x480 and 3 m (a 5 to 7 mm footprint) the level is 1: the
+map is drawn as it is; it matters for small frames and far ranges. The user's
+``marker.image`` is area-averaged the same way where its pixels are finer than that. In a
+sequence the level follows each frame's geometry: a change of level gives a map of another
+size, which ``sequence.SequenceRenderer`` loads afresh (one load per change of level over a
+landing); frames at one level share one map and bitmap (``build._deck_bitmap``).
 """
 
 from __future__ import annotations
@@ -35,6 +49,16 @@ NONSKID_SIGMA = 0.12
 RUST_REFLECTANCE = 0.10         # in-band (400-700 nm) reflectance of red-brown iron oxide, about
 WORN_FACTOR = 0.8               # scuffed deck paint where markings wore off
 MARKING_WIDTH_M = 0.04
+# A texel of the map as drawn is about this share of the smallest pixel footprint on the deck.
+# Coarser texels leave less Monte Carlo noise but blur what a pixel integrates (the box average
+# and the bilinear lookup on top of the pixel's own box). Measured on the negatives' base deck
+# (worn non-skid, markings, rust; 160x120, 3 m: smallest footprint 26 mm; ``tests/
+# test_render_deck_prefilter.py``), in sensor sigmas: Monte Carlo noise at 8 spp / rms change of
+# each pixel's mean from the fine map's (128 spp, two seeds): k = 1: 1.02 / 0 (the floor of the
+# measurement, 0.14); k = 2: 0.68 / 0.26; k = 3 (half the footprint): 0.59 / 0.61; k = 4:
+# 0.54 / 1.03 (the plain deck: 0.45). A third keeps the change under the 0.4 the noise is held
+# to (``samples.NOISE_RATIO``); half would change each pixel by more than that.
+FOOTPRINT_SHARE = 1.0 / 3.0
 
 
 def has_surface(deck) -> bool:
@@ -68,11 +92,98 @@ def _markings(kinds, X: np.ndarray, Y: np.ndarray, Lx: float, Ly: float) -> np.n
     return paint
 
 
-def deck_reflectance_map(spec) -> np.ndarray:
-    """(rows along y, columns along x) reflectance of the deck's top, ``TEXEL_M`` a texel."""
+def min_footprint_m(geo, T_L_plane: np.ndarray, half_x: float, half_y: float, n: int = 48) -> float | None:
+    """The smallest pixel footprint (m) on the visible part of a rectangle, or None if none is seen.
+
+    At ``n`` x ``n`` points of the rectangle (plane z = 0 of ``T_L_plane``, centred, half
+    sizes in m) in front of the camera, inside the lens's fold and the image, the Jacobian J
+    of pixel position by plane position (px/m, by central differences through
+    ``CameraModel.project``) gives the footprint's sides 1 / (J's singular values): the
+    smaller, 1 / sigma_max, is the pixel's ground-sample distance across its shortest side
+    (range over focal length at normal incidence, longer off axis in a barrel-distorted lens).
+    """
+    cam = geo.camera
+    g = (np.arange(n) + 0.5) / n * 2 - 1
+    X, Y = np.meshgrid(g * half_x, g * half_y)
+    P = np.stack([X.ravel(), Y.ravel(), np.zeros(X.size)], 1)
+    T = np.linalg.inv(geo.T_L_cam) @ T_L_plane
+    h = 1e-3
+
+    def uv(dx: float, dy: float) -> np.ndarray:
+        return cam.project(transform_points(T, P + np.array([dx, dy, 0.0])))
+
+    pc = transform_points(T, P)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = np.hypot(pc[:, 0] / pc[:, 2], pc[:, 1] / pc[:, 2])
+        seen = (pc[:, 2] > 0) & (r < cam.fold_radius) & cam.in_image(uv(0.0, 0.0))
+    if not seen.any():
+        return None
+    J = np.stack([(uv(h, 0) - uv(-h, 0)) / (2 * h), (uv(0, h) - uv(0, -h)) / (2 * h)], axis=2)[seen]
+    sigma_max = np.linalg.svd(J, compute_uv=False)[:, 0]
+    return float(1.0 / np.max(sigma_max))
+
+
+def prefilter_level(spec, geo) -> int:
+    """Fine texels (``TEXEL_M``) per side of one texel of the deck's map as drawn: the nearest
+    whole number to ``FOOTPRINT_SHARE`` of the smallest pixel footprint on the visible deck over
+    ``TEXEL_M``, at least 1 (1 where no deck is seen)."""
+    Lx, Ly = spec.deck.size_m
+    p = min_footprint_m(geo, geo.T_L_deck, Lx / 2, Ly / 2)
+    return 1 if p is None else max(1, round(p * FOOTPRINT_SHARE / TEXEL_M))
+
+
+def marker_texel_m(spec, geo) -> float | None:
+    """The texel (m) a user's print is area-averaged to: ``FOOTPRINT_SHARE`` of the smallest pixel
+    footprint on the visible print (``min_footprint_m``); None without a print in view."""
+    if geo.array is None:
+        return None
+    p = min_footprint_m(geo, geo.T_L_array, geo.array.width_m / 2, geo.array.height_m / 2)
+    return None if p is None else p * FOOTPRINT_SHARE
+
+
+def grain_correlation(grain_px: float, lags: np.ndarray) -> np.ndarray:
+    """Correlation of the non-skid grain between texels ``lags`` apart along one axis (separable).
+
+    The grain is white noise blurred by a Gaussian of ``grain_px`` texels (OpenCV's float
+    kernel h, ``ksize = round(8 sigma + 1) | 1``): rho(a) = sum_i h_i h_(i+a) / sum_i h_i^2.
+    """
+    import cv2
+
+    g = max(grain_px, 0.3)
+    h = cv2.getGaussianKernel(int(round(8 * g + 1)) | 1, g).ravel()
+    a = np.abs(np.asarray(lags, int))
+    full = np.correlate(h, h, "full")[len(h) - 1:] / np.dot(h, h)
+    return np.where(a < len(full), full[np.minimum(a, len(full) - 1)], 0.0)
+
+
+def averaged_sigma(sigma: float, grain_px: float, k: int) -> float:
+    """The non-skid grain's sigma (relative) after a k x k box average of its texels: the mean
+    of k x k texels has variance sigma^2 (sum_(|a|<k) (k - |a|) rho(a) / k^2)^2, with rho the
+    grain's correlation along each axis (``grain_correlation``)."""
+    a = np.arange(-k + 1, k)
+    return float(sigma * np.sum((k - np.abs(a)) * grain_correlation(grain_px, a)) / k ** 2)
+
+
+def _box_average(m: np.ndarray, k: int) -> np.ndarray:
+    """Area means over k x k texels (OpenCV's area resampling: each output texel the area-weighted
+    mean of the input it covers, exact blocks where k divides the size)."""
+    if k == 1:
+        return m
+    import cv2
+
+    ny, nx = m.shape
+    return cv2.resize(m, (max(2, round(nx / k)), max(2, round(ny / k))), interpolation=cv2.INTER_AREA)
+
+
+def deck_reflectance_map(spec, level: int = 1) -> np.ndarray:
+    """(rows along y, columns along x) reflectance of the deck's top, drawn at ``TEXEL_M`` a texel
+    and box-averaged over ``level`` x ``level`` of them (``prefilter_level``)."""
     d = spec.deck
     Lx, Ly = d.size_m
+    # one fine grid at every level, so the grain, wear and rust drawn are the same whatever the
+    # frame's level (a sequence crossing levels sees one deck)
     nx, ny = max(2, round(Lx / TEXEL_M)), max(2, round(Ly / TEXEL_M))
+    texel_m = Lx / nx
     x = -Lx / 2 + (np.arange(nx) + 0.5) * Lx / nx
     y = -Ly / 2 + (np.arange(ny) + 0.5) * Ly / ny
     X, Y = np.meshgrid(x, y)
@@ -88,20 +199,20 @@ def deck_reflectance_map(spec) -> np.ndarray:
         j0, j1 = np.flatnonzero(inside.any(axis=0))[[0, -1]]
         refl[i0:i1 + 1, j0:j1 + 1] = cv2.resize(tex, (j1 - j0 + 1, i1 - i0 + 1), interpolation=cv2.INTER_AREA)
     if d.material == "non-skid":
-        refl *= 1.0 + NONSKID_SIGMA * _smooth_noise(rng, X.shape, NONSKID_GRAIN_M / TEXEL_M / 2)
+        refl *= 1.0 + NONSKID_SIGMA * _smooth_noise(rng, X.shape, NONSKID_GRAIN_M / texel_m / 2)
     if d.markings:
         paint = _markings(d.markings, X, Y, Lx, Ly)
         if d.wear > 0 and paint.any():
-            noise = _smooth_noise(rng, X.shape, 0.03 / TEXEL_M)
+            noise = _smooth_noise(rng, X.shape, 0.03 / texel_m)
             worn = noise >= np.quantile(noise[paint], 1.0 - d.wear)
             refl = np.where(paint & worn, refl * WORN_FACTOR, refl)
             paint &= ~worn
         refl = np.where(paint, d.marking_reflectance, refl)
     if d.rust > 0:
         edge = np.minimum(Lx / 2 - np.abs(X), Ly / 2 - np.abs(Y))
-        score = _smooth_noise(rng, X.shape, 0.06 / TEXEL_M) - 2.0 * edge / min(Lx, Ly)
+        score = _smooth_noise(rng, X.shape, 0.06 / texel_m) - 2.0 * edge / min(Lx, Ly)
         refl = np.where(score >= np.quantile(score, 1.0 - d.rust), RUST_REFLECTANCE, refl)
-    return np.clip(refl, 0.0, 1.0).astype(np.float32)
+    return _box_average(np.clip(refl, 0.0, 1.0).astype(np.float32), int(level))
 
 
 def deck_top_rect(spec, geo) -> Rect:

@@ -93,11 +93,19 @@ def render_radiance(scene: SceneSpec, geo, spp: int, *, force_plugin: bool = Fal
 
 
 def measured_noise_ratio(scene: SceneSpec, spp: int, geo=None) -> float:
-    """``samples.noise_ratio`` of a scene rendered at ``spp`` with its seed and another (two renders)."""
+    """``samples.noise_ratio`` of a scene rendered at ``spp`` with its seed and another (two renders).
+
+    Only the sampler's seed differs between the two: the second keeps the first's world seed
+    (``world_rng_seed``: the deck's grain, wear and rust, the sea's wave phases), which would
+    otherwise follow the new seed and count a different deck and sea as Monte Carlo noise
+    (a worn non-skid deck's wear moving read as 4.2 times the sensor's noise at 640x480,
+    16 spp, where the sampler's own is 0.34: ``bench/speed/deck_noise.py``).
+    """
     ensure_variant()
     geo = geo if geo is not None else scene_geometry(scene)
     a, _ = render_radiance(scene, geo, spp)
-    b, _ = render_radiance(scene.model_copy(update={"seed": (scene.seed + 7919) % 2**31}), geo, spp)
+    b, _ = render_radiance(scene.model_copy(update={"seed": (scene.seed + 7919) % 2**31,
+                                                    "world_seed": scene.world_rng_seed}), geo, spp)
     return noise_ratio(a, b, scene, geo.exposure_s)
 
 

@@ -119,11 +119,23 @@ def check_images(spec, array) -> None:
                                 source=spec.source or "scene", field="marker.image.size_m")
 
 
-def marker_image(spec, array) -> tuple[np.ndarray, np.ndarray]:
-    """The user's print as reflectances and its 3x3 pixel -> array-metres matrix (row 0 = the print's top)."""
+def marker_image(spec, array, texel_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The user's print as reflectances and its 3x3 pixel -> array-metres matrix (row 0 = the print's top).
+
+    ``texel_m``: the frame's prefilter texel on the print (m, ``deck.marker_texel_m``). An image
+    whose pixels are finer than that is area-averaged to about it (each new pixel the mean of
+    those it covers), as the deck's map is (``deck.py``): nearest-texel lookups of a much finer
+    image make each sample of a frame's pixel read another of its pixels.
+    """
     m = spec.marker
     v = read_image(m.image.file, m.image.size_m, source=spec.source, field="marker.image")
     h, w = v.shape
+    k = round(texel_m / (array.width_m / w)) if texel_m else 1
+    if k >= 2:
+        import cv2
+
+        v = cv2.resize(v, (max(2, round(w / k)), max(2, round(h / k))), interpolation=cv2.INTER_AREA)
+        h, w = v.shape
     refl = (m.black_reflectance + (m.white_reflectance - m.black_reflectance) * v).astype(np.float32)
     sx, sy = array.width_m / w, array.height_m / h
     A = np.array([[sx, 0.0, -array.width_m / 2 + 0.5 * sx], [0.0, sy, -array.height_m / 2 + 0.5 * sy], [0, 0, 1.0]])

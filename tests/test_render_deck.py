@@ -52,7 +52,53 @@ def test_markings_wear_rust_and_non_skid_are_what_was_asked():
     grit = deck.deck_reflectance_map(load_scene({"deck": {"material": "non-skid", "reflectance": 0.3},
                                                  "marker": None}))
     assert grit.mean() == pytest.approx(0.3, rel=0.01)
-    assert grit.std() / 0.3 == pytest.approx(deck.NONSKID_SIGMA, rel=0.05)
+    assert grit.std() / 0.3 == pytest.approx(deck.NONSKID_SIGMA, rel=0.05)   # per 4 mm texel, as drawn
+
+
+def _grain_seen_by_a_pixel(P: float, level: int) -> float:
+    """The grain's relative sigma in a pixel's mean: the pixel box-averages (box rfilter) a P x P
+    footprint (m) of the map as drawn (texels of s = level x TEXEL_M, each the mean of level x level
+    grain texels, sigma_s = deck.averaged_sigma) read bilinearly (a tent of width s about each
+    texel). Per axis, texel i weighs w_i = (1/P) int_0^P tent((x + o) / s - i) dx at the pixel's
+    offset o to the grid; the pixel's variance is sigma_s^2 (sum_ij w_i w_j rho_s(i - j))^2 (both
+    axes alike), rho_s the drawn texels' correlation (that of block means of the grain), averaged
+    over o."""
+    k = level
+    s = deck.TEXEL_M * k
+    g = deck.NONSKID_GRAIN_M / deck.TEXEL_M / 2
+    a, b = np.meshgrid(np.arange(k), np.arange(k))
+    block = lambda m: float(np.sum(deck.grain_correlation(g, m * k + b - a)))
+    rho_s = np.array([block(m) for m in range(4)]) / block(0)
+    x = (np.arange(400) + 0.5) / 400 * P
+    i = np.arange(-2, int(P / s) + 4)
+    lag = np.abs(i[:, None] - i[None, :])
+    R = np.where(lag < 4, rho_s[np.minimum(lag, 3)], 0.0)
+    per_axis = [w @ R @ w for w in (np.clip(1 - np.abs((x[None] + o) / s - i[:, None]), 0, None).mean(axis=1)
+                                    for o in (np.arange(64) + 0.5) / 64 * s)]
+    return deck.averaged_sigma(deck.NONSKID_SIGMA, g, k) * float(np.mean(per_axis))
+
+
+@pytest.mark.parametrize("range_m", [1.2, 3.0])
+def test_non_skid_grain_as_a_pixel_sees_it(range_m):
+    # overhead through an undistorted lens: a centre pixel sees a P = range / f square of deck;
+    # at 1.2 m (8.7 mm) the map is drawn at 4 mm, at 3 m (21.7 mm) box-averaged to 8 mm texels
+    from deckmark.render.frame import render_radiance
+    from deckmark.render.variant import ensure_variant
+
+    ensure_variant()
+    s = load_scene({**TOP, "marker": None, "deck": {"material": "non-skid", "reflectance": 0.3},
+                    "pose": {**TOP["pose"], "range_m": range_m}, "render": {"spp": 64, "max_depth": 2}})
+    geo = scene_geometry(s)
+    level = deck.prefilter_level(s, geo)
+    assert level == (1 if range_m < 2 else 2)
+    a, b = (render_radiance(x, geo, 64)[0].astype(np.float64)[45:75, 60:100]
+            for x in (s, s.model_copy(update={"seed": 6, "world_seed": s.world_rng_seed})))
+    m = (a + b) / 2
+    seen = math.sqrt(np.var(m) - np.var(a - b) / 4) / m.mean()   # less the two renders' own noise
+    assert seen == pytest.approx(_grain_seen_by_a_pixel(range_m / geo.camera.fx, level), rel=0.04)
+    # (measured 0.0476 and 0.0200, the formula 0.0469 and 0.0202; at 3 m the 4 mm map would give
+    # 0.0223: the prefilter takes a tenth off the grain a pixel sees) far under the 12 % of a texel
+    assert seen < deck.NONSKID_SIGMA / 2
 
 
 def test_user_deck_texture_renders_at_its_reflectance(tmp_path):
