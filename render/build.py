@@ -189,6 +189,10 @@ def scene_dict(spec: SceneSpec, geo: Geometry, *, force_plugin: bool = False) ->
     lying = deck_surface.marker_occluder(spec, geo)
     if lying is not None:   # a chain or fitting on the print
         d["marker_occluder"] = _rect_shape(lying, env.surface_bsdf(spec.marker.occlusion.reflectance), **ext)
+    standing = deck_surface.person(spec, geo)
+    if standing is not None:   # a person beside the print, whose shadow falls across it
+        d["marker_person"] = {"type": "cube", "to_world": mi.ScalarTransform4f(standing.to_world()),
+                              "bsdf": env.surface_bsdf(spec.marker.occlusion.reflectance), **ext}
 
     if geo.occluder is not None:
         # two-sided so its underside (seen from the deck or camera) is the vehicle's dark belly

@@ -12,7 +12,12 @@ and things lying on the marker.
   place of the print drawn from the array spec; the array spec still gives the ground truth.
 - ``marker.occlusion``: a chain (a strip across the marker) or a deck fitting (a block) lying
   on the print, hiding the requested share of its area; the truth records the share hidden,
-  and each tag's visible fraction counts it.
+  and each tag's visible fraction counts it. Or (``person-shadow``) a person standing on the
+  deck beside the print (``person``: a box 1.75 m tall, 0.45 m wide), whose shadow under the
+  frame's sun falls across the requested share: the truth records the share shaded, and each
+  tag's ``shadow_fraction`` counts it as it counts the cast shadow's (a shaded tag is still
+  visible, darker: the bench reads it as in shadow, not as hidden); the person's body hides
+  from the camera what it stands in front of, in ``visible_fraction``.
 
 The user's images are read and checked by ``images.py``.
 
@@ -34,6 +39,7 @@ landing); frames at one level share one map and bitmap (``build._deck_bitmap``).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -226,7 +232,7 @@ def deck_top_rect(spec, geo) -> Rect:
 def marker_occluder(spec, geo) -> Rect | None:
     """The chain or fitting lying on the print (level frame), sized to hide ``fraction`` of it."""
     m = spec.marker
-    if m is None or m.occlusion is None or geo.array is None:
+    if m is None or m.occlusion is None or m.occlusion.kind == "person-shadow" or geo.array is None:
         return None
     o = m.occlusion
     W, H = geo.array.width_m, geo.array.height_m
@@ -254,6 +260,142 @@ def marker_occluder(spec, geo) -> Rect | None:
     c[2] = -o.height_m
     T = geo.T_L_array
     return Rect(transform_points(T, c[None])[0], T[:3, :3] @ v, T[:3, :3] @ u, half_v, half_u)
+
+
+@dataclass(frozen=True)
+class Box:
+    """An oriented box in the level frame: its centre (m), its axes (columns of ``R``, unit) and
+    half sizes along them (m)."""
+
+    center: np.ndarray
+    R: np.ndarray
+    half: np.ndarray
+
+    def to_world(self) -> np.ndarray:
+        """4x4 transform of Mitsuba's cube ([-1, 1]^3) onto the box."""
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = self.R * self.half[None, :], self.center
+        return T
+
+    def hit(self, origins: np.ndarray, dirs: np.ndarray, max_t: np.ndarray | None = None) -> np.ndarray:
+        """Whether each ray (origin + t dir, 1e-6 < t < max_t) passes through the box (slab test)."""
+        o = (np.asarray(origins, float) - self.center) @ self.R
+        d = np.asarray(dirs, float) @ self.R
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t1, t2 = (-self.half - o) / d, (self.half - o) / d
+        lo = np.where(np.abs(d) > 1e-15, np.minimum(t1, t2), np.where(np.abs(o) <= self.half, -np.inf, np.inf))
+        hi = np.where(np.abs(d) > 1e-15, np.maximum(t1, t2), np.where(np.abs(o) <= self.half, np.inf, -np.inf))
+        t_in, t_out = lo.max(axis=1), hi.min(axis=1)
+        ok = (t_in <= t_out) & (t_out > 1e-6)
+        if max_t is not None:
+            ok &= t_in < max_t
+        return ok
+
+
+PERSON_GAP_M = 0.05     # between the print's edge and the person's feet, on the sun's side
+
+
+def _print_points(geo, n: int) -> np.ndarray:
+    """n x n points (level frame), one at a fixed random place in each cell of an n x n grid over
+    the print: jittered, so a shadow's edge along the grid does not move the share in steps of 1/n."""
+    W, H = geo.array.width_m, geo.array.height_m
+    j = np.random.default_rng(0).uniform(size=(2, n, n))
+    X, Y = np.meshgrid(np.arange(n), np.arange(n))
+    X, Y = ((X + j[0]) / n - 0.5) * W, ((Y + j[1]) / n - 0.5) * H
+    return transform_points(geo.T_L_array, np.stack([X.ravel(), Y.ravel(), np.zeros(X.size)], 1))
+
+
+def shaded_fraction(geo, box: Box, n: int = 100, pts: np.ndarray | None = None) -> float:
+    """Share of the print (``n`` x ``n`` jittered points, or ``pts``) whose ray toward the sun
+    passes through ``box``."""
+    pts = _print_points(geo, n) if pts is None else pts
+    return float(box.hit(pts, np.broadcast_to(geo.sun_dir_L, pts.shape)).mean())
+
+
+_PEOPLE: dict = {}
+
+
+def person(spec, geo) -> Box | None:
+    """The person standing on the deck beside the print (``marker.occlusion.kind: person-shadow``),
+    placed so that their shadow under the frame's sun falls across ``fraction`` of the print.
+
+    A box ``person_height_m`` tall, ``person_width_m`` across the sun's direction and
+    ``person_depth_m`` along it, standing on the deck on the print's sun side,
+    ``PERSON_GAP_M`` beyond the print's edge along the sun's bearing (in the deck's plane), so
+    its shadow (``person_height_m`` / tan(sun elevation over the deck) long) lies across the
+    print; moved sideways (across the sun) until the share of the print it shades is ``fraction``
+    (bisection on the exact share, ``shaded_fraction``). None for other kinds.
+
+    Raises
+    ------
+    DeckmarkError
+        Naming ``marker.occlusion``: the sun not above the deck; a fraction the shadow cannot
+        reach (too narrow a person or too short a shadow: the most it can shade is given); or a
+        person who would stand off the deck.
+    """
+    m = spec.marker
+    if m is None or m.occlusion is None or m.occlusion.kind != "person-shadow" or geo.array is None:
+        return None
+    # placed once per scene and pose: loading, building and the truth each ask
+    key = (spec.model_dump_json(), geo.T_L_deck.tobytes(), geo.T_deck_array.tobytes(), geo.sun_dir_L.tobytes())
+    if key not in _PEOPLE:
+        if len(_PEOPLE) > 16:
+            _PEOPLE.clear()
+        _PEOPLE[key] = _place_person(spec, geo)
+    return _PEOPLE[key]
+
+
+def _place_person(spec, geo) -> Box:
+    o, src = spec.marker.occlusion, spec.source or "scene"
+    R_Ld = geo.T_L_deck[:3, :3]
+    sun_d = R_Ld.T @ geo.sun_dir_L                   # toward the sun, deck frame (z down)
+    horiz = math.hypot(sun_d[0], sun_d[1])
+    if sun_d[2] >= -1e-6 or horiz < 1e-6:
+        raise DeckmarkError("a person's shadow needs the sun above the deck and not overhead (it would fall on "
+                            "their own feet); expected a sun elevation between 0 and 90 deg over the deck",
+                            source=src, field="marker.occlusion.kind")
+    h = np.array([sun_d[0] / horiz, sun_d[1] / horiz, 0.0])   # the sun's bearing on the deck
+    p = np.array([-h[1], h[0], 0.0])                          # across it
+    Ra = geo.T_deck_array[:3, :3]
+    c_arr = geo.T_deck_array[:3, 3] * np.array([1, 1, 0])
+    W, H = geo.array.width_m, geo.array.height_m
+    ext = lambda v: abs((Ra.T @ v)[0]) * W / 2 + abs((Ra.T @ v)[1]) * H / 2   # the print's half extent along v
+    along = ext(h) + PERSON_GAP_M + o.person_depth_m / 2
+    R_box = R_Ld @ np.stack([h, p, np.array([0.0, 0.0, 1.0])], axis=1)
+    half = np.array([o.person_depth_m / 2, o.person_width_m / 2, o.person_height_m / 2])
+
+    def box(side: float) -> Box:
+        feet = c_arr + along * h + side * p
+        return Box(transform_points(geo.T_L_deck, (feet + np.array([0, 0, -o.person_height_m / 2]))[None])[0],
+                   R_box, half)
+
+    pts = _print_points(geo, 100)
+    most = shaded_fraction(geo, box(0.0), pts=pts)
+    if most < o.fraction:
+        length = o.person_height_m * horiz / -sun_d[2]
+        raise DeckmarkError(f"a {o.person_width_m} m wide, {o.person_height_m} m tall person beside the print shades at "
+                            f"most {most:.2f} of it (the sun at {math.degrees(math.atan2(-sun_d[2], horiz)):.1f} deg over "
+                            f"the deck casts a {length:.2f} m shadow); expected a fraction up to {most:.2f}, a wider "
+                            "person or a lower sun", source=src, field="marker.occlusion.fraction")
+    lo, hi = 0.0, ext(p) + o.person_width_m / 2      # shading most .. none
+    for _ in range(24):         # to 1e-7 of the print's extent
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if shaded_fraction(geo, box(mid), pts=pts) > o.fraction else (lo, mid)
+    b = box((lo + hi) / 2)
+    feet = c_arr + along * h + (lo + hi) / 2 * p
+    Lx, Ly = spec.deck.size_m
+    if np.any(np.abs(feet[:2]) > np.array([Lx / 2, Ly / 2])):   # where they stand: on the deck, at its edge at most
+        raise DeckmarkError(f"the person casting the shadow would stand at {np.round(feet[:2], 3).tolist()} m, off the "
+                            f"{Lx} x {Ly} m deck (the sun's bearing puts them beside the print toward it); expected a "
+                            "smaller fraction, another sun azimuth or a marker offset", source=src,
+                            field="marker.occlusion")
+    return b
+
+
+def check_occlusion(spec, geo) -> None:
+    """Raise the error a chain, fitting or person's shadow that cannot be placed gives (``load_scene``)."""
+    marker_occluder(spec, geo)
+    person(spec, geo)
 
 
 def _chord(c: np.ndarray, u: np.ndarray, W: float, H: float) -> float:

@@ -15,7 +15,7 @@ import numpy as np
 
 from deckmark.frames import invert_T, transform_points
 
-from .deck import marker_occluder, occluded_fraction
+from .deck import marker_occluder, occluded_fraction, person, shaded_fraction
 from .environment import dome_drop_mask, sun_beam_transmittance
 from .geometry import Geometry, Rect
 from .scene import SceneSpec
@@ -96,9 +96,10 @@ def _sample_square(center: np.ndarray, half: float, n: int = GRID) -> np.ndarray
 
 
 def _fractions(geo: Geometry, pts_array: np.ndarray, dome_mask: np.ndarray,
-               lying: Rect | None = None) -> tuple[float, float]:
+               lying: Rect | None = None, standing=None) -> tuple[float, float]:
     """(visible fraction, shadowed fraction) of array-frame sample points; ``lying``: a chain or
-    fitting on the print, which hides what is under it from the camera."""
+    fitting on the print, which hides what is under it from the camera; ``standing``: a person
+    beside it (``deck.Box``), who hides what is behind them and shades what is in their shadow."""
     pts_L = transform_points(geo.T_L_array, pts_array)
     uv, ok = project_L(geo, pts_L)
     cam_o = geo.T_L_cam[:3, 3]
@@ -110,6 +111,10 @@ def _fractions(geo: Geometry, pts_array: np.ndarray, dome_mask: np.ndarray,
             d = pts_L - cam_o
             dist = np.linalg.norm(d, axis=1)
             visible &= ~_rays_hit_rect(np.broadcast_to(cam_o, pts_L.shape), d / dist[:, None], blocker, dist)
+    if standing is not None:
+        d = pts_L - cam_o
+        dist = np.linalg.norm(d, axis=1)
+        visible &= ~standing.hit(np.broadcast_to(cam_o, pts_L.shape), d / dist[:, None], dist)
     if dome_mask.any():
         iu = np.clip(np.round(np.nan_to_num(uv[:, 0])).astype(int), 0, dome_mask.shape[1] - 1)
         iv = np.clip(np.round(np.nan_to_num(uv[:, 1])).astype(int), 0, dome_mask.shape[0] - 1)
@@ -117,6 +122,8 @@ def _fractions(geo: Geometry, pts_array: np.ndarray, dome_mask: np.ndarray,
     shadow = np.zeros(len(pts_L), bool)
     if geo.occluder is not None:
         shadow = _rays_hit_rect(pts_L, np.broadcast_to(geo.sun_dir_L, pts_L.shape), geo.occluder)
+    if standing is not None:
+        shadow |= standing.hit(pts_L, np.broadcast_to(geo.sun_dir_L, pts_L.shape))
     return float(visible.mean()), float(shadow.mean())
 
 
@@ -192,8 +199,19 @@ def ground_truth(spec: SceneSpec, geo: Geometry, exposure: Exposure | None = Non
     gx = (np.arange(40) + 0.5) / 40 - 0.5
     X, Y = np.meshgrid(gx * arr.width_m, gx * arr.height_m)
     pts = np.stack([X.ravel(), Y.ravel(), np.zeros(X.size)], axis=1)
-    truth["shadow_fraction"] = _fractions(geo, pts, np.zeros_like(dome))[1]
+    standing = person(spec, geo)
+    truth["shadow_fraction"] = _fractions(geo, pts, np.zeros_like(dome), standing=standing)[1]
     lying = marker_occluder(spec, geo)
+    if standing is not None:
+        # a shaded tag is still seen, darker: its share counts in shadow_fraction, as the cast
+        # shadow's does, not in visible_fraction (which counts only what the person's body hides)
+        o = spec.marker.occlusion
+        truth["marker_occlusion"] = {"kind": o.kind, "fraction_requested": o.fraction,
+                                     "shadowed_fraction": shaded_fraction(geo, standing, n=200),
+                                     "occluded_fraction": 0.0,
+                                     "person_height_m": o.person_height_m, "person_width_m": o.person_width_m,
+                                     "person_depth_m": o.person_depth_m,
+                                     "person_center_L_m": standing.center.tolist()}
     if lying is not None:
         o = spec.marker.occlusion
         truth["marker_occlusion"] = {"kind": o.kind, "fraction_requested": o.fraction, "height_m": o.height_m,
@@ -205,7 +223,8 @@ def ground_truth(spec: SceneSpec, geo: Geometry, exposure: Exposure | None = Non
         geom = family_geometry(tag.family)
         sides = np.linalg.norm(uv - np.roll(uv, -1, axis=0), axis=1)
         side_px = float(np.nanmean(sides)) if np.all(np.isfinite(sides)) else float("nan")
-        vis, shad = _fractions(geo, _sample_square(np.asarray(tag.center_m, float), tag.total_size_m / 2), dome, lying)
+        vis, shad = _fractions(geo, _sample_square(np.asarray(tag.center_m, float), tag.total_size_m / 2), dome, lying,
+                               standing)
         truth["tags"].append({
             "family": tag.family, "id": int(tag.id), "level": int(tag.level),
             "size_at_border_m": float(tag.size_at_border_m), "total_size_m": float(tag.total_size_m),

@@ -17,6 +17,7 @@ from pydantic import BaseModel, ValidationError
 from deckmark.errors import DeckmarkError
 from deckmark.store import read_mapping
 
+from .deck import check_occlusion
 from .geometry import scene_geometry
 from .scene import SceneSpec, load_marker
 
@@ -113,5 +114,6 @@ def load_scene(path_or_dict: str | Path | dict, *, overrides: dict | None = None
         raise _error_from_validation(exc, source) from None
     spec.camera_model()
     load_marker(spec)
-    scene_geometry(spec)  # checks the camera is above the deck and the marker on it
+    geo = scene_geometry(spec)  # checks the camera is above the deck and the marker on it
+    check_occlusion(spec, geo)   # and that what lies on the marker, or shades it, can be placed
     return spec

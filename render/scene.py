@@ -185,12 +185,17 @@ class ImageSpec(_Model):
 
 
 class OcclusionSpec(_Model):
-    """Something lying on the marker (``deck.py``): a chain (a strip across it) or a deck fitting (a block)."""
+    """Something on or over the marker (``deck.py``): a chain (a strip across it) or a deck fitting
+    (a block) lying on the print, or the shadow of a person standing on the deck beside it."""
 
-    kind: Literal["chain", "fitting"] = "chain"
-    fraction: float = Field(0.1, gt=0.0, le=0.9)   # share of the array's area it hides (dimensionless)
-    height_m: PositiveLength = 0.01                # its top above the print
-    reflectance: Fraction = 0.08                   # dark, dirty steel
+    kind: Literal["chain", "fitting", "person-shadow"] = "chain"
+    # share of the array's area it hides (chain, fitting) or shades from the sun (person-shadow)
+    fraction: float = Field(0.1, gt=0.0, le=0.9)
+    height_m: PositiveLength = 0.01                # a chain's or fitting's top above the print
+    reflectance: Fraction = 0.08                   # dark, dirty steel; a person's dark work clothes
+    person_height_m: PositiveLength = 1.75         # the person (person-shadow): a box this tall,
+    person_width_m: PositiveLength = 0.45          # this wide across the sun (shoulders),
+    person_depth_m: PositiveLength = 0.25          # this deep toward the sun
 
 
 class DeckSpec(_Model):
@@ -241,7 +246,7 @@ class MarkerSpec(_Model):
     thickness_m: PositiveLength = 0.003175         # thesis 5.3.2.1: laminated to 1/8 inch plywood
     texture_max_px: int = Field(4096, ge=256, le=8192)
     image: ImageSpec | None = None            # the user's own print of the array, at the array's size
-    occlusion: OcclusionSpec | None = None    # a chain or fitting lying on the print
+    occlusion: OcclusionSpec | None = None    # a chain or fitting on the print, or a person's shadow over it
 
 
 class PoseSpec(_Model):

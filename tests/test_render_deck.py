@@ -193,3 +193,74 @@ def test_occluded_share_is_in_the_truth_and_hides_the_tags_under_it(tmp_path, ki
     L = read_exr(rec.exr_path)
     E = s.sun.irradiance_w_m2 * math.sin(math.radians(60)) + s.sun.sky_irradiance_w_m2
     assert L[int(round(uv[1])), int(round(uv[0]))] == pytest.approx(0.08 * E / math.pi, rel=0.15)
+
+
+# overhead at 2.5 m: the person (1.75 m) stands beside the print, outside the rays to it
+PERSON = {**TOP, "pose": {**TOP["pose"], "range_m": 2.5}, "sun": {"elevation_deg": 50, "azimuth_deg": 20}}
+
+
+def _print_mask(geo, shrink_px: int = 1) -> np.ndarray:
+    cam = geo.camera
+    W, H = geo.array.width_m, geo.array.height_m
+    corners = np.array([[-W / 2, -H / 2, 0], [W / 2, -H / 2, 0], [W / 2, H / 2, 0], [-W / 2, H / 2, 0]])
+    uv = cam.project((np.linalg.inv(geo.T_L_cam) @ geo.T_L_array @ np.c_[corners, np.ones(4)].T)[:3].T)
+    mask = np.zeros((cam.height_px, cam.width_px), np.uint8)
+    cv2.fillPoly(mask, [np.round(uv).astype(np.int32)], 1)
+    return cv2.erode(mask, np.ones((2 * shrink_px + 1,) * 2, np.uint8)).astype(bool)
+
+
+@pytest.mark.parametrize("fraction", [0.15, 0.4])
+def test_a_persons_shadow_darkens_the_requested_share_of_the_print(tmp_path, fraction):
+    marker = {"array": "thesis_48h12_24in"}
+    s = load_scene({**PERSON, "marker": {**marker, "occlusion": {"kind": "person-shadow", "fraction": fraction}}})
+    bare = load_scene({**PERSON, "marker": marker})
+    rec = render_frame(s, tmp_path)
+    L = read_exr(rec.exr_path).astype(np.float64)
+    L0 = read_exr(render_frame(bare, tmp_path).exr_path).astype(np.float64)
+    geo = scene_geometry(s)
+    inside = _print_mask(geo)
+    # in the shadow the print loses the sun's beam (E sin 50 deg of E sin 50 deg + E_sky), a lit
+    # pixel keeps it (less the sky the person hides, a few %): half-way between the two splits them
+    E_sun, E_sky = s.sun.irradiance_w_m2 * math.sin(math.radians(50)), s.sun.sky_irradiance_w_m2
+    split = (1.0 + E_sky / (E_sun + E_sky)) / 2
+    darker = (L / np.maximum(L0, 1e-9) < split)[inside]
+    # the share of the print's pixels in shadow is the share asked for, to about one pixel's row
+    # along the shadow's edges (the print is ~50 px across here)
+    assert darker.mean() == pytest.approx(fraction, abs=0.03)
+    t = rec.truth
+    assert t["marker_occlusion"]["kind"] == "person-shadow"
+    assert t["marker_occlusion"]["shadowed_fraction"] == pytest.approx(fraction, abs=0.005)
+    assert t["shadow_fraction"] == pytest.approx(fraction, abs=0.01)
+    # a shaded tag is still seen: shadow, not occlusion; seen from overhead the body hides none of it
+    assert all(tag["visible_fraction"] == 1.0 and tag["occluded_fraction"] == 0.0 for tag in t["tags"])
+    assert tags_in_shadow(t) > 0
+    # the person is drawn where they stand: the middle of their side toward the print (which the
+    # camera over the print sees, in the person's own shade), darker than the deck behind them
+    box = deck.person(s, geo)
+    side = box.center - box.R[:, 0] * box.half[0]       # R[:, 0] points toward the sun, away from the print
+    uv = geo.camera.project((np.linalg.inv(geo.T_L_cam) @ np.r_[side, 1.0])[:3][None])[0]
+    assert geo.camera.in_image(uv[None])[0]
+    u, v = int(round(uv[0])), int(round(uv[1]))
+    assert L[v, u] < 0.5 * L0[v, u]
+
+
+def tags_in_shadow(truth) -> int:
+    return sum(tag["shadow_fraction"] > 0 for tag in truth["tags"])
+
+
+@pytest.mark.parametrize("case,field", [("too-much", "marker.occlusion.fraction"),
+                                        ("sun-overhead", "marker.occlusion.kind"),
+                                        ("off-deck", "marker.occlusion")])
+def test_a_persons_shadow_that_cannot_be_placed_gives_one_clear_error(case, field):
+    occ = {"kind": "person-shadow", "fraction": 0.3}
+    data = {**PERSON, "marker": {"array": "thesis_48h12_24in", "occlusion": occ}}
+    if case == "too-much":
+        occ["fraction"] = 0.85          # a 0.45 m wide person cannot shade 85 % of a 0.61 m print
+    elif case == "sun-overhead":
+        data["sun"] = {"elevation_deg": 90, "azimuth_deg": 0}
+    else:                               # the print at the deck's starboard edge, the sun to starboard
+        data["marker"]["offset_m"] = [0.0, 0.44]
+        data["sun"] = {"elevation_deg": 50, "azimuth_deg": 90}
+    with pytest.raises(DeckmarkError) as exc:
+        load_scene(data, source="my-scene.yaml")
+    assert exc.value.field == field and exc.value.source == "my-scene.yaml"
