@@ -295,20 +295,20 @@ class Box:
 PERSON_GAP_M = 0.05     # between the print's edge and the person's feet, on the sun's side
 
 
-def _print_points(geo, n: int) -> np.ndarray:
-    """n x n points (level frame), one at a fixed random place in each cell of an n x n grid over
-    the print: jittered, so a shadow's edge along the grid does not move the share in steps of 1/n."""
-    W, H = geo.array.width_m, geo.array.height_m
+def _print_points(T_to_array: np.ndarray, W: float, H: float, n: int) -> np.ndarray:
+    """n x n points on a W x H m print (in the frame ``T_to_array`` maps the array frame into),
+    one at a fixed random place in each cell of an n x n grid: jittered, so a shadow's edge
+    along the grid does not move the share in steps of 1/n."""
     j = np.random.default_rng(0).uniform(size=(2, n, n))
     X, Y = np.meshgrid(np.arange(n), np.arange(n))
     X, Y = ((X + j[0]) / n - 0.5) * W, ((Y + j[1]) / n - 0.5) * H
-    return transform_points(geo.T_L_array, np.stack([X.ravel(), Y.ravel(), np.zeros(X.size)], 1))
+    return transform_points(T_to_array, np.stack([X.ravel(), Y.ravel(), np.zeros(X.size)], 1))
 
 
-def shaded_fraction(geo, box: Box, n: int = 100, pts: np.ndarray | None = None) -> float:
-    """Share of the print (``n`` x ``n`` jittered points, or ``pts``) whose ray toward the sun
-    passes through ``box``."""
-    pts = _print_points(geo, n) if pts is None else pts
+def shaded_fraction(geo, box: Box, n: int = 100) -> float:
+    """Share of the print (``n`` x ``n`` jittered points) whose ray toward the frame's sun passes
+    through ``box`` (level frame)."""
+    pts = _print_points(geo.T_L_array, geo.array.width_m, geo.array.height_m, n)
     return float(box.hit(pts, np.broadcast_to(geo.sun_dir_L, pts.shape)).mean())
 
 
@@ -317,79 +317,83 @@ _PEOPLE: dict = {}
 
 def person(spec, geo) -> Box | None:
     """The person standing on the deck beside the print (``marker.occlusion.kind: person-shadow``),
-    placed so that their shadow under the frame's sun falls across ``fraction`` of the print.
+    placed so that their shadow falls across ``fraction`` of the print; in the level frame.
 
-    A box ``person_height_m`` tall, ``person_width_m`` across the sun's direction and
-    ``person_depth_m`` along it, standing on the deck on the print's sun side,
-    ``PERSON_GAP_M`` beyond the print's edge along the sun's bearing (in the deck's plane), so
-    its shadow (``person_height_m`` / tan(sun elevation over the deck) long) lies across the
-    print; moved sideways (across the sun) until the share of the print it shades is ``fraction``
-    (bisection on the exact share, ``shaded_fraction``). None for other kinds.
+    A box ``person_height_m`` tall, ``person_width_m`` across the sun's bearing and
+    ``person_depth_m`` along it, standing on the print's sun side ``PERSON_GAP_M`` beyond its
+    edge, so its shadow (``person_height_m`` / tan(sun elevation) long) lies across the print,
+    and moved across the sun until the share it shades is ``fraction`` (bisection on the exact
+    share). It is placed on the deck at rest (level), once, and stands there as the deck
+    moves: in a sequence or a frame with the deck rolled or pitched the share shaded is near
+    ``fraction``, and the truth records the frame's own (``shaded_fraction``). None for other kinds.
 
     Raises
     ------
     DeckmarkError
-        Naming ``marker.occlusion``: the sun not above the deck; a fraction the shadow cannot
-        reach (too narrow a person or too short a shadow: the most it can shade is given); or a
-        person who would stand off the deck.
+        Naming ``marker.occlusion``: the sun below the horizon or overhead; a fraction the
+        shadow cannot reach (the most it can shade is given); a person who would stand off the deck.
     """
     m = spec.marker
     if m is None or m.occlusion is None or m.occlusion.kind != "person-shadow" or geo.array is None:
         return None
-    # placed once per scene and pose: loading, building and the truth each ask
-    key = (spec.model_dump_json(), geo.T_L_deck.tobytes(), geo.T_deck_array.tobytes(), geo.sun_dir_L.tobytes())
+    # placed once per occlusion, deck, marker pose and sun: loading, building and the truth each
+    # ask, and every frame of a sequence
+    key = (m.occlusion.model_dump_json(), tuple(spec.deck.size_m), geo.T_deck_array.tobytes(),
+           geo.array.width_m, geo.array.height_m, geo.sun_dir_L.tobytes(), spec.source)
     if key not in _PEOPLE:
         if len(_PEOPLE) > 16:
             _PEOPLE.clear()
         _PEOPLE[key] = _place_person(spec, geo)
-    return _PEOPLE[key]
+    c, R, half = _PEOPLE[key]
+    return Box(transform_points(geo.T_L_deck, c[None])[0], geo.T_L_deck[:3, :3] @ R, half)
 
 
-def _place_person(spec, geo) -> Box:
+def _place_person(spec, geo) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(centre, axes, half sizes) of the person's box in the deck frame, the deck at rest (level)."""
     o, src = spec.marker.occlusion, spec.source or "scene"
-    R_Ld = geo.T_L_deck[:3, :3]
-    sun_d = R_Ld.T @ geo.sun_dir_L                   # toward the sun, deck frame (z down)
-    horiz = math.hypot(sun_d[0], sun_d[1])
-    if sun_d[2] >= -1e-6 or horiz < 1e-6:
-        raise DeckmarkError("a person's shadow needs the sun above the deck and not overhead (it would fall on "
-                            "their own feet); expected a sun elevation between 0 and 90 deg over the deck",
+    sun = geo.sun_dir_L                               # toward the sun; the level frame is z down
+    horiz = math.hypot(sun[0], sun[1])
+    if sun[2] >= -1e-6 or horiz < 1e-6:
+        raise DeckmarkError("a person's shadow needs the sun above the horizon and not overhead (it would fall on "
+                            "their own feet); expected a sun elevation between 0 and 90 deg",
                             source=src, field="marker.occlusion.kind")
-    h = np.array([sun_d[0] / horiz, sun_d[1] / horiz, 0.0])   # the sun's bearing on the deck
-    p = np.array([-h[1], h[0], 0.0])                          # across it
+    h = np.array([sun[0] / horiz, sun[1] / horiz, 0.0])   # the sun's bearing
+    p = np.array([-h[1], h[0], 0.0])                      # across it
     Ra = geo.T_deck_array[:3, :3]
     c_arr = geo.T_deck_array[:3, 3] * np.array([1, 1, 0])
     W, H = geo.array.width_m, geo.array.height_m
     ext = lambda v: abs((Ra.T @ v)[0]) * W / 2 + abs((Ra.T @ v)[1]) * H / 2   # the print's half extent along v
     along = ext(h) + PERSON_GAP_M + o.person_depth_m / 2
-    R_box = R_Ld @ np.stack([h, p, np.array([0.0, 0.0, 1.0])], axis=1)
+    R = np.stack([h, p, np.array([0.0, 0.0, 1.0])], axis=1)
     half = np.array([o.person_depth_m / 2, o.person_width_m / 2, o.person_height_m / 2])
+    pts = _print_points(geo.T_deck_array, W, H, 100)
+    dirs = np.broadcast_to(sun, pts.shape)
 
-    def box(side: float) -> Box:
-        feet = c_arr + along * h + side * p
-        return Box(transform_points(geo.T_L_deck, (feet + np.array([0, 0, -o.person_height_m / 2]))[None])[0],
-                   R_box, half)
+    def centre(side: float) -> np.ndarray:
+        return c_arr + along * h + side * p + np.array([0.0, 0.0, -o.person_height_m / 2])
 
-    pts = _print_points(geo, 100)
-    most = shaded_fraction(geo, box(0.0), pts=pts)
+    def share(side: float) -> float:
+        return float(Box(centre(side), R, half).hit(pts, dirs).mean())
+
+    most = share(0.0)
     if most < o.fraction:
-        length = o.person_height_m * horiz / -sun_d[2]
+        length = o.person_height_m * horiz / -sun[2]
         raise DeckmarkError(f"a {o.person_width_m} m wide, {o.person_height_m} m tall person beside the print shades at "
-                            f"most {most:.2f} of it (the sun at {math.degrees(math.atan2(-sun_d[2], horiz)):.1f} deg over "
-                            f"the deck casts a {length:.2f} m shadow); expected a fraction up to {most:.2f}, a wider "
-                            "person or a lower sun", source=src, field="marker.occlusion.fraction")
-    lo, hi = 0.0, ext(p) + o.person_width_m / 2      # shading most .. none
+                            f"most {most:.2f} of it (the sun at {math.degrees(math.atan2(-sun[2], horiz)):.1f} deg casts "
+                            f"a {length:.2f} m shadow); expected a fraction up to {most:.2f}, a wider person or a "
+                            "lower sun", source=src, field="marker.occlusion.fraction")
+    lo, hi = 0.0, ext(p) + o.person_width_m / 2      # shading the most .. none
     for _ in range(24):         # to 1e-7 of the print's extent
         mid = (lo + hi) / 2
-        lo, hi = (mid, hi) if shaded_fraction(geo, box(mid), pts=pts) > o.fraction else (lo, mid)
-    b = box((lo + hi) / 2)
-    feet = c_arr + along * h + (lo + hi) / 2 * p
+        lo, hi = (mid, hi) if share(mid) > o.fraction else (lo, mid)
+    c = centre((lo + hi) / 2)
     Lx, Ly = spec.deck.size_m
-    if np.any(np.abs(feet[:2]) > np.array([Lx / 2, Ly / 2])):   # where they stand: on the deck, at its edge at most
-        raise DeckmarkError(f"the person casting the shadow would stand at {np.round(feet[:2], 3).tolist()} m, off the "
+    if np.any(np.abs(c[:2]) > np.array([Lx / 2, Ly / 2])):   # where they stand: on the deck, at its edge at most
+        raise DeckmarkError(f"the person casting the shadow would stand at {np.round(c[:2], 3).tolist()} m, off the "
                             f"{Lx} x {Ly} m deck (the sun's bearing puts them beside the print toward it); expected a "
                             "smaller fraction, another sun azimuth or a marker offset", source=src,
                             field="marker.occlusion")
-    return b
+    return c, R, half
 
 
 def check_occlusion(spec, geo) -> None:

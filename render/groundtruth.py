@@ -207,7 +207,7 @@ def ground_truth(spec: SceneSpec, geo: Geometry, exposure: Exposure | None = Non
         # shadow's does, not in visible_fraction (which counts only what the person's body hides)
         o = spec.marker.occlusion
         truth["marker_occlusion"] = {"kind": o.kind, "fraction_requested": o.fraction,
-                                     "shadowed_fraction": shaded_fraction(geo, standing, n=200),
+                                     "shadowed_fraction": shaded_fraction(geo, standing, n=200),   # this frame's
                                      "occluded_fraction": 0.0,
                                      "person_height_m": o.person_height_m, "person_width_m": o.person_width_m,
                                      "person_depth_m": o.person_depth_m,

@@ -264,3 +264,49 @@ def test_a_persons_shadow_that_cannot_be_placed_gives_one_clear_error(case, fiel
     with pytest.raises(DeckmarkError) as exc:
         load_scene(data, source="my-scene.yaml")
     assert exc.value.field == field and exc.value.source == "my-scene.yaml"
+
+
+def test_the_person_stands_still_on_a_moving_deck():
+    # placed once on the deck at rest, they ride the deck: the same place in the deck's frame at
+    # every time, feet on its top, the share shaded near the one asked (exact at rest; the
+    # truth records each frame's)
+    from deckmark.frames import invert_T, transform_points
+
+    where, shares = [], []
+    for t in (0.0, 0.7, 1.9):
+        s = load_scene({**PERSON, "motion": {"sea_state": 5, "time_s": t},
+                        "marker": {"array": "thesis_48h12_24in", "occlusion": {"kind": "person-shadow",
+                                                                                "fraction": 0.3}}})
+        geo = scene_geometry(s)
+        box = deck.person(s, geo)
+        feet_L = box.center + box.R[:, 2] * box.half[2]
+        where.append(transform_points(invert_T(geo.T_L_deck), feet_L[None])[0])
+        shares.append(deck.shaded_fraction(geo, box, n=200))
+    assert np.allclose(where, where[0], atol=1e-9) and abs(where[0][2]) < 1e-9
+    # the deck rolling 3 and pitching 6 degrees swings a 1.75 m person's shadow by some 10 cm
+    # across the print: 0.24 to 0.38 of it here
+    assert len(set(np.round(shares, 4))) > 1 and np.allclose(shares, 0.3, atol=0.1)
+
+
+def test_a_fine_user_print_is_area_averaged_to_the_frames_footprint(tmp_path):
+    # a 4096 px print of a 0.61 m array: 0.15 mm pixels, where a 160x120 frame's pixel covers
+    # some 9 mm; averaged to a third of that, the print keeps its mean and its cells' values
+    from deckmark.render.images import marker_image
+
+    arr = load_marker(load_scene({"marker": {"array": "tag36h11_24in"}}))
+    raster, _ = array_texture(arr, 1)
+    big = cv2.resize(raster.astype(np.uint8), (4096, 4096), interpolation=cv2.INTER_NEAREST)
+    f = _png(tmp_path / "print.png", big)
+    s = load_scene({**TOP, "marker": {"array": "tag36h11_24in", "image": {"file": f, "size_m": [arr.width_m,
+                                                                                                arr.height_m]}}})
+    geo = scene_geometry(s)
+    texel = deck.marker_texel_m(s, geo)
+    assert texel == pytest.approx(deck.FOOTPRINT_SHARE * 1.2 / geo.camera.fx, rel=0.05)   # overhead, centre
+    full, A_full = marker_image(s, arr)
+    small, A = marker_image(s, arr, texel)
+    k = round(texel / (arr.width_m / 4096))     # whole pixels of the image per texel
+    assert k > 10 and small.shape == (round(4096 / k), round(4096 / k))
+    assert small.mean() == pytest.approx(full.mean(), rel=1e-3)
+    # the matrix still spans the array: the texture's outer edges on the print's
+    for M, n in ((A_full, 4096), (A, small.shape[1])):
+        assert M[0, 0] * n == pytest.approx(arr.width_m) and M[0, 2] - M[0, 0] / 2 == pytest.approx(-arr.width_m / 2)
