@@ -7,12 +7,13 @@ import json
 import numpy as np
 
 from . import deck as deck_surface
+from . import dome
 from . import environment as env
 from . import water
 from .camera_sensor import sensor_dict
 from .geometry import Geometry, Rect
 from .images import marker_image
-from .samples import path_depth, sampler_dict
+from .samples import sampler_dict
 from .scene import SceneSpec
 
 
@@ -91,7 +92,7 @@ def scene_dict(spec: SceneSpec, geo: Geometry, *, force_plugin: bool = False) ->
     medium_ref = mi.load_dict(env.haze_medium(haze)) if haze is not None else None
     ext = {"exterior": medium_ref} if haze is not None else {}
     d: dict = {"type": "scene"}
-    d["integrator"] = {"type": "volpath" if haze is not None else "path", "max_depth": path_depth(spec),
+    d["integrator"] = {"type": "volpath" if haze is not None else "path", "max_depth": dome.path_depth(spec),
                        "hide_emitters": False}
     if distance_aov:   # Koschmieder haze needs each pixel's distance to the first surface
         d["integrator"] = {"type": "aov", "aovs": "dd:depth", "radiance": d["integrator"]}
@@ -177,6 +178,7 @@ def scene_dict(spec: SceneSpec, geo: Geometry, *, force_plugin: bool = False) ->
     if geo.drops is not None and len(geo.drops.radii_m):
         mesh = env.spray_mesh(geo.drops.centers_L, geo.drops.radii_m, exterior=medium_ref)
         d["spray"] = mesh
+    d.update(dome.dome_shapes(spec, geo, exterior=medium_ref))   # refracting drops on the dome (dome.py)
     if haze is not None:
         h_top = haze.layer_height_m
         T_box = np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, spec.deck.freeboard_m - (h_top + spec.deck.freeboard_m) / 2],

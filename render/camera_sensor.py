@@ -26,6 +26,12 @@ no motion renders with Mitsuba's built-in ``perspective`` sensor instead (same g
 no Python in the loop; essential on the scalar fallback, where a Python sensor is called once
 per ray).
 
+Aperture. ``RayModel.aperture_radius_m`` > 0 makes it a thin lens (``dome.py`` sizes it): each
+ray leaves a point of the lens's disk (the sampler's aperture sample, which Mitsuba draws for
+this plugin whatever it does with it) toward the point where the pinhole's ray meets the plane
+in focus, parallel to it for a lens focused at infinity. A pinhole (radius 0) takes none of
+that code: its rays and its kernel are as before.
+
 Pixel convention: film position p in [0, 1]^2 covers the image's outer edges, so the OpenCV
 pixel coordinate is u = p_x W - 0.5 (pixel (0, 0) is the centre of the top-left pixel).
 Mitsuba's perspective camera looks along +z with x and y opposite to OpenCV's.
@@ -64,6 +70,10 @@ class RayModel:
     line_time_s: float = 0.0          # 0 for a global shutter
     velocity_cam_mps: np.ndarray = field(default_factory=lambda: np.zeros(3))
     angular_velocity_cam_rps: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    # a thin lens (``dome.py``): rays leave a disk of this radius (m) about the centre and meet
+    # on the plane in focus; 0 is the pinhole, whose rays and kernel are as without these fields
+    aperture_radius_m: float = 0.0
+    focus_distance_m: float = math.inf     # along the optical axis; inf: focused at infinity
 
     @property
     def moves(self) -> bool:
@@ -245,7 +255,8 @@ def perspective_ok(model: RayModel) -> bool:
     """Whether Mitsuba's own perspective sensor renders this camera exactly."""
     c = model.camera
     return (not c.has_distortion and c.fx == c.fy and abs(c.cx - (c.width_px / 2 - 0.5)) < 1e-9
-            and abs(c.cy - (c.height_px / 2 - 0.5)) < 1e-9 and model.line_time_s == 0.0 and not model.moves)
+            and abs(c.cy - (c.height_px / 2 - 0.5)) < 1e-9 and model.line_time_s == 0.0 and not model.moves
+            and model.aperture_radius_m == 0.0)
 
 
 def sensor_dict(model: RayModel, *, film: dict, sampler: dict, medium: object | None = None,
@@ -323,6 +334,11 @@ def _make_class():
             self.w_norm = opaque(w_norm)
             self.k = [opaque(x) for x in (w / w_norm if w_norm > 0 else w)]
             self.timed = model.moves or model.line_time_s > 0
+            # the aperture: decided here, so a pinhole traces the very kernel it traced before
+            self.thin_lens = model.aperture_radius_m > 0
+            self.focused = self.thin_lens and math.isfinite(model.focus_distance_m)
+            self.aperture_radius = opaque(model.aperture_radius_m)
+            self.focus_distance = opaque(model.focus_distance_m if self.focused else 1.0)
 
         def _table_start(self, sx, sy):
             # bilinear in the table's cell holding the film position (float32: a start only)
@@ -357,6 +373,13 @@ def _make_class():
             n = dr.rsqrt(x * x + y * y + 1.0)
             d = mi.Vector3f(mi.Float(x * n), mi.Float(y * n), mi.Float(n))
             o = mi.Point3f(*self.p0)
+            if self.thin_lens:
+                # a point of the lens's disk; the ray aims at where the pinhole's ray meets the plane
+                # in focus (parallel to it for a lens focused at infinity)
+                disk = mi.warp.square_to_uniform_disk_concentric(sample3) * self.aperture_radius
+                lens = mi.Vector3f(disk.x, disk.y, 0.0)
+                if self.focused:
+                    d = dr.normalize(d * (self.focus_distance / d.z) - lens)
             if self.timed:
                 row = dr.floor(sample2.y * self.H)
                 t = time - 0.5 * self.exposure + (row - 0.5 * (self.H - 1.0)) * self.line_time
@@ -365,6 +388,8 @@ def _make_class():
                     s, cth = dr.sin(ang), dr.cos(ang)
                     kv = mi.Vector3f(*self.k)
                     d = d * cth + dr.cross(kv, d) * s + kv * (dr.dot(kv, d) * (1.0 - cth))
+                    if self.thin_lens:
+                        lens = lens * cth + dr.cross(kv, lens) * s + kv * (dr.dot(kv, lens) * (1.0 - cth))
                 vx, vy, vz = self.v
                 R0 = self.R0
                 o = mi.Point3f(
@@ -375,6 +400,10 @@ def _make_class():
             dw = mi.Vector3f(R[0][0] * d.x + R[0][1] * d.y + R[0][2] * d.z,
                              R[1][0] * d.x + R[1][1] * d.y + R[1][2] * d.z,
                              R[2][0] * d.x + R[2][1] * d.y + R[2][2] * d.z)
+            if self.thin_lens:
+                o = o + mi.Vector3f(R[0][0] * lens.x + R[0][1] * lens.y + R[0][2] * lens.z,
+                                    R[1][0] * lens.x + R[1][1] * lens.y + R[1][2] * lens.z,
+                                    R[2][0] * lens.x + R[2][1] * lens.y + R[2][2] * lens.z)
             weight = dr.select(valid, 1.0, 0.0)
             return mi.Ray3f(o, dw, time, []), mi.Spectrum(weight)
 

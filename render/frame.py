@@ -19,12 +19,13 @@ import numpy as np
 
 from deckmark.store import check_digests, claimed, content_hash, file_digest, report_redo, source_version
 
+from . import dome
 from . import environment as env
 from .geometry import rng_for, scene_geometry
 from .groundtruth import ground_truth
 from .load import load_scene
 from .output import finite, write_exr, write_png, write_truth
-from .samples import NOISE_RATIO, PILOT_SPP, SAMPLER, SPP_EXPONENT, next_spp, noise_ratio, path_depth
+from .samples import NOISE_RATIO, PILOT_SPP, SAMPLER, SPP_EXPONENT, next_spp, noise_ratio
 from .scene import SceneSpec, load_marker
 from .sensor import choose_exposure, sensor_image
 from .variant import ensure_variant
@@ -195,7 +196,7 @@ def render_frame(scene: SceneSpec | str | Path | dict, out_dir: str | Path, *, s
     t_start = time.perf_counter()
     v = ensure_variant(variant)
     spp = int(spp or scene.render.spp)
-    depth = path_depth(scene)
+    depth = dome.path_depth(scene)     # the content's, and the dome drops' interfaces
     if spp != scene.render.spp or depth != scene.render.max_depth:
         # the depth the content asks for, written out: the frame's id and truth name it
         scene = scene.model_copy(update={"render": scene.render.model_copy(update={"spp": spp, "max_depth": depth})})
@@ -219,7 +220,7 @@ def _render_new(scene: SceneSpec, out: Path, fid: str, v: str, spp: int, array, 
     rec_json = out / f"{fid}.json"
     geo = scene_geometry(scene, array)
     radiance, render_s = (renderer.render if renderer is not None else render_radiance)(scene, geo, spp)
-    radiance = env.apply_dome_drops(radiance, geo.dome_drops)
+    radiance = dome.after_render(radiance, scene, geo)   # blur: painted on now; refract: rendered
     # the sensor meters the render (auto-exposure) and reads it out; its choice goes to the truth
     exposure = choose_exposure(radiance, scene, geo.exposure_s)
     image = sensor_image(radiance, scene, exposure, rng=rng_for(scene.seed, "sensor"))

@@ -16,7 +16,7 @@ from deckmark.camera import CameraModel
 from deckmark.errors import DeckmarkError
 from deckmark.frames import euler321_to_matrix, invert_T, make_T, rot_z, transform_points
 
-from . import seastate
+from . import dome, seastate
 from .camera_sensor import RayModel, rodrigues
 from .environment import sun_direction_L
 from .scene import SceneSpec, load_marker
@@ -330,6 +330,7 @@ def scene_geometry(spec: SceneSpec, array=None) -> Geometry:
     geo.occluder = _occluder(spec, T_L_deck, T_deck_array, array, sun_L)
     depth = float(transform_points(invert_T(T_L_cam), geo.T_L_array[:3, 3][None])[0, 2])
     geo.drops = _drops(spec, camera, T_L_cam, depth)
+    ray.aperture_radius_m, ray.focus_distance_m = dome.aperture(spec, camera)   # a thin lens (dome.py)
     if spec.spray is not None and spec.spray.dome_drops:
         rng = rng_for(spec.world_rng_seed, "dome")
         k = spec.spray.dome_drops

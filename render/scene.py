@@ -102,6 +102,17 @@ class CameraSpec(_Model):
     p2: float | None = None
     k3: float | None = None
     distortion: bool = True   # False: the preset's intrinsics with every coefficient zero
+    # The lens's opening (``dome.py``): ``pinhole`` (every ray through one point, as before);
+    # ``thin-lens``, an aperture of diameter focal length / ``sensor.f_number``, the focal length
+    # fx x ``sensor_width_m`` / the image's width in pixels; ``auto``: thin-lens where drops on the
+    # dome refract (``spray.dome_drop_model: refract``), else pinhole
+    aperture: Literal["auto", "pinhole", "thin-lens"] = "auto"
+    # thin-lens: the distance (m, along the optical axis) in focus; None: infinity, as a fixed-focus
+    # M12 lens is set (its hyperfocal distance, f^2 / (N c), is 0.6 m at f = 2.95 mm, f/2, c = 7.5 um)
+    focus_distance_m: PositiveLength | None = None
+    # the sensor's active width (m) behind the lens: the AR0135's 1280 columns of 3.75 um (onsemi's
+    # datasheet), which the JeVois bins 2x2 to 640 columns
+    sensor_width_m: PositiveLength = 4.8e-3
 
 
 class SensorSpec(_Model):
@@ -546,6 +557,14 @@ class SprayGeometry(_Model):
     far_m: PositiveLength | None = None         # default: 0.2 m short of the array
     dome_drops: int = Field(0, ge=0, le=200)    # water drops on the camera's dome (defocused blobs)
     dome_drop_radius_px: float = Field(12.0, gt=0)
+    # how a dome drop is rendered (``dome.py``): ``blur``, a disk of blurred radiance painted on the
+    # rendered frame; ``refract``, a cap of water (n = 1.33) on the dome, traced by Mitsuba
+    dome_drop_model: Literal["blur", "refract"] = "blur"
+    # refract: the dome's radius (m) about the lens's centre: 1 cm, a window just clearing an M12
+    # lens barrel (12 mm thread) with its wall (the thesis's acrylic dome, 5.1, gives no size)
+    dome_radius_m: PositiveLength = 0.01
+    # refract: the drop's contact angle on the dome (degrees): about 70 for water on clean acrylic (PMMA)
+    dome_drop_contact_angle_deg: Annotated[float, BeforeValidator(_angle), Field(gt=0, lt=180)] = 70.0
     max_drops: int = Field(20000, ge=0)
 
 
