@@ -9,10 +9,12 @@ real camera.
 
 The drop. Geometry draws each drop's pixel and radius (``geometry.scene_geometry``, the world's
 seed); here that radius becomes the angular radius the drop's contact circle subtends at the
-lens (the geometric mean of its radial and tangential extents through the lens's distortion),
-so a drop covers the pixels the truth's dome mask marks (``environment.dome_drop_mask``). On the
-dome the contact circle has radius a = R tan(alpha); the drop is the spherical cap of contact
-angle ``spray.dome_drop_contact_angle_deg`` over it (its sphere's radius a / sin(theta)) and a flat
+lens (the smallest of its radial and tangential extents through the lens), so a drop lies
+within the pixels the truth's dome mask marks (``environment.dome_drop_mask``; the mask's disk
+is an ellipse's outer circle: off-axis a pinhole stretches the drop radially, 10 % at 17
+degrees). On the dome the drop's widest circle has radius a = R tan(alpha); the drop is the
+spherical cap of contact angle ``spray.dome_drop_contact_angle_deg`` (its sphere's radius
+a / sin(theta); past 90 degrees, the sphere's radius is R tan(alpha)) and a flat
 base on the plane tangent to the dome (the dome's sag under a 0.3 mm drop on a 1 cm dome is 5 um).
 The dome's window itself is not traced: its two faces, parallel and met at normal incidence
 by every ray from the lens's centre, cost the same few per cent with or without a drop, and
@@ -115,22 +117,24 @@ def drop_caps(spec: SceneSpec, camera, drops: np.ndarray) -> list[tuple[np.ndarr
         return []
     u, v, r = drops[:, 0], drops[:, 1], drops[:, 2]
     axis, ok = _unit_directions(camera, u, v)
-    # the drop's edge toward and across the principal point: its radial and tangential extents
+    # the angle r px subtends toward, away from and across the principal point: the smallest, so
+    # that the drop's outline (an ellipse through the lens) lies inside the disk the mask marks
     ru = np.stack([u - camera.cx, v - camera.cy], axis=1)
     norm = np.linalg.norm(ru, axis=1)
     ru = np.where(norm[:, None] > 1e-9, ru / np.maximum(norm, 1e-9)[:, None], np.array([1.0, 0.0]))
-    inward = np.stack([u, v], 1) - ru * r[:, None]
-    across = np.stack([u, v], 1) + np.stack([-ru[:, 1], ru[:, 0]], 1) * r[:, None]
-    d_in, ok_in = _unit_directions(camera, inward[:, 0], inward[:, 1])
-    d_across, ok_across = _unit_directions(camera, across[:, 0], across[:, 1])
-    a_rad = np.arccos(np.clip(np.sum(axis * d_in, 1), -1, 1))
-    a_tan = np.arccos(np.clip(np.sum(axis * d_across, 1), -1, 1))
-    alpha = np.sqrt(a_rad * np.where(ok_across, a_tan, a_rad))
+    alpha = np.full(len(drops), np.inf)
+    for step in (-ru, ru, np.stack([-ru[:, 1], ru[:, 0]], 1)):
+        edge = np.stack([u, v], 1) + step * r[:, None]
+        d_edge, ok_edge = _unit_directions(camera, edge[:, 0], edge[:, 1])
+        angle = np.arccos(np.clip(np.sum(axis * d_edge, 1), -1, 1))
+        alpha = np.where(ok_edge, np.minimum(alpha, angle), alpha)   # an edge past the fold: the others
     R = spec.spray.dome_radius_m
     theta = math.radians(spec.spray.dome_drop_contact_angle_deg)
     out = []
-    for i in np.flatnonzero(ok & ok_in):     # a drop whose centre the lens does not image casts no ray
-        a = R * math.tan(float(alpha[i]))
+    for i in np.flatnonzero(ok & np.isfinite(alpha)):   # a drop whose centre the lens does not image casts no ray
+        footprint = R * math.tan(float(alpha[i]))
+        # the drop's widest circle: its contact circle, or past 90 degrees its sphere's equator
+        a = footprint if theta <= math.pi / 2 else footprint * math.sin(theta)
         out.append((axis[i], a, a / math.sin(theta)))
     return out
 
