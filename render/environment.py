@@ -26,6 +26,10 @@ import numpy as np
 from .sky import sky_emitter
 
 WATER_BSDF = {"type": "dielectric", "int_ior": 1.33, "ext_ior": 1.000277}
+# what a drop passes at normal incidence: two water-air interfaces, (1 - R)^2 with
+# R = ((n - 1) / (n + 1))^2 = 0.020 (Fresnel), 0.960; dome.py's traced caps give the same
+DROP_TRANSMITTANCE = (1.0 - ((WATER_BSDF["int_ior"] - WATER_BSDF["ext_ior"])
+                             / (WATER_BSDF["int_ior"] + WATER_BSDF["ext_ior"])) ** 2) ** 2
 KOSCHMIEDER = -math.log(0.02)   # 3.912: visibility is where contrast falls to 2 %
 SUN_SAMPLING_WEIGHT = 1e4       # the sun's share of emitter samples against the sky's 1 (see ``emitters``)
 
@@ -205,8 +209,7 @@ def apply_dome_drops(radiance: np.ndarray, drops: np.ndarray) -> np.ndarray:
         blurred = cv2.GaussianBlur(out, (0, 0), sigmaX=sigma, sigmaY=sigma, borderType=cv2.BORDER_REFLECT)
         d = np.hypot(uu - u, vv - v)
         alpha = np.clip((r - d) / max(0.15 * r, 0.5) + 0.5, 0.0, 1.0)
-        # a drop transmits about 0.92 of the light (two water-air interfaces at normal incidence)
-        out = out * (1 - alpha) + 0.92 * blurred * alpha
+        out = out * (1 - alpha) + DROP_TRANSMITTANCE * blurred * alpha
     return out
 
 

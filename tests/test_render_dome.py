@@ -15,7 +15,7 @@ import pytest
 
 from deckmark.errors import DeckmarkError
 from deckmark.render import dome
-from deckmark.render.environment import WATER_BSDF, dome_drop_mask
+from deckmark.render.environment import DROP_TRANSMITTANCE, WATER_BSDF, apply_dome_drops, dome_drop_mask
 from deckmark.render.frame import render_frame, render_radiance
 from deckmark.render.geometry import scene_geometry
 from deckmark.render.load import load_scene
@@ -107,6 +107,17 @@ def test_a_refracting_drop_transmits_what_fresnel_predicts_at_two_interfaces():
     assert ratio == pytest.approx(expected, abs=0.006)
     # and outside the drop, the same frame
     assert float(a[far].mean() / b[far].mean()) == pytest.approx(1.0, abs=0.002)
+
+
+def test_a_painted_drop_passes_what_a_traced_one_does():
+    # the default blur model paints the same Fresnel share as the traced caps above: a uniform
+    # scene seen through a painted drop keeps (1 - R)^2 = 0.960 in its core, 1.0 far from it
+    n1, n2 = WATER_BSDF["int_ior"], WATER_BSDF["ext_ior"]
+    assert DROP_TRANSMITTANCE == pytest.approx((1 - ((n1 - n2) / (n1 + n2)) ** 2) ** 2, rel=1e-12)
+    assert DROP_TRANSMITTANCE == pytest.approx(0.960, abs=5e-4)
+    out = apply_dome_drops(np.ones((120, 160), np.float32), np.array([[80.0, 60.0, 20.0]]))
+    assert out[60, 80] == pytest.approx(DROP_TRANSMITTANCE, rel=1e-5)
+    assert out[5, 5] == pytest.approx(1.0, rel=1e-6)
 
 
 def test_the_dome_mask_marks_what_a_defocused_drop_covers(tmp_path):
