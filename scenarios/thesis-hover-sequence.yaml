@@ -30,6 +30,6 @@ trajectory:
   # sits 2 m from the array centre at 45 degrees elevation
   point_m: [-1.508, 0.0, -1.503]
   stride: 8
-  sway: {sigma_m: [0.04, 0.04, 0.02], band_hz: [0.05, 0.5], components: 8}
+  sway: {sigma_m: [0.04, 0.04, 0.02], band_hz: [0.05, 0.5], components: 8, sigma_yaw_deg: 1.0}
 conditions: ["5.2:0", "5.2:1", "5.2:2", "5.2:3", "5.2:4", "5.2:5", "5.2:6"]
 part_frames: 48

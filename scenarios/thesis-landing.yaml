@@ -29,6 +29,6 @@ trajectory:
   start_m: [-2.475, 0.0, -2.475]
   touchdown_height_m: 0.2
   stride: 4
-  sway: {sigma_m: [0.04, 0.04, 0.02], band_hz: [0.05, 0.5], components: 8}
+  sway: {sigma_m: [0.04, 0.04, 0.02], band_hz: [0.05, 0.5], components: 8, sigma_yaw_deg: 1.0}
 conditions: ["6.1:0", "6.1:1", "6.1:2", "6.1:3", "6.1:4", "6.1:5", "6.1:6"]
 part_frames: 24

@@ -66,3 +66,24 @@ def test_imu_clock_and_checks():
     assert np.allclose(imu_times(0.1, 0.2), np.arange(20, 41) / 200)
     with pytest.raises(DeckmarkError):
         ImuModel(covariance=-np.eye(6))
+
+
+def test_gyro_yaw_rate_integrates_to_the_trajectorys_heading():
+    # the yaw sway reaches the gyro: integrating the 3-2-1 yaw rate
+    # psi_dot = (q sin(phi) + r cos(phi)) / cos(theta) from the noiseless gyro (with the true
+    # roll and pitch) gives back the trajectory's heading, the held one plus the sway's yaw
+    from deckmark.frames import matrix_to_euler321
+    traj = Hover(duration_s=30.0, heading_deg=20.0, sway=Sway(sigma_yaw_deg=5.0, seed=9))
+    imu = simulate_imu(traj, 0.0, 30.0, NOISELESS)
+    truth = traj.at(imu.t_s)
+    ypr = np.array([matrix_to_euler321(R) for R in truth.R_L_V])
+    _, q, r = imu.gyro_rps.T
+    psi_dot = (q * np.sin(ypr[:, 2]) + r * np.cos(ypr[:, 2])) / np.cos(ypr[:, 1])
+    dt = np.diff(imu.t_s)
+    psi = ypr[0, 0] + np.concatenate([[0.0], np.cumsum(0.5 * (psi_dot[1:] + psi_dot[:-1]) * dt)])
+    heading = traj.heading(imu.t_s)
+    assert np.allclose(ypr[:, 0], heading, atol=1e-9)
+    assert np.abs(psi - heading).max() < np.radians(0.01)
+    # the yaw swung by degrees, and its RMS about the held 20 degrees is near the stated 5
+    swing = np.degrees(heading) - 20.0
+    assert np.ptp(swing) > 5.0 and 2.5 < np.sqrt((swing ** 2).mean()) < 10.0

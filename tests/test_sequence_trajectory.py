@@ -73,10 +73,13 @@ def test_derivatives_match_positions(traj):
     s0, sm, sp = traj.at(t), traj.at(t - h), traj.at(t + h)
     assert np.allclose((sp.p_L_V - sm.p_L_V) / (2 * h), s0.v_L_V, atol=1e-6)
     assert np.allclose((sp.v_L_V - sm.v_L_V) / (2 * h), s0.a_L_V, atol=1e-5)
-    # a multirotor's thrust axis: the specific force lies along body -z, the heading is held
+    # a multirotor's thrust axis: the specific force lies along body -z; its 3-2-1 yaw is the
+    # held heading (0) plus the sway's yaw, faded as the sway is
     f_V = np.einsum("nji,nj->ni", s0.R_L_V, s0.a_L_V - [0, 0, GRAVITY_MPS2])
     assert np.allclose(f_V[:, :2], 0.0, atol=1e-12) and np.all(f_V[:, 2] < 0)
-    assert np.allclose(s0.R_L_V[:, 1, 0] / s0.R_L_V[:, 0, 0], 0.0, atol=1e-12)
+    yaw = np.arctan2(s0.R_L_V[:, 1, 0], s0.R_L_V[:, 0, 0])
+    assert np.allclose(yaw, traj._sway_weight(t)[0] * traj.sway.yaw(t), atol=1e-12)
+    assert np.ptp(yaw) > np.radians(0.5)      # the default 1 degree RMS yaw sway is there
     # the body rate turns the attitude: R(t+h) ~ R(t) exp(omega h), to second order in h
     dR = np.einsum("nji,njk->nik", s0.R_L_V, sp.R_L_V)
     assert np.allclose(dR[:, 2, 1], s0.omega_V[:, 0] * h, atol=1e-8)
@@ -96,6 +99,29 @@ def test_sway_rms_is_the_stated_sigma():
     p, v, a = sway.at(np.arange(0, 4000, 0.05))
     rms = np.sqrt((p ** 2).mean(axis=0))
     assert np.allclose(rms, [0.05, 0.03, 0.01], rtol=0.05)
+
+
+def test_yaw_sway_sigma_and_spectrum_are_the_stated_ones():
+    # Sway's yaw: RMS sigma_yaw_deg, all its power inside band_hz (a sum of in-band sinusoids)
+    sway = Sway(sigma_yaw_deg=2.5, band_hz=(0.1, 0.4), components=6, seed=11)
+    dt, n = 0.05, 2 ** 16                     # 3277 s: bins of 0.3 mHz, far finer than the band
+    yaw = np.degrees(sway.yaw(np.arange(n) * dt))
+    assert np.sqrt((yaw ** 2).mean()) == pytest.approx(2.5, rel=0.05)
+    power = np.abs(np.fft.rfft(yaw * np.hanning(n))) ** 2
+    f = np.fft.rfftfreq(n, dt)
+    in_band = power[(f >= 0.1 - 2e-3) & (f <= 0.4 + 2e-3)].sum() / power.sum()
+    assert in_band > 0.999
+    # its spectral peaks sit one per bin of the band: components evenly spread, not clumped
+    peaks = f[np.argsort(power)[::-1]]
+    edges = np.linspace(0.1, 0.4, 7)
+    assert set(np.digitize(peaks[:200], edges)) == set(range(1, 7))
+    # a yaw sigma leaves the translation sway's draws as they were
+    p0, _, _ = Sway(sigma_yaw_deg=0.0, seed=11).at(np.arange(0, 50, 0.1))
+    p1, _, _ = Sway(sigma_yaw_deg=3.0, seed=11).at(np.arange(0, 50, 0.1))
+    assert np.array_equal(p0, p1)
+    assert np.all(NO_SWAY.yaw(np.arange(0, 50, 0.1)) == 0)
+    with pytest.raises(DeckmarkError, match="sigma_yaw_deg|yaw"):
+        Sway(sigma_yaw_deg=-1.0)
 
 
 def test_deck_state_matches_sea_state_and_camera_motion():

@@ -49,7 +49,7 @@ from deckmark.store import content_hash, source_version, write_json
 from ..results import write_csv, write_parquet
 from .imu import ImuModel, simulate_imu
 from .metrics import sequence_summary
-from .trajectory import KINDS, THESIS_FRAME_RATE_HZ, Sway
+from .trajectory import KINDS, NO_SWAY, THESIS_FRAME_RATE_HZ, Sway
 from .ukf import DeckUkf, measurement_from_pose, state_error, true_state
 from .video import filtered_T_cam_array, overlay_frame, write_mp4
 
@@ -107,8 +107,12 @@ def build_trajectory(tr: dict, wave, seed: int, wave_seed: int = 0):
     """
     kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in tr.items() if k not in TRAJECTORY_KEYS}
     sway = tr.get("sway", {})
-    sway = Sway(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in sway.items()}, seed=seed) \
-        if sway is not None else Sway(sigma_m=(0.0, 0.0, 0.0))
+    try:
+        sway = Sway(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in sway.items()}, seed=seed) \
+            if sway is not None else NO_SWAY
+    except TypeError as exc:
+        raise DeckmarkError(f"unexpected sway field ({exc}); expected sigma_m, band_hz, components, sigma_yaw_deg",
+                            field="trajectory.sway") from None
     try:
         return KINDS[tr["kind"]](wave=wave, sway=sway, wave_seed=wave_seed, **kw)
     except TypeError as exc:

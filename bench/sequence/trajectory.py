@@ -10,8 +10,9 @@ the simulated IMU (bench/sequence/imu.py) is consistent with the trajectory to r
 The deck's derivatives are central differences of render/seastate.py's motion.
 
 The vehicle's attitude follows from its acceleration, as a multirotor's does: its thrust
-axis (body -z) lies along the specific force ``a - g`` and its heading is held. So hover
-sway tilts it, and a tau descent's deceleration too.
+axis (body -z) lies along the specific force ``a - g`` and its heading is held but for the
+sway's yaw (``Sway.sigma_yaw_deg``). So hover sway tilts and turns it, and a tau descent's
+deceleration tilts it too.
 
 Tau guidance (Lee's general tau theory, the thesis's reference [7], Holmes 2017): the gap
 ``x`` to the touchdown point closes with a constant ``tau_dot = k``, where ``tau = x / x_dot``.
@@ -63,11 +64,28 @@ class Sway:
     Phases and frequency offsets come from ``seed``. The default, a few centimetres at
     0.05-0.5 Hz, is deckmark's model of a position-controlled multirotor in still air; the
     thesis does not characterise its vehicle's sway.
+
+    Yaw sway is a fourth such sum, in degrees, added to the held heading: RMS ``sigma_yaw_deg``
+    over the same band, its frequencies and phases drawn after the three axes' (so a yaw
+    sigma leaves their draws as they were). The thesis's hover flights held heading with the
+    motion-capture heading fused in PX4's EKF (its section 5.2.1, 5.3.2) and give no figure
+    for what was left; 1 degree RMS is deckmark's stated choice for such a heading hold.
+    The attitude takes the swaying heading as its 3-2-1 yaw, so the gyro (bench/sequence/imu.py)
+    measures its rate.
+
+    Parameters
+    ----------
+    sigma_m : RMS displacement along x, y, z of L (m).
+    band_hz : the band the frequencies lie in (Hz), low and high.
+    components : sinusoids per axis.
+    sigma_yaw_deg : RMS of the heading's sway (degrees).
+    seed : draws the frequencies in their bins and the phases.
     """
 
     sigma_m: tuple[float, float, float] = (0.04, 0.04, 0.02)
     band_hz: tuple[float, float] = (0.05, 0.5)
     components: int = 8
+    sigma_yaw_deg: float = 1.0
     seed: int = 0
 
     def __post_init__(self):
@@ -81,25 +99,42 @@ class Sway:
         if self.components < 1:
             raise DeckmarkError(f"expected at least one component, got {self.components!r}",
                                 field="trajectory.sway.components")
+        if not (isinstance(self.sigma_yaw_deg, (int, float)) and self.sigma_yaw_deg >= 0):
+            raise DeckmarkError(f"expected an RMS yaw of at least 0 degrees, got {self.sigma_yaw_deg!r}",
+                                field="trajectory.sway.sigma_yaw_deg")
 
     def _terms(self):
+        """Angular frequencies (rad/s), phases and amplitudes of x, y, z (m) and yaw (rad), each (4, n)."""
         rng = np.random.default_rng(self.seed)
         lo, hi = self.band_hz
         width = (hi - lo) / self.components
-        freqs = lo + width * (np.arange(self.components)[None, :] + rng.uniform(0, 1, (3, self.components)))
+        bins = np.arange(self.components)[None, :]
+        freqs = lo + width * (bins + rng.uniform(0, 1, (3, self.components)))
         phases = rng.uniform(0, 2 * math.pi, (3, self.components))
-        amps = np.asarray(self.sigma_m, float)[:, None] * math.sqrt(2.0 / self.components)
+        # yaw's draws after the axes', so that adding it left the axes' sway unchanged
+        freqs = np.vstack([freqs, lo + width * (bins + rng.uniform(0, 1, (1, self.components)))])
+        phases = np.vstack([phases, rng.uniform(0, 2 * math.pi, (1, self.components))])
+        sigma = np.array([*map(float, self.sigma_m), math.radians(self.sigma_yaw_deg)])
+        amps = sigma[:, None] * math.sqrt(2.0 / self.components)
         return 2 * math.pi * freqs, phases, np.broadcast_to(amps, freqs.shape)
 
-    def at(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Displacement (m), velocity (m/s) and acceleration (m/s^2) in L, each (n, 3)."""
+    def _sums(self, t):
         t = np.atleast_1d(np.asarray(t, float))
         w, phi, a = self._terms()
         arg = t[:, None, None] * w[None] + phi[None]
         return ((a * np.sin(arg)).sum(-1), (a * w * np.cos(arg)).sum(-1), (-a * w ** 2 * np.sin(arg)).sum(-1))
 
+    def at(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Displacement (m), velocity (m/s) and acceleration (m/s^2) in L, each (n, 3)."""
+        p, v, a = self._sums(t)
+        return p[:, :3], v[:, :3], a[:, :3]
 
-NO_SWAY = Sway(sigma_m=(0.0, 0.0, 0.0))
+    def yaw(self, t) -> np.ndarray:
+        """The heading's sway (rad), (n,)."""
+        return self._sums(t)[0][:, 3]
+
+
+NO_SWAY = Sway(sigma_m=(0.0, 0.0, 0.0), sigma_yaw_deg=0.0)
 
 
 @dataclass(frozen=True)
@@ -169,12 +204,13 @@ def _deck_state(wave: WaveCondition | None, t: np.ndarray, seed: int):
     return p[1], v, a, R[1], omega
 
 
-def _attitude_from_force(a_L: np.ndarray, heading_rad: float) -> np.ndarray:
-    """R_L_V with body -z along the specific force and the heading held, (n, 3, 3)."""
+def _attitude_from_force(a_L: np.ndarray, heading_rad) -> np.ndarray:
+    """R_L_V with body -z along the specific force and the given 3-2-1 yaw (rad, scalar or (n,)), (n, 3, 3)."""
     f = a_L - np.array([0.0, 0.0, GRAVITY_MPS2])
     z_b = -f / np.linalg.norm(f, axis=1, keepdims=True)
-    # body x perpendicular to the heading's horizontal right-hand axis: a held 3-2-1 yaw
-    y_c = np.array([-math.sin(heading_rad), math.cos(heading_rad), 0.0])
+    # body x perpendicular to the heading's horizontal right-hand axis: the 3-2-1 yaw is the heading
+    psi = np.broadcast_to(np.asarray(heading_rad, float), (len(a_L),))
+    y_c = np.stack([-np.sin(psi), np.cos(psi), np.zeros_like(psi)], axis=1)
     x_b = np.cross(y_c, z_b)
     x_b /= np.linalg.norm(x_b, axis=1, keepdims=True)
     y_b = np.cross(z_b, x_b)
@@ -190,9 +226,9 @@ class Trajectory:
     wave : WaveCondition or None
         The deck's motion (a thesis table row, render/seastate.py); None for a still deck.
     heading_deg : float
-        The vehicle's heading in L (0: facing the bow), held throughout.
+        The vehicle's mean heading in L (degrees; 0: facing the bow), held but for the sway's yaw.
     sway : Sway
-        Hover sway added to the path.
+        Hover sway added to the path and its heading.
     wave_seed : int
         The irregular sea's phases (render/seastate.py's ``seed``).
     """
@@ -220,18 +256,22 @@ class Trajectory:
         w, wd, wdd = (x[:, None] for x in self._sway_weight(t))
         return deck, p + w * sp, v + wd * sp + w * sv, a + wdd * sp + 2 * wd * sv + w * sa
 
+    def heading(self, t) -> np.ndarray:
+        """The vehicle's 3-2-1 yaw in L (rad), (n,): the held heading plus the sway's yaw, faded as the sway is."""
+        t = np.atleast_1d(np.asarray(t, float))
+        return math.radians(self.heading_deg) + self._sway_weight(t)[0] * self.sway.yaw(t)
+
     def at(self, time_s) -> MotionState:
         """The vehicle and deck state at the given times (s)."""
         t = np.atleast_1d(np.asarray(time_s, float))
         deck, p, v, a = self._vehicle(t)
-        heading = math.radians(self.heading_deg)
-        R = _attitude_from_force(a, heading)
-        omega = self._body_rate(t, heading, R)
+        R = _attitude_from_force(a, self.heading(t))
+        omega = self._body_rate(t, R)
         return MotionState(t, p, v, a, R, omega, *deck)
 
-    def _body_rate(self, t: np.ndarray, heading: float, R0: np.ndarray, h: float = 1e-5) -> np.ndarray:
+    def _body_rate(self, t: np.ndarray, R0: np.ndarray, h: float = 1e-5) -> np.ndarray:
         """omega_V from R^T dR/dt by central differences of the closed-form attitude."""
-        Rm, Rp = (_attitude_from_force(self._vehicle(t + d)[3], heading) for d in (-h, h))
+        Rm, Rp = (_attitude_from_force(self._vehicle(t + d)[3], self.heading(t + d)) for d in (-h, h))
         W = np.einsum("nji,njk->nik", R0, (Rp - Rm) / (2 * h))
         return 0.5 * np.stack([W[:, 2, 1] - W[:, 1, 2], W[:, 0, 2] - W[:, 2, 0], W[:, 1, 0] - W[:, 0, 1]], axis=1)
 
@@ -283,7 +323,7 @@ class TauDescent(Trajectory):
     ``gap(t) = gap0 s(t)``, ``s(t) = (1 + k t / tau0)^(1/k)``, ``tau0 = -k duration_s``: every
     axis's tau is ``tau0 + k t`` (the axes are tau-coupled with ratio 1) and all reach zero at
     ``t = duration_s``. The touchdown point heaves with the deck, so the relative gap, not the
-    vehicle, follows the closed form. Sway fades with ``s(t)`` (none at touchdown).
+    vehicle, follows the closed form. Sway, yaw included, fades with ``s(t)`` (none at touchdown).
 
     Parameters
     ----------
