@@ -54,6 +54,10 @@ def test_tiny_sequence_runs_scores_and_resumes(tmp_path):
     assert video.get(cv2.CAP_PROP_FRAME_COUNT) == 5 and video.get(cv2.CAP_PROP_FPS) == pytest.approx(8.0)
     summary = pd.read_csv(tmp_path / "out" / "sequence_summary.csv")
     assert summary.loc[0, "frames"] == 5 and summary.loc[0, "time_to_first_lock_s"] == 0.0
+    # the run says what it cost: five frames rendered now, CPU and wall seconds per frame
+    assert summary.loc[0, "frames_run"] == 5 and summary.loc[0, "cpu_s"] > 0 and summary.loc[0, "wall_s"] > 0
+    assert summary.loc[0, "cpu_s_per_frame"] == pytest.approx(summary.loc[0, "cpu_s"] / 5, rel=1e-4)   # the CSV keeps 6 digits
+    assert summary.loc[0, "load_start"] >= 0
     # a rerun renders nothing and gives the same table; a part whose state is gone is redone
     state = parts[1].with_suffix("").with_suffix(".state.json")
     saved = json.loads(state.read_text())
@@ -61,11 +65,14 @@ def test_tiny_sequence_runs_scores_and_resumes(tmp_path):
     again = run_sequences(path, tmp_path / "out")
     pd.testing.assert_frame_equal(again, table)
     assert not (tmp_path / "out" / "frames").exists()
+    resumed = pd.read_csv(tmp_path / "out" / "sequence_summary.csv")
+    assert resumed.loc[0, "frames_run"] == 0 and np.isnan(resumed.loc[0, "cpu_s_per_frame"])
     state.unlink()
     redone = run_sequences(path, tmp_path / "out")
     pd.testing.assert_frame_equal(redone, table)
     assert len(list((tmp_path / "out" / "frames").glob("*.png"))) == 2     # part 1's two frames only
     assert json.loads(state.read_text()) == saved
+    assert pd.read_csv(tmp_path / "out" / "sequence_summary.csv").loc[0, "frames_run"] == 2
     row = sequence_summary(table)
     assert row["filt_pos_err_m_n"] == 5 and row["filt_pos_err_m_mean_lo"] <= row["filt_pos_err_m_mean"]
 
@@ -78,6 +85,9 @@ def test_sequence_scenario_checks(tmp_path):
     bad.write_text(yaml.safe_dump({**TINY, "trajectory": {"kind": "loop"}}))
     with pytest.raises(DeckmarkError):
         load_sequence_scenario(bad)
+    from deckmark.bench.sequence.run import build_trajectory
+    with pytest.raises(DeckmarkError, match="sway"):
+        build_trajectory({**TINY["trajectory"], "sway": {"sigma_yaw": 1.0}}, None, 0)
 
 
 def test_irregular_sea_renders_the_trajectory_deck(tmp_path):

@@ -14,7 +14,11 @@ Output, one row per frame (``OUT/sequences.parquet``): the frame's time, range, 
 detected, false positives, raw and filtered pose errors (the thesis's eqs. 5.7-5.10: the
 norm of the position error and of the Euler-angle error), the filter's NEES and position
 sigma, whether it updated, was locked, and its resets. ``OUT/sequence_summary.csv``: one
-row per sequence (bench/sequence/metrics.py). With ``video: true`` (the default) each
+row per sequence (bench/sequence/metrics.py), with what this run of it cost: ``frames_run``
+(rendered now, not resumed), ``wall_s``, ``cpu_s`` (user plus system CPU seconds of the
+process's threads and its children, ``resource.getrusage``), both per frame run, and the
+1-minute load average at its start and end (``load_start``, ``load_end``): on shared cores
+the CPU time, not the wall time, is the figure to scale from. With ``video: true`` (the default) each
 frame's overlay (bench/sequence/video.py) goes to ``.../<condition>/overlay/`` and the
 sequence to ``OUT/sequences/<name>/<condition>.mp4``.
 
@@ -28,14 +32,17 @@ cached by content as every render is.
 
 Run::
 
-    .venv/bin/python -m deckmark.bench.sequence.run scenarios/thesis-hover-sequence.yaml OUT
+    deckmark sequence scenarios/thesis-hover-sequence.yaml -o OUT
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
+import resource
 import sys
+import time
 from functools import lru_cache
 from pathlib import Path
 
@@ -119,6 +126,12 @@ def build_trajectory(tr: dict, wave, seed: int, wave_seed: int = 0):
         raise DeckmarkError(f"unexpected trajectory field ({exc})", field="trajectory") from None
 
 
+def process_cpu_s() -> float:
+    """User plus system CPU seconds of this process (all its threads) and its waited-for children."""
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def _euler_err_deg(e: np.ndarray) -> float:
     return float(np.degrees(np.linalg.norm(e)))
 
@@ -169,6 +182,8 @@ def run_sequences(path, out_dir, *, conditions: list[str] | None = None, max_fra
             folder = out / "sequences" / sc["name"] / cname.replace(":", "-")
             pf = int(sc["part_frames"])
             seq_rows = []
+            # what this run of the sequence cost: resumed parts cost nothing and are not counted
+            wall0, cpu0, load0, frames_run = time.perf_counter(), process_cpu_s(), os.getloadavg()[0], 0
             for p0 in range(0, len(times), pf):
                 idx = range(p0, min(p0 + pf, len(times)))
                 # the IMU's random draws depend on the sequence's length, so it is part of the key
@@ -234,6 +249,7 @@ def run_sequences(path, out_dir, *, conditions: list[str] | None = None, max_fra
                                     overlay_frame(image, truth, fd.detections, camera, T_f, array, text))
                     if progress:
                         print(f"{cname} frame {i + 1}/{len(times)}", file=sys.stderr)
+                frames_run += len(rows)
                 df = pd.DataFrame(rows)
                 folder.mkdir(parents=True, exist_ok=True)
                 write_parquet(part, df)
@@ -244,9 +260,18 @@ def run_sequences(path, out_dir, *, conditions: list[str] | None = None, max_fra
             if sc["video"] and all(o.exists() for o in overlays):
                 write_mp4(overlays, folder.parent / f"{folder.name}.mp4", rate / stride)
             all_rows.append(seq)
+            cost = {"frames_run": frames_run, "wall_s": time.perf_counter() - wall0, "cpu_s": process_cpu_s() - cpu0,
+                    "load_start": load0, "load_end": os.getloadavg()[0]}
+            per = max(frames_run, 1)
+            cost |= {"wall_s_per_frame": cost["wall_s"] / per if frames_run else math.nan,
+                     "cpu_s_per_frame": cost["cpu_s"] / per if frames_run else math.nan}
+            if progress:
+                print(f"{cname}: {frames_run} frames run ({len(times) - frames_run} resumed) in {cost['wall_s']:.0f} s wall, "
+                      f"{cost['cpu_s']:.0f} CPU s ({cost['cpu_s_per_frame']:.2f} CPU s/frame), "
+                      f"load {cost['load_start']:.1f} -> {cost['load_end']:.1f}", file=sys.stderr)
             summaries.append({"sequence": sc["name"], "condition": cname, "amplitude_m": wave.amplitude_m,
                               "pose_method": sc["pose_method"], "stride": stride, "frame_rate_hz": rate / stride,
-                              **sequence_summary(seq)})
+                              **sequence_summary(seq), **cost})
     table = pd.concat(all_rows, ignore_index=True)
     write_parquet(out / "sequences.parquet", table)
     write_csv(out / "sequence_summary.csv", pd.DataFrame(summaries))
