@@ -285,6 +285,30 @@ def _table_5_3_section(report: Report, data: BenchData) -> None:
                                  f"(reports/sequence.py). Measured on {', '.join(str(f.parent) for f in found)}.")
 
 
+def _landing_section(report: Report, data: BenchData) -> None:
+    """Table 6.1's landings, where a folder also holds a landing sequence run (scenarios/thesis-landing.yaml)."""
+    from .sequence import WHY_LANDING_DIFFERENT, landing_table, load_sequence_run
+
+    found = [f for f in data.sources if (f / "sequence_summary.csv").exists() and (f / "sequences.parquet").exists()]
+    tables = []
+    for f in found:
+        frames, summary = load_sequence_run(f)
+        tables.append(landing_table(f, frames, summary))
+    t = pd.concat(tables, ignore_index=True) if tables else pd.DataFrame()
+    report.section("Table 6.1: landings as image sequences", "Thesis: 15 landings on the moving model deck in "
+                   "the Table 6.1 wave conditions, the UKF on the onboard camera and IMU. Here: the same "
+                   "estimator on rendered tau-guided descents to touchdown (scenarios/thesis-landing.yaml). "
+                   + WHY_LANDING_DIFFERENT)
+    if t.empty:
+        report.note_missing("no landing sequence run in these folders (sequence_summary.csv with Table 6.1 rows): "
+                            "the landings are not compared; run scenarios/thesis-landing.yaml into the folder")
+        return
+    report.table("landings", t, "One row per rendered landing of a Table 6.1 condition beside the thesis's landings "
+                                "made of those tried (reports/sequence.py landing_table: lock, dropouts, loss of "
+                                "lock near touchdown, errors along the descent and at touchdown, the handover from "
+                                f"the outer tag to the inner ones). Measured on {', '.join(str(f) for f in found)}.")
+
+
 def build_thesis_report(data: BenchData) -> Report:
     """The thesis-reproduction report."""
     report = Report("thesis", "Thesis reproduction (Nicholson 2022)")
@@ -411,6 +435,7 @@ def build_thesis_report(data: BenchData) -> Report:
                      flag_column="flag")
 
     _table_5_3_section(report, data)
+    _landing_section(report, data)
 
     if data.frames["sea_state"].max() >= 0:
         report.section("Detection by sea state")

@@ -44,6 +44,7 @@ def test_thesis_report_gains_table_5_3_from_a_sequence_summary(tmp_path):
     folder = fx.write_folder(tmp_path / "run", fx.make_tables(emulated=False, negatives=0))
     report = build_thesis_report(load_results(folder))
     assert "table_5_3" not in report.tables and any("Table 5.3" in m for m in report.missing)
+    assert "landings" not in report.tables and any("landing sequence" in m for m in report.missing)
     row = {"condition": "5.2:4", "frames": 181, "frame_rate_hz": 6.0, "filt_pos_err_m_n": 181}
     for col, v in (("filt_pos_err_m_mean", 0.02), ("filt_pos_err_m_std", 0.005), ("filt_rot_err_deg_mean", 0.4),
                    ("filt_rot_err_deg_std", 0.1)):
@@ -54,3 +55,65 @@ def test_thesis_report_gains_table_5_3_from_a_sequence_summary(tmp_path):
     # Table 5.3's 0.24 m row: 0.113 m and 3.137 degrees
     assert list(t["condition"]) == ["5.2:4"] and t.loc[0, "thesis_pos_err_mean_m"] == pytest.approx(0.113)
     assert t.loc[0, "rot_ratio_to_thesis"] == pytest.approx(0.4 / 3.137)
+
+
+def _landing_frames(tmp_path, detected: list[str], in_view: list[list[int]], updated: list[bool]):
+    """A Table 6.1 landing's per-frame table and its truth records (frames/<id>.json), written as a run writes them."""
+    import json
+    import numpy as np
+
+    (tmp_path / "frames").mkdir(exist_ok=True)
+    n = len(detected)
+    rows = []
+    for i in range(n):
+        fid = f"f{i:03d}"
+        # a recursive array: id 0 the outer tag (level 0), ids 1 and 2 nested inside it
+        tags = [{"id": k, "level": k, "corners_in_image": [k in in_view[i]] * 4} for k in (0, 1, 2)]
+        (tmp_path / "frames" / f"{fid}.json").write_text(json.dumps({"tags": tags}))
+        rows.append({"sequence": "landing", "condition": "6.1:5", "frame_id": fid, "t_s": 0.5 * i,
+                     "range_m": 3.0 - 0.3 * i, "ids_detected": detected[i], "detected": detected[i] != "",
+                     "updated": updated[i], "filt_pos_err_m": 0.01 * (i + 1), "raw_pos_err_m": 0.01,
+                     "filt_rot_err_deg": 0.1 * i, "raw_rot_err_deg": 0.2, "sigma_pos_m": 0.02 * (i + 1),
+                     "locked": True, "resets": 0, "false_positives": 0, "nees": 12.0, "sigma_rot_deg": 0.5,
+                     "filt_vel_err_mps": 0.01, "tags_detected": len(detected[i].split(",")) if detected[i] else 0,
+                     "amplitude_m": 0.10,
+                     "frame_index": i})
+    return pd.DataFrame(rows).astype({"range_m": float}), np.arange(n)
+
+
+def test_landing_table_finds_lock_handover_and_touchdown(tmp_path):
+    from deckmark.bench.sequence.metrics import sequence_summary
+    from deckmark.reports.sequence import landing_error_by_range, landing_table
+
+    # outer alone (frames 0-2), outer with an inner tag (3), inner tags only (4-6), nothing (7-9)
+    detected = ["0", "0", "0", "0,1", "1", "1,2", "2", "", "", ""]
+    in_view = [[0, 1, 2]] * 4 + [[1, 2]] * 3 + [[]] * 3
+    updated = [d != "" for d in detected]
+    frames, _ = _landing_frames(tmp_path, detected, in_view, updated)
+    summary = pd.DataFrame([{"sequence": "landing", "condition": "6.1:5", "frame_rate_hz": 2.0,
+                             **sequence_summary(frames)}])
+    t = landing_table(tmp_path, frames, summary)
+    assert len(t) == 1
+    r = t.iloc[0]
+    assert r["thesis_landings"] == "2 of 2"                            # Table 6.1 row 5: 2 (2)
+    assert r["outer_last_detected_s"] == pytest.approx(1.5) and r["outer_last_detected_range_m"] == pytest.approx(2.1)
+    assert r["inner_first_detected_s"] == pytest.approx(1.5)
+    assert r["handover_s"] == pytest.approx(2.0) and r["handover_range_m"] == pytest.approx(1.8)
+    assert r["outer_in_view_until_s"] == pytest.approx(1.5)
+    # the last update at frame 6 (3.0 s), 1.5 s before the end: lost near touchdown
+    assert bool(r["lost_near_touchdown"]) and r["last_update_before_end_s"] == pytest.approx(1.5)
+    assert r["range_at_last_update_m"] == pytest.approx(1.2)
+    assert r["touchdown_filt_pos_err_m"] == pytest.approx(0.10) and r["touchdown_range_m"] == pytest.approx(0.3)
+    assert r["time_to_first_lock_s"] == 0.0 and r["dropouts"] == 1
+    by = landing_error_by_range(frames)
+    # ranges 3.0 .. 0.3 in 0.3 m steps: over 2 m 3.0-2.1 (4 frames), 1-2 m 1.8-1.2 (3), 0.5-1 m 0.9, 0.6 (2), 0.3
+    assert dict(zip(by["range_band"], by["frames"])) == {"over 2 m": 4, "1-2 m": 3, "0.5-1 m": 2, "0-0.5 m": 1}
+    # a hover run has no landing rows
+    assert landing_table(tmp_path, frames, summary.assign(condition="5.2:1")).empty
+    # the sequence report and the thesis report show it from a run folder
+    from deckmark.reports.sequence import build_sequence_report
+    frames.to_parquet(tmp_path / "sequences.parquet")
+    summary.to_csv(tmp_path / "sequence_summary.csv", index=False)
+    report = build_sequence_report(tmp_path)
+    assert report.tables["landings"].loc[0, "handover_s"] == pytest.approx(2.0)
+    assert "landing_error_by_range" in report.tables and "landing_error_vs_time_to_touchdown" in report.figures
