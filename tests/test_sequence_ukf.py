@@ -183,3 +183,37 @@ def test_sequence_parts_hand_the_filter_state_on():
     assert np.allclose(np.vstack([xa, xb]), whole, atol=1e-12)
     # the mount of eqs. 4.6-4.7 carries a camera pose to this state's frame
     assert np.allclose(T_vehicle_cam_thesis()[:3, 3], [0.0938, 0.0, 0.0883])
+
+
+def test_process_noise_scales_with_sea_state_as_stated():
+    # Eq. 4.5 as deckmark reads it (bench/sequence/ukf.py module notes; the thesis defers to its
+    # references): white deck acceleration of density q_a = A^2 w^3 and angular acceleration
+    # q_alpha = Theta^2 w^3, w = 2 pi f, Theta the larger of roll and pitch amplitude.
+    from deckmark.bench.sequence.ukf import ship_noise
+    row2, row4 = THESIS_TABLE_5_2[2], THESIS_TABLE_5_2[4]     # 0.12 m and 0.24 m, both at 0.5 Hz
+    w = 2 * math.pi * 0.5
+    q_a, q_alpha = ship_noise(row4)
+    assert q_a == pytest.approx(0.24 ** 2 * w ** 3) and q_alpha == pytest.approx(math.radians(6.54) ** 2 * w ** 3)
+    assert q_a / ship_noise(row2)[0] == pytest.approx(4.0)       # twice the amplitude, four times the density
+    assert ship_noise(THESIS_TABLE_5_2[0]) == (0.0, 0.0) and ship_noise(None) == (0.0, 0.0)
+
+    # What it means in the filter: from a known state with no measurement, over 1 / w seconds
+    # of IMU samples (a still vehicle), the relative velocity's variance grows by q_a / w =
+    # (A w)^2 more than in calm water (the wave's velocity amplitude), and the deck's angular
+    # velocity's by (Theta w)^2: the noise held at variance q / dt per 200 Hz step integrates
+    # to q T whatever the step.
+    def grown(wave, rate_hz):
+        ukf = DeckUkf(wave=wave, P0=np.eye(12) * 1e-10, x0=np.r_[0, 0, 1.5, np.zeros(9)], reset_after_s=None)
+        g_V = np.array([0.0, 0.0, 9.80665])
+        n = int(round(rate_hz / w))
+        for k in range(n + 1):
+            ukf.imu(k / rate_hz, -g_V, np.zeros(3), g_V)
+        return np.diag(ukf.P)[6:9].mean(), np.diag(ukf.P)[9:12].mean(), n / rate_hz
+
+    for rate in (200.0, 50.0):
+        v4, o4, T = grown(row4, rate)
+        v0, o0, _ = grown(THESIS_TABLE_5_2[0], rate)
+        assert v4 - v0 == pytest.approx(q_a * T, rel=1e-3)
+        assert o4 - o0 == pytest.approx(q_alpha * T, rel=1e-3)
+    # T is 1 / w to one step: the velocity wanders by about A w = 0.75 m/s in that time
+    assert math.sqrt(v4 - v0) == pytest.approx(0.24 * w, rel=0.05)
