@@ -211,7 +211,8 @@ def detectors_cmd(results, out, budget_hz, min_recall):
 @click.argument("run", type=click.Path(file_okay=False))
 @_out
 def sequence_cmd(run, out):
-    """Landing approaches as time series (a bench/sequence run folder): timelines, Table 5.3 like-for-like."""
+    """Landing approaches as time series (a bench/sequence run folder): timelines, Table 5.3 like-for-like,
+    the Table 6.1 landings."""
     from .sequence import build_sequence_report
 
     path = _check_out(out)
