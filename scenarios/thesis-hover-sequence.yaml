@@ -5,12 +5,18 @@
 #
 # Run:  deckmark sequence scenarios/thesis-hover-sequence.yaml -o OUT
 #
-# Differences from the thesis, on purpose: frames every 8th of the camera's 48 Hz (6 Hz
-# measurements; the thesis's filter had 48) so the seven sequences (7 x 181 frames) fit in
-# under 30 minutes on 2 cores (one sequence, 5.2:4, took 4.9 CPU-minutes, 12 min wall at load
-# 10-12: about 34 CPU-minutes for all seven, 17-20 min on 2 idle cores; the whole set was not
-# run end to end); 30 s, not its 35 s averages; sway from deckmark's stated model
-# (bench/sequence/trajectory.py Sway), as the thesis did not characterise its vehicle's.
+# Differences from the thesis, on purpose: frames every 12th of the camera's 48 Hz (4 Hz
+# measurements; the thesis's filter had 48), so that the seven sequences (7 x 121 frames) fit
+# in under 30 minutes on 2 cores. That is an estimate from CPU time, not an idle run: the
+# landing run (scenarios/thesis-landing.yaml, 2026-12-18) cost 1.74 CPU s a frame in calm
+# water and 3.45-3.53 with waves, and bench/speed/sequence_cost.py gave 2.3-2.8 for this
+# scenario's 5.2:4 hover (24 frames, load 5-9 on the 2 shared cores), 97 % of it inside the
+# render, which Mitsuba spreads over both cores. At 4 Hz that is 31-46 CPU-minutes (the
+# hover's figure to the landing's, with the calm row at 1.74), about 16-23 min on 2 idle cores
+# if the render keeps both busy; at the former 6 Hz (stride 8, 7 x 181 frames, the README's
+# Table 5.3 run) 47-69 CPU-minutes, 23-35 min: no margin under 30. Also: 30 s, not its 35 s
+# averages; sway (x, y, z and yaw) from deckmark's stated model (bench/sequence/trajectory.py
+# Sway), as the thesis did not characterise its vehicle's.
 name: thesis-hover-sequence
 description: >-
   30 s hovers 2 m from the 24-inch tagCustom48h12 array (45 deg), each Table 5.2 wave
@@ -29,7 +35,7 @@ trajectory:
   # the vehicle (IMU) so that the camera, 0.094 m ahead and 0.088 m below it (eq. 4.6),
   # sits 2 m from the array centre at 45 degrees elevation
   point_m: [-1.508, 0.0, -1.503]
-  stride: 8
+  stride: 12
   sway: {sigma_m: [0.04, 0.04, 0.02], band_hz: [0.05, 0.5], components: 8, sigma_yaw_deg: 1.0}
 conditions: ["5.2:0", "5.2:1", "5.2:2", "5.2:3", "5.2:4", "5.2:5", "5.2:6"]
 part_frames: 48
