@@ -72,7 +72,7 @@ WHY_LANDING_DIFFERENT = (
     "had converged on the inner tags before the last metre and ours has not. We touch down with the IMU "
     "0.2 m straight above the array centre and the camera looking 45 degrees down and ahead, which puts the "
     "array behind the lens in the last few tens of centimetres: the loss of lock near touchdown is that "
-    "geometry (the tags leave the image: see outer_in_view_until_s), which the thesis's landing spot, not "
+    "geometry (the tags leave the image: see any_tag_in_view_until_s), which the thesis's landing spot, not "
     "printed, may not have shared. Our truth is the render's, exact; its was motion capture with a hand-set "
     "camera mount (section 5.3.2.5). Our landings do not fly a controller on the estimate: the path is the "
     "stated one whatever the filter says, so an estimate that drifts is scored, not flown into the deck.")
@@ -115,7 +115,8 @@ def landing_table(folder, frames: pd.DataFrame, summary: pd.DataFrame) -> pd.Dat
     the handover: ``outer_last_detected_s`` and its range, ``inner_first_detected_s`` and its
     range, ``handover_s`` (the first frame whose largest detected tag is an inner one),
     ``outer_in_view_until_s`` (the last frame with the outer tag's four corners in the image,
-    from the truth).
+    from the truth) and ``any_tag_in_view_until_s`` (the last with any tag's four corners in
+    it): a loss of lock after the latter is the array leaving the image, not the detector.
     """
     from deckmark.render.seastate import THESIS_TABLE_6_1
 
@@ -163,6 +164,7 @@ def landing_table(folder, frames: pd.DataFrame, summary: pd.DataFrame) -> pd.Dat
         row["inner_first_detected_s"], row["inner_first_detected_range_m"] = at(has_inner)
         row["handover_s"], row["handover_range_m"] = at(largest_inner)
         row["outer_in_view_until_s"] = at(in_view, last=True)[0]
+        row["any_tag_in_view_until_s"] = at(f["in_view_ids"].fillna("").to_numpy() != "", last=True)[0]
         out.append(row)
     return pd.DataFrame(out)
 

@@ -99,7 +99,7 @@ def test_landing_table_finds_lock_handover_and_touchdown(tmp_path):
     assert r["outer_last_detected_s"] == pytest.approx(1.5) and r["outer_last_detected_range_m"] == pytest.approx(2.1)
     assert r["inner_first_detected_s"] == pytest.approx(1.5)
     assert r["handover_s"] == pytest.approx(2.0) and r["handover_range_m"] == pytest.approx(1.8)
-    assert r["outer_in_view_until_s"] == pytest.approx(1.5)
+    assert r["outer_in_view_until_s"] == pytest.approx(1.5) and r["any_tag_in_view_until_s"] == pytest.approx(3.0)
     # the last update at frame 6 (3.0 s), 1.5 s before the end: lost near touchdown
     assert bool(r["lost_near_touchdown"]) and r["last_update_before_end_s"] == pytest.approx(1.5)
     assert r["range_at_last_update_m"] == pytest.approx(1.2)
