@@ -97,3 +97,17 @@ def test_irregular_sea_renders_the_trajectory_deck(tmp_path):
     path.write_text(yaml.safe_dump({**TINY, "conditions": ["5.2:5"], "video": False}))
     table = run_sequences(path, tmp_path / "out", max_frames=2)
     assert len(table) == 2 and table["detected"].all() and (table["raw_pos_err_m"] < 0.1).all()
+
+
+def test_overlay_leaves_out_outlines_too_far_to_draw():
+    # a truth corner projected from just in front of the lens lies ~1e9 px out (the landing run's
+    # outer tag near touchdown): drawn through int32 it would wrap into a stray line
+    import warnings
+    from deckmark.bench.sequence.video import _poly
+    img = np.zeros((120, 160, 3), np.uint8)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert not _poly(img, [[10, 10], [2.3e9, 40], [50, -3e9], [10, 40]], (0, 200, 0))
+        assert not _poly(img, [[10, 10], [np.nan, 40], [50, 50]], (0, 200, 0))
+    assert img.max() == 0
+    assert _poly(img, [[10, 10], [100, 10], [100, 80], [10, 80]], (0, 200, 0)) and img[10, 50, 1] > 0

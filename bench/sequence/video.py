@@ -19,14 +19,21 @@ from deckmark.errors import DeckmarkError
 from deckmark.frames import invert_T, transform_points
 
 GREEN, ORANGE, BLUE = (0, 200, 0), (0, 140, 255), (255, 120, 0)      # BGR
+# beyond this many pixels from the origin a point does not fit OpenCV's int32 drawing (a tag
+# corner projected from just in front of the lens): such an outline is left out, not drawn
+# as a stray line from a wrapped coordinate
+MAX_DRAW_PX = 1e6
 
 
-def _poly(img, pts, colour, closed=True):
+def _poly(img, pts, colour, closed=True) -> bool:
+    """Draw a polyline of pixel points; False (nothing drawn) if any point is not finite or too far out."""
     import cv2
 
     pts = np.asarray(pts, float)
-    if np.all(np.isfinite(pts)):
-        cv2.polylines(img, [np.round(pts).astype(np.int32).reshape(-1, 1, 2)], closed, colour, 1, cv2.LINE_AA)
+    if not (np.all(np.isfinite(pts)) and np.all(np.abs(pts) < MAX_DRAW_PX)):
+        return False
+    cv2.polylines(img, [np.round(pts).astype(np.int32).reshape(-1, 1, 2)], closed, colour, 1, cv2.LINE_AA)
+    return True
 
 
 def overlay_frame(image: np.ndarray, truth: dict, detections, camera, T_cam_array_filtered: np.ndarray | None,
