@@ -55,6 +55,16 @@ def test_thesis_report_gains_table_5_3_from_a_sequence_summary(tmp_path):
     # Table 5.3's 0.24 m row: 0.113 m and 3.137 degrees
     assert list(t["condition"]) == ["5.2:4"] and t.loc[0, "thesis_pos_err_mean_m"] == pytest.approx(0.113)
     assert t.loc[0, "rot_ratio_to_thesis"] == pytest.approx(0.4 / 3.137)
+    # and the landing comparison, once the folder holds a landing run too
+    from deckmark.bench.sequence.metrics import sequence_summary
+    frames, _ = _landing_frames(folder, ["0", "0,1", "1", ""], [[0, 1, 2]] * 3 + [[]], [True, True, True, False])
+    land = {"sequence": "landing", "condition": "6.1:5", "frame_rate_hz": 2.0, **sequence_summary(frames)}
+    pd.DataFrame([row, land]).to_csv(folder / "sequence_summary.csv", index=False)
+    frames.to_parquet(folder / "sequences.parquet")
+    report = build_thesis_report(load_results(folder))
+    assert list(report.tables["landings"]["condition"]) == ["6.1:5"]
+    assert report.tables["landings"].loc[0, "handover_s"] == pytest.approx(1.0)      # frame 2: tag 1 alone
+    assert list(report.tables["table_5_3"]["condition"]) == ["5.2:4"]
 
 
 def _landing_frames(tmp_path, detected: list[str], in_view: list[list[int]], updated: list[bool]):
