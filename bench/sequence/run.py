@@ -14,7 +14,11 @@ Output, one row per frame (``OUT/sequences.parquet``): the frame's time, range, 
 detected, false positives, raw and filtered pose errors (the thesis's eqs. 5.7-5.10: the
 norm of the position error and of the Euler-angle error), the filter's NEES and position
 sigma, whether it updated, was locked, and its resets. ``OUT/sequence_summary.csv``: one
-row per sequence (bench/sequence/metrics.py). With ``video: true`` (the default) each
+row per sequence (bench/sequence/metrics.py), with what this run of it cost: ``frames_run``
+(rendered now, not resumed), ``wall_s``, ``cpu_s`` (user plus system CPU seconds of the
+process's threads and its children, ``resource.getrusage``), both per frame run, and the
+1-minute load average at its start and end (``load_start``, ``load_end``): on shared cores
+the CPU time, not the wall time, is the figure to scale from. With ``video: true`` (the default) each
 frame's overlay (bench/sequence/video.py) goes to ``.../<condition>/overlay/`` and the
 sequence to ``OUT/sequences/<name>/<condition>.mp4``.
 
@@ -28,14 +32,17 @@ cached by content as every render is.
 
 Run::
 
-    .venv/bin/python -m deckmark.bench.sequence.run scenarios/thesis-hover-sequence.yaml OUT
+    deckmark sequence scenarios/thesis-hover-sequence.yaml -o OUT
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
+import resource
 import sys
+import time
 from functools import lru_cache
 from pathlib import Path
 
@@ -49,7 +56,7 @@ from deckmark.store import content_hash, source_version, write_json
 from ..results import write_csv, write_parquet
 from .imu import ImuModel, simulate_imu
 from .metrics import sequence_summary
-from .trajectory import KINDS, THESIS_FRAME_RATE_HZ, Sway
+from .trajectory import KINDS, NO_SWAY, THESIS_FRAME_RATE_HZ, Sway
 from .ukf import DeckUkf, measurement_from_pose, state_error, true_state
 from .video import filtered_T_cam_array, overlay_frame, write_mp4
 
@@ -107,12 +114,22 @@ def build_trajectory(tr: dict, wave, seed: int, wave_seed: int = 0):
     """
     kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in tr.items() if k not in TRAJECTORY_KEYS}
     sway = tr.get("sway", {})
-    sway = Sway(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in sway.items()}, seed=seed) \
-        if sway is not None else Sway(sigma_m=(0.0, 0.0, 0.0))
+    try:
+        sway = Sway(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in sway.items()}, seed=seed) \
+            if sway is not None else NO_SWAY
+    except TypeError as exc:
+        raise DeckmarkError(f"unexpected sway field ({exc}); expected sigma_m, band_hz, components, sigma_yaw_deg",
+                            field="trajectory.sway") from None
     try:
         return KINDS[tr["kind"]](wave=wave, sway=sway, wave_seed=wave_seed, **kw)
     except TypeError as exc:
         raise DeckmarkError(f"unexpected trajectory field ({exc})", field="trajectory") from None
+
+
+def process_cpu_s() -> float:
+    """User plus system CPU seconds of this process (all its threads) and its waited-for children."""
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def _euler_err_deg(e: np.ndarray) -> float:
@@ -165,6 +182,8 @@ def run_sequences(path, out_dir, *, conditions: list[str] | None = None, max_fra
             folder = out / "sequences" / sc["name"] / cname.replace(":", "-")
             pf = int(sc["part_frames"])
             seq_rows = []
+            # what this run of the sequence cost: resumed parts cost nothing and are not counted
+            wall0, cpu0, load0, frames_run = time.perf_counter(), process_cpu_s(), os.getloadavg()[0], 0
             for p0 in range(0, len(times), pf):
                 idx = range(p0, min(p0 + pf, len(times)))
                 # the IMU's random draws depend on the sequence's length, so it is part of the key
@@ -230,6 +249,7 @@ def run_sequences(path, out_dir, *, conditions: list[str] | None = None, max_fra
                                     overlay_frame(image, truth, fd.detections, camera, T_f, array, text))
                     if progress:
                         print(f"{cname} frame {i + 1}/{len(times)}", file=sys.stderr)
+                frames_run += len(rows)
                 df = pd.DataFrame(rows)
                 folder.mkdir(parents=True, exist_ok=True)
                 write_parquet(part, df)
@@ -240,9 +260,18 @@ def run_sequences(path, out_dir, *, conditions: list[str] | None = None, max_fra
             if sc["video"] and all(o.exists() for o in overlays):
                 write_mp4(overlays, folder.parent / f"{folder.name}.mp4", rate / stride)
             all_rows.append(seq)
+            cost = {"frames_run": frames_run, "wall_s": time.perf_counter() - wall0, "cpu_s": process_cpu_s() - cpu0,
+                    "load_start": load0, "load_end": os.getloadavg()[0]}
+            per = max(frames_run, 1)
+            cost |= {"wall_s_per_frame": cost["wall_s"] / per if frames_run else math.nan,
+                     "cpu_s_per_frame": cost["cpu_s"] / per if frames_run else math.nan}
+            if progress:
+                print(f"{cname}: {frames_run} frames run ({len(times) - frames_run} resumed) in {cost['wall_s']:.0f} s wall, "
+                      f"{cost['cpu_s']:.0f} CPU s ({cost['cpu_s_per_frame']:.2f} CPU s/frame), "
+                      f"load {cost['load_start']:.1f} -> {cost['load_end']:.1f}", file=sys.stderr)
             summaries.append({"sequence": sc["name"], "condition": cname, "amplitude_m": wave.amplitude_m,
                               "pose_method": sc["pose_method"], "stride": stride, "frame_rate_hz": rate / stride,
-                              **sequence_summary(seq)})
+                              **sequence_summary(seq), **cost})
     table = pd.concat(all_rows, ignore_index=True)
     write_parquet(out / "sequences.parquet", table)
     write_csv(out / "sequence_summary.csv", pd.DataFrame(summaries))
