@@ -6,6 +6,8 @@ from pathlib import Path
 
 import click
 
+from deckmark.render.cli import SppParam
+
 
 @click.command(name="bench")
 @click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
@@ -19,8 +21,14 @@ import click
                    "point N / G times, as before).")
 @click.option("--negatives", type=int, default=None,
               help="Frames without a marker, a count; 0 for none (default: the scenario's).")
-@click.option("--spp", type=int, default=None,
-              help="Render samples per pixel, a count (default: the scenario's, else the render's).")
+@click.option("--spp", type=SppParam(), default=None,
+              help="Render samples per pixel, a count, or 'auto': the fewest keeping the Monte Carlo noise "
+                   "under the scenario's target_noise_ratio of the sensor's noise, from pilot renders of the "
+                   "nearest and farthest frames, once per run (kept in OUT/spp_auto/) (default: the "
+                   "scenario's spp, else each scene's render.spp).")
+@click.option("--target-noise-ratio", type=click.FloatRange(0.0, 10.0, min_open=True), default=None,
+              help="With spp auto: Monte Carlo noise over sensor noise, rms, dimensionless (default: the "
+                   "scenario's target_noise_ratio, 0.4).")
 @click.option("--scheduler", default=None, metavar="ADDR",
               help="Dask scheduler address (tcp://host:8786); default an in-process local cluster.")
 @click.option("--workers", type=int, default=None,
@@ -41,8 +49,8 @@ import click
                    "--frame-budget is spent; resumable; OUT/adaptive.json lists the rounds.")
 @click.option("--frame-budget", type=int, default=None,
               help="With --until-decided: frames with the marker per layout over all rounds, a count.")
-def cli(scenario: Path, out_dir: Path | None, frames: int | None, negatives: int | None, spp: int | None,
-        scheduler: str | None, workers: int | None, frames_dir: Path | None, no_progress: bool, show_plan: bool,
+def cli(scenario: Path, out_dir: Path | None, frames: int | None, negatives: int | None, spp: int | str | None,
+        target_noise_ratio: float | None, scheduler: str | None, workers: int | None, frames_dir: Path | None, no_progress: bool, show_plan: bool,
         as_json: bool, until_decided: bool, frame_budget: int | None) -> None:
     """Render, detect and score a scenario; write tidy results.
 
@@ -66,6 +74,8 @@ def cli(scenario: Path, out_dir: Path | None, frames: int | None, negatives: int
         raise DeckmarkError("--until-decided keeps its frames in OUT/frames and runs; expected it without "
                             "--plan and --frames-dir", source="--until-decided")
     sc = load_scenario(scenario)
+    if target_noise_ratio is not None:
+        sc = sc.model_copy(update={"target_noise_ratio": float(target_noise_ratio)})
     if show_plan:
         _print_plan(sc, frames=frames, negatives=negatives, spp=spp, workers=workers, scheduler=scheduler,
                     as_json=as_json)

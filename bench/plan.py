@@ -511,9 +511,10 @@ def estimate_wall_time(plan: Plan, *, spp: int | None = None, workers: int | Non
     Parameters
     ----------
     plan : Plan
-    spp : int, optional
+    spp : int or "auto", optional
         Samples per pixel of the renders (as ``run_scenario``'s ``spp``; default the
-        scenario's, else each scene's ``render.spp``).
+        scenario's, else each scene's ``render.spp``); ``"auto"`` is measured first (a note says
+        what it chose) and the calibration frames rendered at the count it gives.
     workers : int, optional
         Worker threads of the local cluster (``--workers``); default one per core, as
         ``bench.sweep.dask_client``.
@@ -534,6 +535,18 @@ def estimate_wall_time(plan: Plan, *, spp: int | None = None, workers: int | Non
     workers = workers or cores
     sc = plan.scenario
     spp = spp if spp is not None else sc.spp
+    auto_note = None
+    if spp == "auto" or (spp is None and plan.scenes and all(s.render.spp == "auto" for s in plan.scenes)):
+        # measured as the run will (bench.sweep._spp_by_noise), not kept: the run measures it again
+        from deckmark.render.frame import choose_spp
+
+        t0 = time.perf_counter()
+        positives = [s for f, s in zip(plan.frames, plan.scenes) if not f.is_negative]
+        choice = choose_spp(positives or plan.scenes[:1], None, target=sc.target_noise_ratio)
+        spp = choice.spp
+        auto_note = (f"spp auto: {choice.spp} spp keeps the Monte Carlo noise at {choice.noise_ratio:.3f} of the "
+                     f"sensor's (target {choice.target_noise_ratio:g}), from pilot renders of {', '.join(choice.probes)} "
+                     f"that took {_duration(time.perf_counter() - t0)} here (once per run, not in the stages below)")
     resolutions = [_resolution(s) for s in plan.scenes]
     by_size = sorted(set(resolutions), key=lambda r: (r[0] * r[1], r))
     calib = _calibration_resolutions(resolutions)
@@ -583,6 +596,8 @@ def estimate_wall_time(plan: Plan, *, spp: int | None = None, workers: int | Non
              f"detect: each of the {len(plan.configs)} configuration(s) built (set-up, timed apart: "
              f"{_span(pd.Series(setup_s))}) and run {DETECT_REPEATS} times on each calibration frame, the median kept: "
              f"{_span(pd.Series([t for d in detect_s for t in d.values()]))} a frame"]
+    if auto_note:
+        notes.insert(0, auto_note)
     if arm.note:
         notes.append(arm.note)
     notes.append(f"machine: {cores} core(s), {_machine_cpu()}; the local cluster: {workers} worker thread(s) in one "
@@ -653,7 +668,7 @@ def plan_report(scenario: Scenario, *, spp: int | None = None, workers: int | No
     Parameters
     ----------
     scenario : Scenario
-    spp : int, optional
+    spp : int or "auto", optional
         Samples per pixel (``--spp``), overriding the scenario's.
     workers : int, optional
         Worker threads of the local cluster (``--workers``); default one per core.
@@ -670,8 +685,9 @@ def plan_report(scenario: Scenario, *, spp: int | None = None, workers: int | No
         For a bad ``spp`` or ``workers`` (naming the option), or a scenario whose frames or
         configurations do not validate (``build_plan``).
     """
-    if spp is not None and (isinstance(spp, bool) or not isinstance(spp, int) or spp < 1):
-        raise DeckmarkError(f"expected a positive whole number of samples per pixel, got {spp!r}", source="--spp")
+    if spp is not None and spp != "auto" and (isinstance(spp, bool) or not isinstance(spp, int) or spp < 1):
+        raise DeckmarkError(f"expected a positive whole number of samples per pixel or 'auto', got {spp!r}",
+                            source="--spp")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise DeckmarkError(f"expected a positive number of worker threads, got {workers!r}", source="--workers")
     plan = build_plan(scenario)

@@ -55,12 +55,12 @@ _local = threading.local()
 
 # -- frames ------------------------------------------------------------------------------------
 
-def render_task(scene: Any, frames_root: str, spp: int | None) -> Any:
+def render_task(scene: Any, frames_root: str, spp: int | None, spp_choice: Any = None) -> Any:
     """Render one frame into ``frames_root/frames`` (or find it cached); one render per process at a time."""
     from deckmark.render import render_frame
 
     with _render_lock:
-        return render_frame(scene, frames_root, spp=spp)
+        return render_frame(scene, frames_root, spp=spp, spp_choice=spp_choice)
 
 
 def _truth(record: Any) -> dict:
@@ -569,16 +569,15 @@ def part_tasks(plan: Plan, out_dir: Path) -> list[tuple[PartTask, list[int]]]:
     return sorted(tasks, key=lambda t: (t[1][0], t[0].layout))
 
 
-def _spp_by_noise(plan: Plan) -> int:
+def _spp_by_noise(plan: Plan, out_dir: Path, target: float) -> Any:
     """Samples per pixel for every frame of a plan from the Monte Carlo noise measured on it
-    (``render.frame.spp_for_noise_ratio``, target ``render.samples.NOISE_RATIO``): its nearest
-    and farthest positive frames, or its first frame where there are none."""
-    from deckmark.render.frame import spp_for_noise_ratio
+    (``render.frame.choose_spp``, at most ``render.scene.AUTO_MAX_SPP``): pilot renders of its
+    nearest and farthest positive frames, or its first frame where there are none, once per
+    scenario and kept in ``out_dir/spp_auto/`` (a resumed run measures nothing)."""
+    from deckmark.render.frame import choose_spp
 
     positives = [s for f, s in zip(plan.frames, plan.scenes) if not f.is_negative]
-    probes = ([min(positives, key=lambda s: s.pose.range_m), max(positives, key=lambda s: s.pose.range_m)]
-              if positives else plan.scenes[:1])
-    return spp_for_noise_ratio(probes, max_spp=MAX_SAMPLES_PER_PIXEL)[0]
+    return choose_spp(positives or plan.scenes[:1], out_dir, target=target)
 
 
 def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames: int | None = None,
@@ -604,8 +603,10 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames
         Folder whose ``frames/`` caches the rendered frames (default ``out_dir``, so
         ``out_dir/frames``); several runs may share one.
     spp : int or "auto", optional
-        Samples per pixel, overriding the scenario's; ``"auto"``: the fewest that keep the Monte
-        Carlo noise under 0.4 of the sensor's, measured on the plan's nearest and farthest frames.
+        Samples per pixel, overriding the scenario's; ``"auto"`` (or the scenario's ``spp: auto``,
+        or, with neither set, every scene's ``render.spp: auto``): the fewest that keep the Monte
+        Carlo noise under the scenario's ``target_noise_ratio`` of the sensor's, measured once on
+        the plan's nearest and farthest frames and kept in ``out_dir/spp_auto/``.
     render_first : bool
         Run every render before any scoring (default); False scores a chunk as soon as its
         frames exist, beside the next render (the order before, kept for comparison).
@@ -614,12 +615,13 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     if frames is not None or negatives is not None:
         sc = sc.with_frames(frames, negatives)
+    if spp is None:
+        spp = sc.spp
     auto_spp = spp == "auto"
     if spp is not None and not auto_spp and (isinstance(spp, bool) or not isinstance(spp, int)
                                              or not 1 <= spp <= MAX_SAMPLES_PER_PIXEL):
         raise DeckmarkError(f"expected a whole number of samples per pixel from 1 to {MAX_SAMPLES_PER_PIXEL} "
                             f"or 'auto', got {spp!r}", source="--spp")
-    spp = spp if spp is not None else sc.spp
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
                                 or not 1 <= workers <= MAX_LOCAL_WORKERS):
         raise DeckmarkError(f"expected a whole number of worker threads from 1 to {MAX_LOCAL_WORKERS}, "
@@ -627,13 +629,17 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames
     if scheduler is not None:
         check_scheduler_address(scheduler)  # an empty or malformed address, before any work
     plan = build_plan(sc)  # validates every frame and configuration: nothing is written before
-    if auto_spp:
-        spp = _spp_by_noise(plan)
     out_dir = Path(out_dir)
+    if spp is None and plan.scenes and all(s.render.spp == "auto" for s in plan.scenes):
+        auto_spp = True   # the base scene's render.spp: auto, chosen once for the run, not per frame
+    spp_choice = None
     frames_root = Path(frames_dir) if frames_dir is not None else out_dir
     for folder, option in ((out_dir, "-o"), (frames_root, "--frames-dir")):
         check_output_folder(folder, option)
     frames_dir = frames_root / "frames"
+    if auto_spp:
+        spp_choice = _spp_by_noise(plan, out_dir, sc.target_noise_ratio)
+        spp = spp_choice.spp
     tasks = part_tasks(plan, out_dir.resolve())
 
     timing: dict[str, float] = {}
@@ -641,7 +647,8 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames
     def run(c: Any) -> tuple[list[Any], list[dict]]:
         t_submit = time.perf_counter()
         tag = uuid.uuid4().hex[:12]  # task keys unique to this run, on a shared scheduler too
-        renders = [c.submit(render_task, scene, str(frames_root.resolve()), spp, key=f"render-{tag}-{i}", pure=False)
+        renders = [c.submit(render_task, scene, str(frames_root.resolve()), spp, spp_choice, key=f"render-{tag}-{i}",
+                            pure=False)
                    for i, scene in enumerate(plan.scenes)]
 
         def submit_parts() -> list[Any]:
@@ -683,8 +690,11 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path, *, frames
     summary = write_tables(out_dir, sc, tables)
     rendered = sum(bool(getattr(r, "rendered", False)) for r in records)
     write_json(out_dir / "scenario.json", sc.to_dict())  # the validated scenario, defaults filled in
-    write_json(out_dir / "run.json", run_metadata(sc, plan, records, spp, started, scheduler or
-                                                 (getattr(client, "scheduler", None) and str(client.scheduler.address))))
+    meta = run_metadata(sc, plan, records, spp, started, scheduler or
+                        (getattr(client, "scheduler", None) and str(client.scheduler.address)))
+    if spp_choice is not None:
+        meta["spp_auto"] = spp_choice.truth()
+    write_json(out_dir / "run.json", meta)
     written = sum(o["written"] for o in outcomes)
     return RunOutput(out_dir=out_dir, summary=summary, tables=tables, parts_written=written,
                      parts_skipped=len(outcomes) - written, frames_rendered=rendered,

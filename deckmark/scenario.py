@@ -12,7 +12,9 @@ Structure (every field but ``name``, ``scene`` and ``layouts`` has a default)::
     seed: 1                            # every frame's seed derives from it
     scene: ../render/base.yaml         # base render scene, relative to this file, or a mapping
     overrides: {camera.preset: jevois-60deg}  # dotted overrides applied to every frame
-    spp: 16                            # samples per pixel (null: the render default)
+    spp: 16                            # samples per pixel; auto: chosen once per run from pilot renders
+                                       # (null: each scene's render.spp)
+    target_noise_ratio: 0.4            # with spp auto: Monte Carlo over sensor noise (rms, dimensionless)
     layouts:                           # the markers compared; each has its own frames
       - name: thesis-48h12
         scene: {marker.array: thesis_48h12_24in}   # a value may be a whole section (a mapping)
@@ -59,9 +61,9 @@ from __future__ import annotations
 import math
 import re
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, StrictInt, ValidationError, field_validator, model_validator
 
 from .errors import DeckmarkError
 from .limits import MAX_FRAMES_PER_LAYOUT, MAX_NEGATIVE_FRAMES, MAX_SAMPLES_PER_PIXEL, SEED_MAX
@@ -239,6 +241,15 @@ class Summary(_Strict):
         return v
 
 
+def _spp_value(v):
+    """A whole number of samples per pixel, or ``auto``: one message for both (not a union's two)."""
+    if v is None or v == "auto":
+        return v
+    if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= MAX_SAMPLES_PER_PIXEL:
+        raise ValueError(f"expected a whole number of samples per pixel from 1 to {MAX_SAMPLES_PER_PIXEL} or 'auto'")
+    return v
+
+
 class Scenario(_Strict):
     """A validated scenario. ``source`` is the file it came from (paths resolve against it)."""
 
@@ -247,7 +258,10 @@ class Scenario(_Strict):
     seed: StrictInt = Field(default=0, ge=0, le=SEED_MAX)   # 32-bit, else it aliases; `true` is not 1
     scene: str | dict[str, Any]
     overrides: dict[str, Any] = Field(default_factory=dict)
-    spp: int | None = Field(default=None, ge=1, le=MAX_SAMPLES_PER_PIXEL)
+    spp: Annotated[int | Literal["auto"] | None, BeforeValidator(_spp_value)] = None
+    # with spp auto: the Monte Carlo noise's rms over the sensor's noise's rms (dimensionless) the
+    # chosen sample count keeps under (render.samples.NOISE_RATIO, the issue's 0.4)
+    target_noise_ratio: float = Field(default=0.4, gt=0.0, le=10.0)
     layouts: list[Layout] = Field(min_length=1)
     sweep: Sweep = Field(default_factory=Sweep)
     negatives: Negatives = Field(default_factory=Negatives)

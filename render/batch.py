@@ -41,10 +41,21 @@ def scene_grid(base: SceneSpec | str | Path | dict, grid: dict[str, Iterable]) -
             for values in itertools.product(*(list(grid[k]) for k in keys))]
 
 
-def render_batch(scenes: Iterable[SceneSpec | str | Path | dict], out_dir: str | Path, *, spp: int | None = None,
-                 progress: bool = True, variant: str | None = None) -> list[FrameRecord]:
-    """Render every scene (validating all of them first), skipping frames already on disk."""
+def render_batch(scenes: Iterable[SceneSpec | str | Path | dict], out_dir: str | Path, *,
+                 spp: int | str | None = None, progress: bool = True, variant: str | None = None,
+                 target_noise_ratio: float | None = None) -> list[FrameRecord]:
+    """Render every scene (validating all of them first), skipping frames already on disk.
+
+    ``spp="auto"`` (or a scene's ``render.spp: auto``) chooses the sample count once per group of
+    scenes that differ only in pose, motion, seed and name (``frame.spp_class``), from pilot renders
+    of the group's nearest and farthest frames at ``target_noise_ratio`` (default each scene's
+    ``render.target_noise_ratio``), cached in ``out_dir/spp_auto/``.
+    """
     specs = [s if isinstance(s, SceneSpec) else load_scene(s) for s in scenes]
+    if target_noise_ratio is not None and not (isinstance(target_noise_ratio, (int, float))
+                                               and 0 < target_noise_ratio <= 10):
+        raise DeckmarkError(f"expected a Monte Carlo to sensor noise ratio above 0 and at most 10, "
+                            f"got {target_noise_ratio!r}", source="--target-noise-ratio")
     try:   # an unwritable output folder is found before the first frame renders, not after
         (Path(out_dir) / FRAMES_DIR).mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -52,10 +63,33 @@ def render_batch(scenes: Iterable[SceneSpec | str | Path | dict], out_dir: str |
                             source=str(out_dir), field="out_dir") from None
     from tqdm import tqdm
 
+    choices = _auto_choices(specs, out_dir, spp, variant, target_noise_ratio)
     records = []
-    for spec in tqdm(specs, desc="render", unit="frame", disable=not progress):
-        records.append(render_frame(spec, out_dir, spp=spp, variant=variant))
+    for i, spec in enumerate(tqdm(specs, desc="render", unit="frame", disable=not progress)):
+        choice = choices.get(i)
+        records.append(render_frame(spec, out_dir, spp=choice.spp if choice else spp, variant=variant,
+                                    spp_choice=choice))
     return records
+
+
+def _auto_choices(specs: list[SceneSpec], out_dir, spp, variant, target) -> dict:
+    """Frame index -> ``frame.SppChoice`` for every frame whose sample count is ``auto``."""
+    auto = [i for i, s in enumerate(specs) if spp == "auto" or (spp is None and s.render.spp == "auto")]
+    if not auto:
+        return {}
+    from .frame import choose_spp, spp_class
+    from .variant import ensure_variant
+
+    ensure_variant(variant)
+    groups: dict[str, list[int]] = {}
+    for i in auto:
+        groups.setdefault(spp_class(specs[i]), []).append(i)
+    choices = {}
+    for members in groups.values():
+        t = target if target is not None else specs[members[0]].render.target_noise_ratio
+        choice = choose_spp([specs[i] for i in members], out_dir, target=t)
+        choices.update({i: choice for i in members})
+    return choices
 
 
 def contact_sheet(records: list[FrameRecord], path: str | Path, *, columns: int = 4, tile_width_px: int = 320) -> Path:

@@ -16,6 +16,10 @@ from .samples import path_depth, sampler_dict
 from .scene import SceneSpec
 
 
+# the drops as one merged mesh or as instances of one drop (environment.spray_mesh / spray_instances);
+# bench/speed/render_speed.py times both on LLVM side by side
+SPRAY_GEOMETRY = "merged"
+
 _TEXTURES: dict = {}
 _REFLECTANCES: dict = {}
 
@@ -175,8 +179,10 @@ def scene_dict(spec: SceneSpec, geo: Geometry, *, force_plugin: bool = False) ->
                                     **ext)
 
     if geo.drops is not None and len(geo.drops.radii_m):
-        mesh = env.spray_mesh(geo.drops.centers_L, geo.drops.radii_m, exterior=medium_ref)
-        d["spray"] = mesh
+        if SPRAY_GEOMETRY == "instanced":
+            d.update(env.spray_instances(geo.drops.centers_L, geo.drops.radii_m, exterior=medium_ref))
+        else:
+            d["spray"] = env.spray_mesh(geo.drops.centers_L, geo.drops.radii_m, exterior=medium_ref)
     if haze is not None:
         h_top = haze.layer_height_m
         T_box = np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, spec.deck.freeboard_m - (h_top + spec.deck.freeboard_m) / 2],

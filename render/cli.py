@@ -53,12 +53,35 @@ def _grid(sets: tuple[str, ...], sweeps: tuple[str, ...], width: int | None, hei
     return grid
 
 
+class SppParam(click.ParamType):
+    """``--spp``: a whole number of samples per pixel, or ``auto``."""
+
+    name = "N|auto"
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, int) or str(value).strip().lower() == "auto":
+            return value if isinstance(value, int) else "auto"
+        try:
+            n = int(str(value).strip())
+        except ValueError:
+            n = None
+        if n is None or not 1 <= n <= MAX_SAMPLES_PER_PIXEL:
+            self.fail(f"expected a whole number of samples per pixel from 1 to {MAX_SAMPLES_PER_PIXEL} or 'auto', "
+                      f"got {value!r}", param, ctx)
+        return n
+
+
 @click.command(name="render")
 @click.argument("scenes", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @click.option("-o", "--out", "out_dir", required=True, type=click.Path(file_okay=False),
               help="Output folder; frames go to OUT/frames/<id>.{exr,png,json}.")
-@click.option("--spp", type=click.IntRange(1, MAX_SAMPLES_PER_PIXEL), default=None,
-              help="Samples per pixel (default: the scene's render.spp).")
+@click.option("--spp", type=SppParam(), default=None,
+              help="Samples per pixel, or 'auto': the fewest keeping the Monte Carlo noise under "
+                   "--target-noise-ratio of the sensor's, from pilot renders once per group of frames "
+                   "that differ only in pose (default: the scene's render.spp).")
+@click.option("--target-noise-ratio", type=click.FloatRange(0.0, 10.0, min_open=True), default=None,
+              help="With --spp auto: Monte Carlo noise over sensor noise, rms, dimensionless "
+                   "(default: the scene's render.target_noise_ratio, 0.4).")
 @click.option("--variant", type=click.Choice(KNOWN_VARIANTS), default=None,
               help="Mitsuba variant (default: $DECKMARK_RENDER_VARIANT, else CUDA with a GPU, else LLVM, else scalar).")
 @click.option("--width", type=click.IntRange(1, MAX_IMAGE_SIDE_PX), default=None,
@@ -73,7 +96,7 @@ def _grid(sets: tuple[str, ...], sweeps: tuple[str, ...], width: int | None, hei
 @click.option("--preview", "preview", type=click.Path(dir_okay=False), default=None,
               help="Also write a contact sheet PNG of every frame to this file.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def cli(scenes, out_dir, spp, variant, width, height, sets, sweeps, preview, quiet):
+def cli(scenes, out_dir, spp, target_noise_ratio, variant, width, height, sets, sweeps, preview, quiet):
     """Render SCENE.yaml files (see scenarios/render/) into OUT/frames/<id>.{exr,png,json}.
 
     Every scene is validated before anything renders. Frames already rendered are not rendered
@@ -88,7 +111,8 @@ def cli(scenes, out_dir, spp, variant, width, height, sets, sweeps, preview, qui
         check_output_file(preview, "--preview")
     grid = _grid(sets, sweeps, width, height)
     specs = [spec for path in scenes for spec in scene_grid(path, grid)]
-    records = render_batch(specs, out_dir, spp=spp, progress=not quiet, variant=variant)
+    records = render_batch(specs, out_dir, spp=spp, progress=not quiet, variant=variant,
+                           target_noise_ratio=target_noise_ratio)
     for rec in records:
         tags = rec.truth.get("tags", [])
         click.echo(json.dumps({"frame_id": rec.frame_id, "scene": rec.truth["scene"]["name"], "png": str(rec.png_path),

@@ -136,6 +136,24 @@ def spray_mesh(centers: np.ndarray, radii: np.ndarray, *, exterior=None):
     return mesh
 
 
+def spray_instances(centers: np.ndarray, radii: np.ndarray, *, exterior=None) -> dict:
+    """The droplets as instances of one unit icosphere (a ``shapegroup`` and an ``instance`` per
+    drop): the same surfaces as :func:`spray_mesh`, one small mesh in the scene's acceleration
+    structure instead of every drop's triangles. Returns scene-dictionary entries ({} for no drops)."""
+    import mitsuba as mi
+
+    if len(centers) == 0:
+        return {}
+    unit = spray_mesh(np.zeros((1, 3)), np.ones(1), exterior=exterior)
+    group = mi.load_dict({"type": "shapegroup", "drop": unit})
+    out = {}
+    for i, (c, r) in enumerate(zip(np.asarray(centers, float), np.asarray(radii, float))):
+        T = np.diag([r, r, r, 1.0])
+        T[:3, 3] = c
+        out[f"spray{i}"] = {"type": "instance", "shapegroup": group, "to_world": mi.ScalarTransform4f(T)}
+    return out
+
+
 def haze_medium(haze) -> dict:
     sigma_t = sigma_t_per_m(haze.visibility_m)
     return {"type": "homogeneous", "sigma_t": {"type": "uniform", "value": sigma_t},

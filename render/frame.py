@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from deckmark.store import check_digests, claimed, content_hash, file_digest, report_redo, source_version
+from deckmark.store import check_digests, claimed, content_hash, file_digest, report_redo, source_version, write_json
 
 from . import environment as env
 from .geometry import rng_for, scene_geometry
@@ -25,11 +25,12 @@ from .groundtruth import ground_truth
 from .load import load_scene
 from .output import finite, write_exr, write_png, write_truth
 from .samples import NOISE_RATIO, PILOT_SPP, SAMPLER, SPP_EXPONENT, next_spp, noise_ratio, path_depth
-from .scene import SceneSpec, load_marker
+from .scene import AUTO_MAX_SPP, SceneSpec, load_marker
 from .sensor import choose_exposure, sensor_image
 from .variant import ensure_variant
 
 FRAMES_DIR = "frames"
+SPP_AUTO_DIR = "spp_auto"     # the sample counts ``spp: auto`` chose, by content, beside frames/
 
 
 @dataclass(frozen=True)
@@ -120,6 +121,87 @@ def spp_for_noise_ratio(scenes, target: float = NOISE_RATIO, *, max_spp: int = 6
     return spp, ratio
 
 
+@dataclass(frozen=True)
+class SppChoice:
+    """The sample count ``spp: auto`` chose for a group of frames, and what it measured."""
+
+    spp: int
+    noise_ratio: float          # the worst Monte Carlo / sensor noise (rms) measured at ``spp``
+    target_noise_ratio: float
+    probes: tuple[str, ...]     # the names of the scenes the pilot renders traced
+    cached: bool = False        # read from the run folder, not measured now
+
+    def truth(self) -> dict:
+        """The frame's ``render.spp_auto`` record (ground truth)."""
+        return {"target_noise_ratio": self.target_noise_ratio, "noise_ratio": round(self.noise_ratio, 4),
+                "probes": list(self.probes)}
+
+
+# what does not change a scene's class for the sample count: where the camera is, the waves'
+# time and phase, the noise's seed and the frame's name (the lighting, sea, marker and camera do)
+_NOT_CLASS = ("name", "seed", "world_seed", "pose", "motion")
+
+
+def spp_class(scene: SceneSpec) -> str:
+    """The content hash grouping frames that share one ``spp: auto`` choice: the scene without
+    its pose, motion, seeds, name and sample count."""
+    d = {k: v for k, v in scene.to_dict().items() if k not in _NOT_CLASS}
+    d["render"] = {k: v for k, v in d["render"].items() if k != "spp"}
+    return content_hash("spp-class/1", d)
+
+
+def spp_probes(scenes) -> list[SceneSpec]:
+    """The frames a group's pilot renders trace: its nearest and farthest frames with a marker
+    (edges, where the Monte Carlo noise is, change in number and size with range), else its first."""
+    scenes = list(scenes)
+    marked = [s for s in scenes if s.marker is not None]
+    if not marked:
+        return scenes[:1]
+    near = min(marked, key=lambda s: s.pose.range_m)
+    far = max(marked, key=lambda s: s.pose.range_m)
+    return [near] if far is near else [near, far]
+
+
+def choose_spp(scenes, cache_dir: str | Path | None, *, target: float = NOISE_RATIO,
+               max_spp: int = AUTO_MAX_SPP) -> SppChoice:
+    """The sample count for a group of frames from pilot renders of its probes, cached by content.
+
+    Parameters
+    ----------
+    scenes : list of SceneSpec
+        The group (:func:`spp_probes` picks the frames traced).
+    cache_dir : path or None
+        The run folder: the choice is kept in ``cache_dir/spp_auto/<hash>.json`` (the hash of the
+        probes, the target, the variant and this package's code), so a resumed run measures nothing.
+    target : float
+        Monte Carlo noise over sensor noise (rms), dimensionless.
+    max_spp : int
+    """
+    import mitsuba as mi
+
+    probes = spp_probes(scenes)
+    if not probes:
+        raise ValueError("no scenes to choose a sample count for")
+    v = ensure_variant()
+    key = content_hash("spp-auto/1", [spp_class(p) for p in probes], [p.to_dict()["pose"] for p in probes],
+                       [p.to_dict()["motion"] for p in probes], [p.seed for p in probes], float(target),
+                       int(max_spp), v, mi.__version__, code_version())
+    path = Path(cache_dir) / SPP_AUTO_DIR / f"{key}.json" if cache_dir is not None else None
+    if path is not None and path.is_file():
+        try:
+            rec = json.loads(path.read_text())
+            return SppChoice(int(rec["spp"]), float(rec["noise_ratio"]), float(rec["target_noise_ratio"]),
+                             tuple(rec["probes"]), cached=True)
+        except (OSError, ValueError, KeyError, TypeError):
+            pass   # a cut-short record: measure again and replace it
+    spp, ratio = spp_for_noise_ratio(probes, target, max_spp=max_spp)
+    choice = SppChoice(spp, ratio, float(target), tuple(f"{p.name} at {p.pose.range_m:g} m" for p in probes))
+    if path is not None:
+        write_json(path, {"spp": spp, "noise_ratio": ratio, "target_noise_ratio": float(target),
+                          "probes": list(choice.probes), "variant": v})
+    return choice
+
+
 @lru_cache(maxsize=8)
 def pixel_directions(camera) -> tuple[np.ndarray, np.ndarray]:
     """(H, W, 3) unit ray directions of every pixel centre (camera frame), and (H, W) whether the
@@ -170,21 +252,25 @@ def _record(out: Path, fid: str, truth: dict, **kw) -> FrameRecord:
     return FrameRecord(fid, out / f"{fid}.png", out / f"{fid}.exr", out / f"{fid}.json", truth, **kw)
 
 
-def render_frame(scene: SceneSpec | str | Path | dict, out_dir: str | Path, *, spp: int | None = None,
-                 variant: str | None = None, renderer=None) -> FrameRecord:
+def render_frame(scene: SceneSpec | str | Path | dict, out_dir: str | Path, *, spp: int | str | None = None,
+                 variant: str | None = None, renderer=None, spp_choice: SppChoice | None = None) -> FrameRecord:
     """Render a frame into ``out_dir/frames/`` (or return it if already there).
 
     Parameters
     ----------
     scene : SceneSpec, or a path or dict for :func:`load_scene`
     out_dir : path
-    spp : int, optional
-        Samples per pixel; default the scene's ``render.spp``.
+    spp : int or "auto", optional
+        Samples per pixel; default the scene's ``render.spp``. ``"auto"`` measures this frame
+        alone (:func:`choose_spp`, cached in ``out_dir``); a batch chooses once per group instead
+        and passes the count with ``spp_choice``.
     variant : str, optional
         Mitsuba variant for this process (the first call decides; see ``variant.py``).
     renderer : sequence.SequenceRenderer, optional
         Renders the radiance by moving the scene it loaded for the previous frame of a
         sequence (``render/sequence.py``) instead of loading this one afresh.
+    spp_choice : SppChoice, optional
+        How ``spp`` was chosen (``spp: auto``), written to the truth's ``render.spp_auto``.
 
     Returns
     -------
@@ -194,7 +280,11 @@ def render_frame(scene: SceneSpec | str | Path | dict, out_dir: str | Path, *, s
         scene = load_scene(scene)
     t_start = time.perf_counter()
     v = ensure_variant(variant)
-    spp = int(spp or scene.render.spp)
+    spp = spp or scene.render.spp
+    if spp == "auto":
+        spp_choice = choose_spp([scene], out_dir, target=scene.render.target_noise_ratio)
+        spp = spp_choice.spp
+    spp = int(spp)
     depth = path_depth(scene)
     if spp != scene.render.spp or depth != scene.render.max_depth:
         # the depth the content asks for, written out: the frame's id and truth name it
@@ -211,11 +301,11 @@ def render_frame(scene: SceneSpec | str | Path | dict, out_dir: str | Path, *, s
         truth = cached_truth(out, fid, report=False) if rec_json.exists() else None
         if truth is not None:
             return _record(out, fid, truth, rendered=False, total_s=time.perf_counter() - t_start)
-        return _render_new(scene, out, fid, v, spp, array, t_start, renderer)
+        return _render_new(scene, out, fid, v, spp, array, t_start, renderer, spp_choice)
 
 
 def _render_new(scene: SceneSpec, out: Path, fid: str, v: str, spp: int, array, t_start: float,
-                renderer=None) -> FrameRecord:
+                renderer=None, spp_choice: SppChoice | None = None) -> FrameRecord:
     rec_json = out / f"{fid}.json"
     geo = scene_geometry(scene, array)
     radiance, render_s = (renderer.render if renderer is not None else render_radiance)(scene, geo, spp)
@@ -226,7 +316,8 @@ def _render_new(scene: SceneSpec, out: Path, fid: str, v: str, spp: int, array, 
     exposure = dataclasses.replace(exposure, saturated_fraction=float(np.mean(image == 255)))
     truth = {"frame_id": fid, "scene": scene.to_dict(), **ground_truth(scene, geo, exposure),
              "render": {"spp": spp, "max_depth": scene.render.max_depth, "sampler": SAMPLER, "variant": v,
-                        "code_version": code_version()},
+                        "code_version": code_version(),
+                        **({"spp_auto": spp_choice.truth()} if spp_choice is not None else {})},
              "files": {"png": f"{fid}.png", "exr": f"{fid}.exr"}}
     truth = finite(truth)
     write_exr(out / f"{fid}.exr", radiance)

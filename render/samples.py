@@ -72,9 +72,10 @@ def path_depth(spec: SceneSpec) -> int:
     return DEPTH_SUNLIT
 
 
-def sampler_dict(spp: int) -> dict:
-    """The Mitsuba sampler of a frame at ``spp`` samples per pixel."""
-    return {"type": SAMPLER, "sample_count": int(spp)}
+def sampler_dict(spp: int | str) -> dict:
+    """The Mitsuba sampler of a frame at ``spp`` samples per pixel (``"auto"``, not yet chosen:
+    :data:`PILOT_SPP`; ``mi.render`` is given the count it traces in any case)."""
+    return {"type": SAMPLER, "sample_count": PILOT_SPP if spp == "auto" else int(spp)}
 
 
 def noise_ratio(a: np.ndarray, b: np.ndarray, spec: SceneSpec, shutter_s: float) -> float:
@@ -103,9 +104,20 @@ def noise_ratio(a: np.ndarray, b: np.ndarray, spec: SceneSpec, shutter_s: float)
     return float(np.sqrt(np.mean(mc ** 2)) / np.sqrt(np.mean(sensor ** 2)))
 
 
+def traced_spp(spp: int) -> int:
+    """The samples per pixel Mitsuba's multijitter sampler traces when asked for ``spp``: a grid of
+    floor(sqrt(spp)) rows and as many columns as cover ``spp`` (it rounds 22 up to 24, 5 to 6)."""
+    rows = max(1, math.isqrt(int(spp)))
+    return rows * -(-int(spp) // rows)
+
+
 def next_spp(spp: int, ratio: float, target: float = NOISE_RATIO, exponent: float = SPP_EXPONENT,
              *, max_spp: int = 64) -> int:
     """The sample count whose noise ratio should reach ``target``, from ``ratio`` measured at ``spp``
-    and the noise falling as spp^-``exponent``; at least one more than ``spp``, at most ``max_spp``."""
+    and the noise falling as spp^-``exponent``; at least one more than ``spp``, at most ``max_spp``;
+    a count the sampler traces as asked (:func:`traced_spp`), so the count measured is the one named."""
     wanted = math.ceil(spp * (ratio / target) ** (1.0 / max(exponent, 0.25)))
-    return int(min(max_spp, max(wanted, spp + 1)))
+    n = int(min(max_spp, max(wanted, spp + 1)))
+    while traced_spp(n) != n and n < max_spp:
+        n += 1
+    return n if traced_spp(n) == n else int(min(max_spp, spp + 1))

@@ -565,9 +565,34 @@ class HazeSpec(_Model):
     phase_g: float = Field(0.7, gt=-1.0, lt=1.0)  # Henyey-Greenstein asymmetry
 
 
+def _spp_value(v):
+    """A whole number of samples per pixel, or ``auto``: one message for both (not a union's two)."""
+    if v == "auto":
+        return v
+    if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= MAX_SAMPLES_PER_PIXEL:
+        raise ValueError(f"expected a whole number of samples per pixel from 1 to {MAX_SAMPLES_PER_PIXEL} or 'auto'")
+    return v
+
+
+AUTO_MAX_SPP = 64     # the most samples per pixel ``spp: auto`` chooses (and the frame-size check assumes)
+
+
 class RenderSpec(_Model):
-    spp: int = Field(16, ge=1, le=MAX_SAMPLES_PER_PIXEL)
+    """How a frame is traced.
+
+    ``spp`` is samples per pixel, or ``auto``: the fewest that keep the Monte Carlo noise's rms at
+    most ``target_noise_ratio`` times the sensor's own noise's rms (dimensionless), measured by
+    pilot renders (``frame.choose_spp``; at most :data:`AUTO_MAX_SPP`).
+    """
+
+    spp: Annotated[int | Literal["auto"], BeforeValidator(_spp_value)] = 16
+    target_noise_ratio: float = Field(0.4, gt=0.0, le=10.0)   # samples.NOISE_RATIO; only for spp: auto
     max_depth: int | None = Field(None, ge=2, le=32)   # None: from the scene's content (samples.path_depth)
+
+    @property
+    def spp_bound(self) -> int:
+        """The most samples per pixel a frame of this spec may trace (``auto``: :data:`AUTO_MAX_SPP`)."""
+        return AUTO_MAX_SPP if self.spp == "auto" else int(self.spp)
 
 
 class SceneSpec(_Model):
@@ -609,9 +634,9 @@ class SceneSpec(_Model):
             if w * h > MAX_IMAGE_PIXELS:
                 raise ValueError(f"camera: {w} x {h} = {w * h:,} pixels; expected at most {MAX_IMAGE_PIXELS:,} "
                                  f"(4096 x 4096)")
-            samples = w * h * self.render.spp
+            samples = w * h * self.render.spp_bound
             if samples > MAX_SAMPLES_PER_FRAME:
-                raise ValueError(f"render: {w} x {h} pixels x {self.render.spp} spp = {samples:,} samples a frame; "
+                raise ValueError(f"render: {w} x {h} pixels x {self.render.spp_bound} spp = {samples:,} samples a frame; "
                                  f"expected at most {MAX_SAMPLES_PER_FRAME:,} (about 3.5 minutes a frame at the "
                                  f"5 million samples a second measured on 2 cores)")
         return self

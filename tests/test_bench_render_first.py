@@ -38,3 +38,27 @@ def test_auto_spp_renders_every_frame_at_the_measured_count(tmp_path):
     probes = [min(positives, key=lambda s: s.pose.range_m), max(positives, key=lambda s: s.pose.range_m)]
     assert max(measured_noise_ratio(s, spp) for s in probes) <= NOISE_RATIO
     assert spp == 4 or max(measured_noise_ratio(s, spp // 2) for s in probes) > NOISE_RATIO
+    # the choice is kept in the run folder and named in run.json and every frame's truth
+    meta = json.loads((tmp_path / "run.json").read_text())
+    assert meta["spp"] == spp and meta["spp_auto"]["target_noise_ratio"] == NOISE_RATIO
+    assert len(list((tmp_path / "spp_auto").glob("*.json"))) == 1
+
+
+def test_a_resumed_auto_run_measures_nothing_again(tmp_path):
+    # the scenario's own spp: auto; a second run finds the choice (and every frame) in the folder
+    import json
+
+    from deckmark.render.frame import SPP_AUTO_DIR
+    from deckmark.scenario import load_scenario
+
+    sc = load_scenario(TINY)
+    sc = sc.model_copy(update={"spp": "auto", "target_noise_ratio": 0.6})
+    first = run_scenario(sc, tmp_path, progress=False)
+    (choice,) = (tmp_path / SPP_AUTO_DIR).glob("*.json")
+    stamp = choice.stat().st_mtime_ns
+    again = run_scenario(sc, tmp_path, progress=False)
+    assert first.frames_rendered == 6 and again.frames_rendered == 0
+    assert choice.stat().st_mtime_ns == stamp
+    truth = json.loads(next((tmp_path / "frames").glob("*.json")).read_text())
+    assert truth["render"]["spp_auto"]["target_noise_ratio"] == 0.6
+    assert truth["render"]["spp"] == json.loads(choice.read_text())["spp"]

@@ -38,7 +38,9 @@ def test_ready_scenarios_load():
     (_minimal(sweep={"grid": {"pose.range_m": []}}), "sweep.grid", "non-empty list"),
     (_minimal(sweep={"random": {"pose.range_m": {"uniform": [3, 1]}}}), "sweep.random.pose.range_m", "low <= high"),
     (_minimal(sweep={"random": {"x": {"uniform": [0, 1], "choice": [1]}}}), "sweep.random.x", "exactly one"),
-    (_minimal(spp=0), "spp", "greater than or equal to 1"),
+    (_minimal(spp=0), "spp", "from 1 to 4096 or 'auto'"),
+    (_minimal(spp="some"), "spp", "'auto'"),
+    (_minimal(target_noise_ratio=0), "target_noise_ratio", "greater than 0"),
     (_minimal(layouts=[]), "layouts", "at least 1"),
     (_minimal(layouts=[{"name": "a"}, {"name": "a"}]), None, "unique"),
     (_minimal(layouts=[{"name": "negatives"}]), None, "reserved"),
@@ -333,3 +335,9 @@ def test_emulated_frames_span_the_ranges():
     assert per_range == {1.0: 3, 2.0: 3, 4.0: 2, 8.0: 2}
     assert _armcost_sample(ranges, 100) == set(range(len(ranges)))
     assert _armcost_sample(ranges, 0) == set() and _armcost_sample([], 5) == set()
+
+
+def test_spp_auto_and_its_target_have_defaults():
+    sc = load_scenario(_minimal(spp="auto"), source="t.yaml")
+    assert sc.spp == "auto" and sc.target_noise_ratio == 0.4   # the default ratio
+    assert load_scenario(_minimal(), source="t.yaml").spp is None

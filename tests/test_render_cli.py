@@ -55,3 +55,18 @@ def test_render_cli_bad_input_is_one_line_and_writes_nothing(tmp_path):
     (tmp_path / "file").write_text("")
     res = _run(hover, "-o", str(tmp_path / "file" / "out"), "--spp", "1")   # found before rendering
     assert res.returncode == 2 and "field 'out_dir': cannot create the frames folder" in res.stderr, res.stderr
+
+
+def test_render_cli_spp_auto_and_a_bad_spp(tmp_path):
+    # --spp auto: one pilot choice for the two ranges (one scene class), in the truth of both
+    args = [str(ROOT / "scenarios/render/thesis-faceon.yaml"), "-o", str(tmp_path), "--spp", "auto",
+            "--target-noise-ratio", "0.8", "--width", "160", "--height", "120", "--quiet",
+            "--sweep", "pose.range_m=1.0,1.5"]
+    res = _run(*args)
+    assert res.returncode == 0, res.stderr
+    truths = [json.loads(p.read_text())["render"] for p in (tmp_path / "frames").glob("*.json")]
+    assert len(truths) == 2 and len({t["spp"] for t in truths}) == 1
+    assert all(t["spp_auto"]["target_noise_ratio"] == 0.8 and t["spp_auto"]["noise_ratio"] <= 0.8 for t in truths)
+    assert len(list((tmp_path / "spp_auto").glob("*.json"))) == 1
+    bad = _run(args[0], "-o", str(tmp_path), "--spp", "lots")
+    assert bad.returncode == 2 and "--spp" in bad.stderr and "'auto'" in bad.stderr

@@ -47,3 +47,70 @@ def test_the_truth_names_the_spp_depth_and_sampler(tmp_path):
     rec = render_frame(load_scene(HOVER, overrides=TINY), tmp_path, spp=3)
     assert rec.truth["render"]["spp"] == 3 and rec.truth["render"]["max_depth"] == 3
     assert rec.truth["render"]["sampler"] == "multijitter" and rec.truth["scene"]["render"]["max_depth"] == 3
+
+
+def test_the_counts_named_are_the_counts_the_sampler_traces():
+    # Mitsuba's multijitter sampler rounds a count up to a grid (22 -> 24): the rule picks only
+    # counts it traces as asked, so the spp measured and recorded is the spp traced
+    import mitsuba as mi
+
+    from deckmark.render.samples import next_spp, traced_spp
+
+    ensure_variant()
+    for n in (1, 4, 5, 9, 10, 16, 17, 22, 25, 40, 64):
+        s = mi.load_dict({"type": "multijitter", "sample_count": n})
+        assert s.sample_count() == traced_spp(n), n
+    for spp, ratio in ((4, 0.76), (9, 0.41), (16, 0.5), (4, 3.0)):
+        n = next_spp(spp, ratio)
+        assert traced_spp(n) == n and spp < n <= 64
+
+
+def test_spp_auto_is_chosen_once_per_scene_class_and_kept_in_the_run_folder(tmp_path):
+    # render.spp: auto over two ranges and two sun elevations: one choice per sun (a scene class),
+    # both ranges of a class at its count, the count and its measured ratio in the truth; a second
+    # run reads the choices back (no pilot render) and renders nothing
+    import json
+
+    from deckmark.render.batch import render_batch, scene_grid
+    from deckmark.render.frame import SPP_AUTO_DIR, choose_spp
+
+    base = load_scene(HOVER, overrides={**TINY, "render.spp": "auto"})
+    specs = scene_grid(base, {"sun.elevation_deg": [30, 70], "pose.range_m": [1.5, 2.5]})
+    records = render_batch(specs, tmp_path, progress=False)
+    assert len(list((tmp_path / SPP_AUTO_DIR).glob("*.json"))) == 2
+    by_sun = {}
+    for spec, rec in zip(specs, records):
+        r = rec.truth["render"]
+        assert r["spp_auto"]["target_noise_ratio"] == NOISE_RATIO and r["spp_auto"]["noise_ratio"] <= NOISE_RATIO
+        by_sun.setdefault(spec.sun.elevation_deg, set()).add(r["spp"])
+        assert rec.truth["scene"]["render"]["spp"] == r["spp"]      # the count, not "auto", names the frame
+    assert all(len(v) == 1 for v in by_sun.values())
+    group = [s for s in specs if s.sun.elevation_deg == 30]
+    again = choose_spp(group, tmp_path)
+    assert again.cached and again.spp == by_sun[30].pop()
+    assert not any(r.rendered for r in render_batch(specs, tmp_path, progress=False))
+    rec = json.loads(next((tmp_path / SPP_AUTO_DIR).glob("*.json")).read_text())
+    assert rec["spp"] >= 4 and rec["noise_ratio"] <= NOISE_RATIO
+
+
+def test_a_looser_target_takes_fewer_samples(tmp_path):
+    from deckmark.render.frame import choose_spp
+
+    spec = load_scene(HOVER, overrides=TINY)
+    tight, loose = choose_spp([spec], None, target=0.3), choose_spp([spec], None, target=0.8)
+    assert loose.spp < tight.spp and tight.noise_ratio <= 0.3 and loose.noise_ratio <= 0.8
+
+
+def test_spp_auto_and_its_target_in_the_scene_spec():
+    from deckmark.errors import DeckmarkError
+
+    spec = load_scene(HOVER, overrides={**TINY, "render.spp": "auto", "render.target_noise_ratio": 0.3})
+    assert spec.render.spp == "auto" and spec.render.target_noise_ratio == 0.3
+    assert load_scene(HOVER).render.target_noise_ratio == NOISE_RATIO
+    for bad in ({"render.spp": "many"}, {"render.target_noise_ratio": 0}):
+        try:
+            load_scene(HOVER, overrides={**TINY, **bad})
+        except DeckmarkError as exc:
+            assert "render" in str(exc) and "thesis-hover.yaml" in str(exc), str(exc)
+        else:
+            raise AssertionError(bad)

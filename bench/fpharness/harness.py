@@ -82,6 +82,10 @@ def prepare_sources(config: HarnessConfig, out_dir: Path) -> tuple[tuple[stream.
     from deckmark.render.frame import render_frame  # deckmark.render loads first: it finds LLVM for Dr.Jit
 
     frames_root = Path(config.frames_dir) if config.frames_dir else out_dir / "sources"
+    if spp == "auto":   # once for the negatives, as a bench run chooses it once (bench.sweep)
+        from deckmark.render.frame import choose_spp
+
+        spp = choose_spp(scenes, frames_root, target=sc.target_noise_ratio).spp
     checker = _ExactCodeChecker(config)
     sources, dropped = [], []
     bar = _bar(config.progress, total=len(scenes), desc="render negatives", unit="frame")
