@@ -145,12 +145,12 @@ def spray_instances(centers: np.ndarray, radii: np.ndarray, *, exterior=None) ->
     if len(centers) == 0:
         return {}
     unit = spray_mesh(np.zeros((1, 3)), np.ones(1), exterior=exterior)
-    group = mi.load_dict({"type": "shapegroup", "drop": unit})
-    out = {}
+    out: dict = {"spray_drop": {"type": "shapegroup", "drop": unit}}   # referred to by its id
     for i, (c, r) in enumerate(zip(np.asarray(centers, float), np.asarray(radii, float))):
         T = np.diag([r, r, r, 1.0])
         T[:3, 3] = c
-        out[f"spray{i}"] = {"type": "instance", "shapegroup": group, "to_world": mi.ScalarTransform4f(T)}
+        out[f"spray{i}"] = {"type": "instance", "shapegroup": {"type": "ref", "id": "spray_drop"},
+                            "to_world": mi.ScalarTransform4f(T)}
     return out
 
 

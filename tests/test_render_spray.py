@@ -65,3 +65,30 @@ def test_print_contrast_through_spray_follows_beer_lambert(tmp_path):
     # and the truth's share of the tag seen past the drops is the same Beer-Lambert transmittance
     assert rec.truth["tags"][0]["visible_fraction"] == pytest.approx(T, abs=0.05)
     assert rec.truth["spray"]["extinction_per_m"] == pytest.approx(-math.log(T) / 1.1)
+
+
+def test_instanced_drops_render_the_merged_drops(monkeypatch):
+    # the drops as instances of one unit icosphere are the same surfaces as the merged mesh:
+    # one seed's renders agree to float rounding (a drop's triangles moved by 1e-7 m at most)
+    from deckmark.render import build
+    from deckmark.render.frame import render_radiance
+    from deckmark.render.geometry import scene_geometry
+    from deckmark.render.variant import ensure_variant
+
+    ensure_variant()
+    spec = load_scene("scenarios/render/thesis-hover.yaml",
+                      overrides={"camera.width_px": 160, "camera.height_px": 120, "camera.distortion": False,
+                                 "spray.density_m3": 200.0, "pose.range_m": 1.5})
+    geo = scene_geometry(spec)
+    assert len(geo.drops.radii_m) >= 5
+    images = {}
+    for kind in ("merged", "instanced"):
+        monkeypatch.setattr(build, "SPRAY_GEOMETRY", kind)
+        d = build.scene_dict(spec, geo)
+        assert ("spray" in d) == (kind == "merged") and ("spray_drop" in d) == (kind == "instanced")
+        images[kind], _ = render_radiance(spec, geo, 4)
+    ref = float(np.percentile(images["merged"], 99))
+    differ = np.abs(images["merged"] - images["instanced"]) > 1e-3 * ref
+    assert np.mean(differ) < 0.002, np.mean(differ)
+    with_none = spec.model_copy(update={"spray": None})
+    assert not any(k.startswith("spray") for k in build.scene_dict(with_none, scene_geometry(with_none)))

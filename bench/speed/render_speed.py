@@ -58,6 +58,8 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=1, help="alternated rounds of every measurement (default 1)")
     ap.add_argument("--frames", type=int, default=None,
                     help="positive frames of the bench run (default: the scenario's, 42 + 6 negatives)")
+    ap.add_argument("--spray-drops", type=int, default=200,
+                    help="drops of the merged-against-instanced spray measurement (default 200)")
     ap.add_argument("--skip-bench", action="store_true", help="single frames and quality only")
     ap.add_argument("--skip-frames", action="store_true", help="the bench run and quality only")
     ap.add_argument("--variant", default=None, help="Mitsuba variant (default: the best available here)")
@@ -149,7 +151,8 @@ def worker(job: dict) -> dict:
         from deckmark.scenario import load_scenario
 
         sc = load_scenario(BENCH_SCENARIO)
-        sc = sc.model_copy(update={"armcost": sc.armcost.model_copy(update={"enabled": False})})
+        sc = sc.model_copy(update={"armcost": sc.armcost.model_copy(update={"enabled": False}),
+                                   "overrides": {**sc.overrides, **job.get("overrides", {})}})
         if job.get("frames"):
             sc = sc.with_frames(job["frames"])
         spp = job["spp"]
@@ -161,7 +164,7 @@ def worker(job: dict) -> dict:
                 if spp == "auto":
                     from deckmark.bench.sweep import _spp_by_noise
 
-                    spp = _spp_by_noise(plan)
+                    spp = _spp_by_noise(plan, Path(tmp), sc.target_noise_ratio).spp
                 t2 = time.perf_counter()
                 for scene in plan.scenes:
                     render_frame(scene, tmp, spp=spp)
@@ -179,6 +182,10 @@ def worker(job: dict) -> dict:
         return quality(job)
     if kind == "lens":
         return lens(job)
+    if kind == "spray":
+        return spray(job)
+    if kind == "haze":
+        return haze(job)
     raise ValueError(kind)
 
 
@@ -217,6 +224,141 @@ def lens(job: dict) -> dict:
         for name, (spec, mode) in cases.items():
             times[name].append(render(spec, mode))
     return {name: statistics.median(t) for name, t in times.items()}
+
+
+def spray(job: dict) -> dict:
+    """``drops`` spray drops as one merged mesh (today) and as instances of one drop, in one process,
+    renders interleaved (this checkout's code, its depth 4): medians of ``reps`` renders of the
+    same frame, kernels built beforehand, and the largest pixel difference between the two
+    geometries' renders at one seed (the same surfaces: only float rounding differs)."""
+    import drjit as dr
+    import mitsuba as mi
+
+    from deckmark.render import build
+    from deckmark.render.geometry import scene_geometry
+    from deckmark.render.load import load_scene
+
+    size = {"camera.width_px": job["width"], "camera.height_px": job["height"], "camera.distortion": False}
+    probe = load_scene(HOVER_SCENE, overrides={**size, "spray.density_m3": 1.0})
+    spec = load_scene(HOVER_SCENE, overrides={**size, "spray.density_m3": job["drops"] / scene_geometry(probe).drops.volume_m3})
+    geo = scene_geometry(spec)
+    saved = build.SPRAY_GEOMETRY
+    out: dict = {"drops": int(len(geo.drops.radii_m))}
+    first: dict[str, float] = {}
+
+    def render(kind):
+        build.SPRAY_GEOMETRY = kind
+        try:
+            t0 = time.perf_counter()
+            img = np.array(mi.render(mi.load_dict(build.scene_dict(spec, geo)), seed=spec.seed, spp=16))
+            dr.sync_thread()
+            return time.perf_counter() - t0, img
+        finally:
+            build.SPRAY_GEOMETRY = saved
+
+    kinds = ("merged", "instanced")
+    images = {}
+    for k in kinds:
+        first[k], images[k] = render(k)
+    out["first_s"] = first
+    times: dict[str, list[float]] = {k: [] for k in kinds}
+    for _ in range(job["reps"]):
+        for k in kinds:
+            times[k].append(render(k)[0])
+    out.update({k: statistics.median(t) for k, t in times.items()})
+    ref = float(np.percentile(images["merged"], 99))
+    out["max_rel_diff"] = float(np.max(np.abs(images["merged"] - images["instanced"])) / ref)
+    out["mean_rel_diff"] = float(np.mean(np.abs(images["merged"] - images["instanced"])) / ref)
+    return out
+
+
+HAZE_MODELS = {            # name: the scene's haze and render fields
+    "volume, depth 4 (today)": {"haze.model": "volume", "render.max_depth": 4},
+    "volume, depth 3 (single scattering)": {"haze.model": "volume", "render.max_depth": 3},
+    "Koschmieder": {"haze.model": "koschmieder"},
+}
+
+
+def haze(job: dict) -> dict:
+    """Haze (20 m visibility, thesis hover, pinhole) three ways against a volume reference, in one
+    process (this checkout's code): each model's render time at 16 spp (interleaved, medians of
+    ``reps``, kernels built beforehand) and its per-pixel error against the volume traced at
+    ``ref_spp`` (today's volume, depth 4, converged), in 8-bit numbers at the reference's metered
+    exposure, beside the sensor's noise; and libapriltag on each model's frame and on the
+    reference through the sensor (tags decoded, worst corner error against the truth)."""
+    import drjit as dr
+    import mitsuba as mi
+
+    from deckmark.bench.detect import DetectorConfig, make_detector
+    from deckmark.render import build
+    from deckmark.render.frame import render_frame, render_radiance
+    from deckmark.render.geometry import scene_geometry
+    from deckmark.render.load import load_scene
+    from deckmark.render.sensor import choose_exposure, dn_per_electron, electrons, noise_std_dn
+
+    size = {"camera.width_px": job["width"], "camera.height_px": job["height"], "camera.distortion": False,
+            "haze.visibility_m": 20}
+    ref_spec = load_scene(HOVER_SCENE, overrides={**size, "render.max_depth": 4})
+    geo = scene_geometry(ref_spec)
+    ref, _ = render_radiance(ref_spec, geo, job["ref_spp"])
+    exposure = choose_exposure(ref, ref_spec, geo.exposure_s)
+    g = dn_per_electron(ref_spec, exposure.gain)
+
+    def dn(radiance):
+        return electrons(radiance, ref_spec, exposure.exposure_s) * g
+
+    ref_dn = dn(ref)
+    seen = (ref_dn > 2) & (ref_dn < 250)
+    sensor_rms = float(np.sqrt(np.mean([noise_std_dn(m, ref_spec, gain=exposure.gain) ** 2
+                                        for m in ref_dn[seen][::7]])))
+    specs = {name: load_scene(HOVER_SCENE, overrides={**size, **over}) for name, over in HAZE_MODELS.items()}
+    out: dict = {"sensor_rms_dn": sensor_rms, "ref_spp": job["ref_spp"], "models": {}}
+
+    def timed(spec):
+        d = build.scene_dict(spec, scene_geometry(spec))
+        t0 = time.perf_counter()
+        np.array(mi.render(mi.load_dict(d), seed=spec.seed, spp=16))
+        dr.sync_thread()
+        return time.perf_counter() - t0
+
+    base = load_scene(HOVER_SCENE, overrides={k: v for k, v in size.items() if not k.startswith("haze")})
+    cases = {"no haze (base)": base, **specs}
+    for spec in cases.values():
+        timed(spec)
+    times: dict[str, list[float]] = {name: [] for name in cases}
+    for _ in range(job["reps"]):
+        for name, spec in cases.items():
+            times[name].append(timed(spec))
+    out["base_s"] = statistics.median(times["no haze (base)"])
+    with tempfile.TemporaryDirectory() as tmp, \
+            make_detector(DetectorConfig(family="tagCustom48h12[0-3]", bits_corrected=2)) as det:
+        import cv2
+
+        for name, spec in specs.items():
+            radiance, _ = render_radiance(spec, scene_geometry(spec), 16)
+            err = (dn(radiance) - ref_dn)[seen]
+            rec = render_frame(spec, tmp, spp=16)
+            found = det.detect(cv2.imread(str(rec.png_path), cv2.IMREAD_GRAYSCALE))
+            truth = {t["id"]: np.asarray(t["corners_px"], float) for t in rec.truth["tags"]}
+            errs = [float(np.max(np.hypot(*(np.asarray(d.corners_px, float) - truth[d.id]).T)))
+                    for d in found if d.id in truth]
+            if "truth" not in out:   # the reference through the same sensor, decoded the same way
+                from deckmark.render.geometry import rng_for
+                from deckmark.render.sensor import sensor_image
+
+                img = sensor_image(ref, ref_spec, exposure, rng=rng_for(ref_spec.seed, "sensor"))
+                ref_found = det.detect(np.ascontiguousarray(img))
+                ref_errs = [float(np.max(np.hypot(*(np.asarray(d.corners_px, float) - truth[d.id]).T)))
+                            for d in ref_found if d.id in truth]
+                out["truth"] = True
+                out["reference"] = {"decoded": len(ref_errs), "tags": len(truth),
+                                    "worst_corner_px": max(ref_errs) if ref_errs else math.nan}
+            out["models"][name] = {
+                "s": statistics.median(times[name]), "bias_dn": float(np.mean(err)),
+                "median_abs_dn": float(np.median(np.abs(err))), "p99_abs_dn": float(np.percentile(np.abs(err), 99)),
+                "rms_dn": float(np.sqrt(np.mean(err ** 2))), "decoded": len(errs), "tags": len(truth),
+                "worst_corner_px": max(errs) if errs else math.nan}
+    return out
 
 
 def render_span(out: Path) -> float:
@@ -304,15 +446,44 @@ def compare(args) -> None:
             print(f"lens in one process, renders interleaved, medians of {3 * args.reps}: " + ", ".join(
                 f"{name} {t:.3f} s ({t / medians['pinhole']:.2f}x)" for name, t in medians.items()))
 
+        if not args.skip_frames:
+            # on LLVM the first render's kernel build grows with the instances (~0.1 s each here: 3,000
+            # drops did not finish in 300 s), so the instanced drops are timed at a few hundred
+            sp = run({"kind": "spray", "reps": args.reps, "width": args.width, "height": args.height,
+                      "drops": args.spray_drops}, False)
+            print(f"spray in one process, {sp['drops']} drops, depth 4: first render (kernel build) merged mesh "
+                  f"{sp['first_s']['merged']:.1f} s, instances of one drop {sp['first_s']['instanced']:.1f} s; then, "
+                  f"renders interleaved, medians of {args.reps}: merged {sp['merged']:.3f} s, instanced "
+                  f"{sp['instanced']:.3f} s ({sp['instanced'] / sp['merged']:.2f}x merged); the two images differ by at "
+                  f"most {sp['max_rel_diff']:.2e} of the 99th-percentile pixel (mean {sp['mean_rel_diff']:.2e})")
+            hz_size = (args.width // 2, args.height // 2)    # the 64-spp volume reference at 640x480 takes minutes
+            hz = run({"kind": "haze", "reps": args.reps, "width": hz_size[0], "height": hz_size[1],
+                      "ref_spp": 64}, False)
+            print(f"\nhaze, 20 m visibility, {hz_size[0]}x{hz_size[1]}, one process, renders interleaved, 16 spp "
+                  f"(error: per pixel against today's volume at {hz['ref_spp']} spp, depth 4, in 8-bit numbers; "
+                  f"sensor noise rms {hz['sensor_rms_dn']:.2f} DN); the reference itself decodes "
+                  f"{hz['reference']['decoded']}/{hz['reference']['tags']} tags, worst corner "
+                  f"{hz['reference']['worst_corner_px']:.3f} px")
+            print(f"{'model':<38}{'s':>7}{'x base':>8}{'bias':>7}{'|err| med':>10}{'p99':>7}{'rms':>7}"
+                  f"{'decoded':>9}{'worst corner px':>17}")
+            for name, m in hz["models"].items():
+                print(f"{name:<38}{m['s']:>7.3f}{m['s'] / hz['base_s']:>8.2f}{m['bias_dn']:>7.2f}"
+                      f"{m['median_abs_dn']:>10.2f}{m['p99_abs_dn']:>7.2f}{m['rms_dn']:>7.2f}"
+                      f"{str(m['decoded']) + '/' + str(m['tags']):>9}{m['worst_corner_px']:>17.3f}")
+
         if not args.skip_bench:
-            runs: dict[str, list] = {k: [] for k in ("today loop", "today bench", "new loop", "new bench")}
+            keys = ("today loop", "today bench", "new loop", "new bench", "new loop, today's scene",
+                    "new bench, today's scene")
+            runs: dict[str, list] = {k: [] for k in keys}
             for r in range(args.rounds):
                 for key in (list(runs) if r % 2 == 0 else list(runs)[::-1]):
                     today = key.startswith("today")
-                    runs[key].append(run({"kind": key.split()[1], "spp": 16 if today else "auto",
-                                          "frames": args.frames}, today))
+                    # today's path has no water and no Perez sky: the new one with both off renders its scene
+                    over = {"sea.surface": "diffuse", "sky.model": "uniform"} if "today's scene" in key else {}
+                    runs[key].append(run({"kind": key.split()[1].rstrip(","), "spp": 16 if today else "auto",
+                                          "frames": args.frames, "overrides": over}, today))
             print(f"\nthesis-hover bench run (ARM cost off), load average {os.getloadavg()[0]:.1f} now")
-            print(f"{'':<14}{'frames':>7}{'spp':>5}{'render s':>10}{'render fps':>12}{'run s':>8}{'run fps':>9}"
+            print(f"{'':<26}{'frames':>7}{'spp':>5}{'render s':>10}{'render fps':>12}{'run s':>8}{'run fps':>9}"
                   f"{'bench / loop':>14}")
             fps = {}
             for key, results in runs.items():
@@ -321,14 +492,15 @@ def compare(args) -> None:
                 run_s = statistics.median(x["run_s"] for x in results)
                 fps[key] = (r["frames"] / render_s, r["frames"] / run_s)
                 ratio = ""
-                if key.endswith("bench"):
+                if " bench" in key:
                     ratio = f"{fps[key][0] / fps[key.replace('bench', 'loop')][0]:.3f}"
-                print(f"{key:<14}{r['frames']:>7}{r['spp']:>5}{render_s:>10.1f}{fps[key][0]:>12.3f}{run_s:>8.1f}"
+                print(f"{key:<26}{r['frames']:>7}{r['spp']:>5}{render_s:>10.1f}{fps[key][0]:>12.3f}{run_s:>8.1f}"
                       f"{fps[key][1]:>9.3f}{ratio:>14}")
-            new_loop_spp = runs["new loop"][0]
-            print(f"new bench against today's bench: {fps['new bench'][0] / fps['today bench'][0]:.2f}x the render "
-                  f"frames per second, {fps['new bench'][1] / fps['today bench'][1]:.2f}x the run's "
-                  f"(the new spp rule's pilot renders: {new_loop_spp.get('spp_s', math.nan):.1f} s of the loop)")
+            for suffix in ("", ", today's scene"):
+                new_loop_spp = runs["new loop" + suffix][0]
+                print(f"new bench{suffix} against today's bench: {fps['new bench' + suffix][0] / fps['today bench'][0]:.2f}x "
+                      f"the render frames per second, {fps['new bench' + suffix][1] / fps['today bench'][1]:.2f}x the "
+                      f"run's (the spp rule's pilot renders: {new_loop_spp.get('spp_s', math.nan):.1f} s of the loop)")
             spp_new = runs["new bench"][0]["spp"]
         else:
             spp_new = "auto"
