@@ -49,6 +49,9 @@ HOVER_SCENE = ROOT / "scenarios/render/thesis-hover.yaml"
 FACEON_SCENE = ROOT / "scenarios/render/thesis-faceon.yaml"
 BENCH_SCENARIO = ROOT / "scenarios/thesis-hover.yaml"
 LINKED = ("render", "bench", "families", "markers", "reports")
+# today's path has no water and no Perez sky (merged after it): the new path renders its scene with
+# these, so the single frames compare the same image; the bench runs both ways
+TODAY_SCENE = {"sea.surface": "diffuse", "sky.model": "uniform"}
 
 
 def main() -> None:
@@ -112,7 +115,7 @@ def single_cases(width: int, height: int) -> dict[str, dict]:
     return {
         "base (thesis hover, pinhole)": flat,
         "+ distortion (AR0135 lens)": size,
-        "+ spray (~3000 drops)": {**flat, "spray.density_m3": "DROPS3000"},
+        "+ spray (~3000 drops, merged)": {**flat, "spray.density_m3": "DROPS3000"},
         "+ haze (20 m, volume)": {**flat, "haze.visibility_m": 20},
         "+ haze (20 m, Koschmieder)": {**flat, "haze.visibility_m": 20, "haze.model": "koschmieder"},
     }
@@ -127,7 +130,7 @@ def worker(job: dict) -> dict:
     ensure_variant(job.get("variant"))
     kind = job["kind"]
     if kind == "frame":
-        overrides = dict(job["overrides"])
+        overrides = dict(job["overrides"]) if job["today"] else {**job["overrides"], **TODAY_SCENE}
         if overrides.get("spray.density_m3") == "DROPS3000":
             from deckmark.render.geometry import scene_geometry
 
@@ -380,7 +383,8 @@ def quality(job: dict) -> dict:
     from deckmark.render.sensor import choose_exposure, dn_per_electron, electrons, noise_std_dn
 
     spp = job["spp"]
-    spec = load_scene(HOVER_SCENE)
+    over = job.get("overrides", {})
+    spec = load_scene(HOVER_SCENE, overrides=over)
     geo = scene_geometry(spec)
     a, _ = render_radiance(spec, geo, spp)
     b, _ = render_radiance(spec.model_copy(update={"seed": spec.seed + 1000}), geo, spp)
@@ -393,7 +397,7 @@ def quality(job: dict) -> dict:
     sensor = np.array([noise_std_dn(m, spec, gain=exposure.gain) for m in mean[seen][::7]])
     ratio = float(np.sqrt(np.mean(mc ** 2)) / np.sqrt(np.mean(sensor ** 2)))
     with tempfile.TemporaryDirectory() as tmp:
-        rec = render_frame(load_scene(FACEON_SCENE), tmp, spp=spp)
+        rec = render_frame(load_scene(FACEON_SCENE, overrides=over), tmp, spp=spp)
         image = cv2.imread(str(rec.png_path), cv2.IMREAD_GRAYSCALE)
         with make_detector(DetectorConfig(family="tagCustom48h12[0-3]", bits_corrected=2)) as det:
             found = det.detect(image)
@@ -479,7 +483,7 @@ def compare(args) -> None:
                 for key in (list(runs) if r % 2 == 0 else list(runs)[::-1]):
                     today = key.startswith("today")
                     # today's path has no water and no Perez sky: the new one with both off renders its scene
-                    over = {"sea.surface": "diffuse", "sky.model": "uniform"} if "today's scene" in key else {}
+                    over = TODAY_SCENE if "today's scene" in key else {}
                     runs[key].append(run({"kind": key.split()[1].rstrip(","), "spp": 16 if today else "auto",
                                           "frames": args.frames, "overrides": over}, today))
             print(f"\nthesis-hover bench run (ARM cost off), load average {os.getloadavg()[0]:.1f} now")
@@ -501,21 +505,20 @@ def compare(args) -> None:
                 print(f"new bench{suffix} against today's bench: {fps['new bench' + suffix][0] / fps['today bench'][0]:.2f}x "
                       f"the render frames per second, {fps['new bench' + suffix][1] / fps['today bench'][1]:.2f}x the "
                       f"run's (the spp rule's pilot renders: {new_loop_spp.get('spp_s', math.nan):.1f} s of the loop)")
-            spp_new = runs["new bench"][0]["spp"]
+            spp_new = {"": runs["new bench"][0]["spp"], ", today's scene": runs["new bench, today's scene"][0]["spp"]}
         else:
-            spp_new = "auto"
+            spp_new = {"": 16, ", today's scene": 16}
         q_today = run({"kind": "quality", "spp": 16}, True)
-        if spp_new == "auto":
-            spp_new = 16
-        q_new = run({"kind": "quality", "spp": spp_new}, False)
-        moved = [float(np.max(np.hypot(*(np.asarray(q_new["corners"][i]) - np.asarray(c)).T)))
-                 for i, c in q_today["corners"].items() if i in q_new["corners"]]
         print(f"\nimage quality: Monte Carlo noise / sensor noise (thesis hover, its lens, two seeds): today "
-              f"{q_today['ratio']:.3f} at 16 spp, depth {q_today['max_depth']}; new {q_new['ratio']:.3f} at "
-              f"{spp_new} spp, depth {q_new['max_depth']}")
-        print(f"face-on libapriltag corners against the truth: worst today {q_today['worst_corner_err_px']:.3f} px, "
-              f"new {q_new['worst_corner_err_px']:.3f} px; corners moved between the two by at most "
-              f"{max(moved) if moved else math.nan:.3f} px over {len(moved)} tags")
+              f"{q_today['ratio']:.3f} at 16 spp, depth {q_today['max_depth']}; face-on libapriltag corners' worst "
+              f"error against the truth {q_today['worst_corner_err_px']:.3f} px")
+        for suffix, over in (("", {}), (", today's scene", TODAY_SCENE)):
+            q_new = run({"kind": "quality", "spp": spp_new[suffix], "overrides": over}, False)
+            moved = [float(np.max(np.hypot(*(np.asarray(q_new["corners"][i]) - np.asarray(c)).T)))
+                     for i, c in q_today["corners"].items() if i in q_new["corners"]]
+            print(f"new{suffix}: ratio {q_new['ratio']:.3f} at {spp_new[suffix]} spp, depth {q_new['max_depth']}; "
+                  f"face-on corners' worst error {q_new['worst_corner_err_px']:.3f} px, moved from today's by at most "
+                  f"{max(moved) if moved else math.nan:.3f} px over {len(moved)} tags")
 
 
 # -- our own work against a bare mi.render ----------------------------------------------------
