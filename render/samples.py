@@ -41,7 +41,32 @@ faster than 1/sqrt(spp) when stratified), so :func:`next_spp` extrapolates from 
 at :data:`PILOT_SPP` with the smaller exponent, :data:`SPP_EXPONENT`, and then, measured again
 at the count it gives, with the exponent seen between the two counts. Sub-pixel cells converge
 more slowly (tiny-test's tag36h11 at 8 m, 160x120: 0.52 at 16 spp, 0.41 at 32), which is why
-the count is measured, not only extrapolated.
+the count is measured, not only extrapolated. Mitsuba's multijitter sampler traces a grid of
+floor(sqrt(n)) rows (22 becomes 24), so :func:`next_spp` picks only counts it traces as asked.
+
+Where thesis-hover's noise comes from now (``bench/speed/noise_sources.py``: 640x480, 16 spp,
+3 m, the ratio with parts switched off; load 7.8):
+
+====================================================  =====
+scene                                                 ratio
+====================================================  =====
+as it is (water, Perez sky envmap, sun directional)   0.375
+sky uniform                                           0.300
+sea diffuse (no Fresnel interface)                    0.238
+sky uniform and sea diffuse (today's scene before)    0.203
+water without its wave normal map / calm (0 m/s)      0.375 / 0.372
+no marker (no print edges)                            0.337
+sun's share of emitter samples 1, 10, 100 (1e4 now)   0.663, 0.705, 0.542
+====================================================  =====
+
+About 60 % of the variance is the sea's rough Fresnel interface (which lobe a sample takes, the
+reflected sky or the water body: the waves' normal map and the wind add nothing measurable),
+then the sky's envmap reflected in it; the print's edges hold about a fifth. The sun is already a
+``directional`` emitter apart from the envmap, taking nearly all emitter samples (any share for
+the sky raises the noise: the sun-or-sky choice is a Bernoulli noise of the sun's whole light),
+and multijitter is already the best sampler. None of these can be cut further without changing
+the expected image (a deterministic split of the interface's lobes needs an integrator of our
+own), so ``spp: auto`` pays for them in samples.
 """
 
 from __future__ import annotations
