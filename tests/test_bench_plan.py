@@ -171,3 +171,15 @@ def test_bad_options_name_the_option(capsys):
     assert "--spp" in capsys.readouterr().err
     assert main(["bench", str(SCENARIOS / "tiny-test.yaml"), "--plan", "--frames", "0"]) == 2
     assert "--frames" in capsys.readouterr().err
+
+
+def test_plan_with_spp_auto_measures_the_count_and_renders_its_calibration_at_it(capsys):
+    import re
+
+    assert main(["bench", str(SCENARIOS / "tiny-test.yaml"), "--plan", "--json", "--frames", "1", "--negatives", "0",
+                 "--spp", "auto", "--target-noise-ratio", "0.8", "--workers", "1"]) == 0
+    notes = json.loads(capsys.readouterr().out)["timing"]["notes"]
+    chosen = [re.match(r"spp auto: (\d+) spp keeps the Monte Carlo noise at ([\d.]+) .*target 0.8", n) for n in notes]
+    chosen = [m for m in chosen if m]
+    assert len(chosen) == 1 and float(chosen[0].group(2)) <= 0.8
+    assert any(f"rendered now at {chosen[0].group(1)} spp" in n for n in notes)
