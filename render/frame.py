@@ -196,6 +196,11 @@ def choose_spp(scenes, cache_dir: str | Path | None, *, target: float = NOISE_RA
             pass   # a cut-short record: measure again and replace it
     spp, ratio = spp_for_noise_ratio(probes, target, max_spp=max_spp)
     choice = SppChoice(spp, ratio, float(target), tuple(f"{p.name} at {p.pose.range_m:g} m" for p in probes))
+    if ratio > target:   # said once, where it is measured; the truth records the ratio reached
+        import sys
+
+        print(f"spp auto: {spp} spp (the limit) leaves the Monte Carlo noise at {ratio:.3f} of the sensor's, above "
+              f"the target {target:g} ({', '.join(choice.probes)})", file=sys.stderr)
     if path is not None:
         write_json(path, {"spp": spp, "noise_ratio": ratio, "target_noise_ratio": float(target),
                           "probes": list(choice.probes), "variant": v})

@@ -114,3 +114,12 @@ def test_spp_auto_and_its_target_in_the_scene_spec():
             assert "render" in str(exc) and "thesis-hover.yaml" in str(exc), str(exc)
         else:
             raise AssertionError(bad)
+
+
+def test_a_target_out_of_reach_stops_at_the_limit_and_says_so(capsys):
+    from deckmark.render.frame import choose_spp
+
+    spec = load_scene(HOVER, overrides=TINY)
+    choice = choose_spp([spec], None, target=0.05, max_spp=6)
+    assert choice.spp == 6 and choice.noise_ratio > 0.05
+    assert "above the target 0.05" in capsys.readouterr().err
