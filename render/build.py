@@ -17,6 +17,10 @@ from .samples import sampler_dict
 from .scene import SceneSpec
 
 
+# the drops as one merged mesh or as instances of one drop (environment.spray_mesh / spray_instances);
+# bench/speed/render_speed.py times both on LLVM side by side
+SPRAY_GEOMETRY = "merged"
+
 _TEXTURES: dict = {}
 _REFLECTANCES: dict = {}
 
@@ -201,8 +205,10 @@ def scene_dict(spec: SceneSpec, geo: Geometry, *, force_plugin: bool = False) ->
                                     **ext)
 
     if geo.drops is not None and len(geo.drops.radii_m):
-        mesh = env.spray_mesh(geo.drops.centers_L, geo.drops.radii_m, exterior=medium_ref)
-        d["spray"] = mesh
+        if SPRAY_GEOMETRY == "instanced":
+            d.update(env.spray_instances(geo.drops.centers_L, geo.drops.radii_m, exterior=medium_ref))
+        else:
+            d["spray"] = env.spray_mesh(geo.drops.centers_L, geo.drops.radii_m, exterior=medium_ref)
     d.update(dome.dome_shapes(spec, geo, exterior=medium_ref))   # refracting drops on the dome (dome.py)
     if haze is not None:
         h_top = haze.layer_height_m

@@ -41,7 +41,32 @@ faster than 1/sqrt(spp) when stratified), so :func:`next_spp` extrapolates from 
 at :data:`PILOT_SPP` with the smaller exponent, :data:`SPP_EXPONENT`, and then, measured again
 at the count it gives, with the exponent seen between the two counts. Sub-pixel cells converge
 more slowly (tiny-test's tag36h11 at 8 m, 160x120: 0.52 at 16 spp, 0.41 at 32), which is why
-the count is measured, not only extrapolated.
+the count is measured, not only extrapolated. Mitsuba's multijitter sampler traces a grid of
+floor(sqrt(n)) rows (22 becomes 24), so :func:`next_spp` picks only counts it traces as asked.
+
+Where thesis-hover's noise comes from now (``bench/speed/noise_sources.py``: 640x480, 16 spp,
+3 m, the ratio with parts switched off; load 7.8):
+
+====================================================  =====
+scene                                                 ratio
+====================================================  =====
+as it is (water, Perez sky envmap, sun directional)   0.375
+sky uniform                                           0.300
+sea diffuse (no Fresnel interface)                    0.238
+sky uniform and sea diffuse (today's scene before)    0.203
+water without its wave normal map / calm (0 m/s)      0.375 / 0.372
+no marker (no print edges)                            0.337
+sun's share of emitter samples 1, 10, 100 (1e4 now)   0.663, 0.705, 0.542
+====================================================  =====
+
+About 60 % of the variance is the sea's rough Fresnel interface (which lobe a sample takes, the
+reflected sky or the water body: the waves' normal map and the wind add nothing measurable),
+then the sky's envmap reflected in it; the print's edges hold about a fifth. The sun is already a
+``directional`` emitter apart from the envmap, taking nearly all emitter samples (any share for
+the sky raises the noise: the sun-or-sky choice is a Bernoulli noise of the sun's whole light),
+and multijitter is already the best sampler. None of these can be cut further without changing
+the expected image (a deterministic split of the interface's lobes needs an integrator of our
+own), so ``spp: auto`` pays for them in samples.
 """
 
 from __future__ import annotations
@@ -72,9 +97,10 @@ def path_depth(spec: SceneSpec) -> int:
     return DEPTH_SUNLIT
 
 
-def sampler_dict(spp: int) -> dict:
-    """The Mitsuba sampler of a frame at ``spp`` samples per pixel."""
-    return {"type": SAMPLER, "sample_count": int(spp)}
+def sampler_dict(spp: int | str) -> dict:
+    """The Mitsuba sampler of a frame at ``spp`` samples per pixel (``"auto"``, not yet chosen:
+    :data:`PILOT_SPP`; ``mi.render`` is given the count it traces in any case)."""
+    return {"type": SAMPLER, "sample_count": PILOT_SPP if spp == "auto" else int(spp)}
 
 
 def noise_ratio(a: np.ndarray, b: np.ndarray, spec: SceneSpec, shutter_s: float) -> float:
@@ -103,9 +129,20 @@ def noise_ratio(a: np.ndarray, b: np.ndarray, spec: SceneSpec, shutter_s: float)
     return float(np.sqrt(np.mean(mc ** 2)) / np.sqrt(np.mean(sensor ** 2)))
 
 
+def traced_spp(spp: int) -> int:
+    """The samples per pixel Mitsuba's multijitter sampler traces when asked for ``spp``: a grid of
+    floor(sqrt(spp)) rows and as many columns as cover ``spp`` (it rounds 22 up to 24, 5 to 6)."""
+    rows = max(1, math.isqrt(int(spp)))
+    return rows * -(-int(spp) // rows)
+
+
 def next_spp(spp: int, ratio: float, target: float = NOISE_RATIO, exponent: float = SPP_EXPONENT,
              *, max_spp: int = 64) -> int:
     """The sample count whose noise ratio should reach ``target``, from ``ratio`` measured at ``spp``
-    and the noise falling as spp^-``exponent``; at least one more than ``spp``, at most ``max_spp``."""
+    and the noise falling as spp^-``exponent``; at least one more than ``spp``, at most ``max_spp``;
+    a count the sampler traces as asked (:func:`traced_spp`), so the count measured is the one named."""
     wanted = math.ceil(spp * (ratio / target) ** (1.0 / max(exponent, 0.25)))
-    return int(min(max_spp, max(wanted, spp + 1)))
+    n = int(min(max_spp, max(wanted, spp + 1)))
+    while traced_spp(n) != n and n < max_spp:
+        n += 1
+    return n if traced_spp(n) == n else int(min(max_spp, spp + 1))
