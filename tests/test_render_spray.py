@@ -70,6 +70,7 @@ def test_print_contrast_through_spray_follows_beer_lambert(tmp_path):
 def test_instanced_drops_render_the_merged_drops(monkeypatch):
     # the drops as instances of one unit icosphere are the same surfaces as the merged mesh:
     # one seed's renders agree to float rounding (a drop's triangles moved by 1e-7 m at most)
+    # (a few drops: on LLVM each instance adds about 0.1 s to the first kernel build)
     from deckmark.render import build
     from deckmark.render.frame import render_radiance
     from deckmark.render.geometry import scene_geometry
@@ -78,7 +79,7 @@ def test_instanced_drops_render_the_merged_drops(monkeypatch):
     ensure_variant()
     spec = load_scene("scenarios/render/thesis-hover.yaml",
                       overrides={"camera.width_px": 160, "camera.height_px": 120, "camera.distortion": False,
-                                 "spray.density_m3": 200.0, "pose.range_m": 1.5})
+                                 "spray.density_m3": 40.0, "pose.range_m": 1.5})
     geo = scene_geometry(spec)
     assert len(geo.drops.radii_m) >= 5
     images = {}
@@ -87,8 +88,14 @@ def test_instanced_drops_render_the_merged_drops(monkeypatch):
         d = build.scene_dict(spec, geo)
         assert ("spray" in d) == (kind == "merged") and ("spray_drop" in d) == (kind == "instanced")
         images[kind], _ = render_radiance(spec, geo, 4)
-    ref = float(np.percentile(images["merged"], 99))
-    differ = np.abs(images["merged"] - images["instanced"]) > 1e-3 * ref
-    assert np.mean(differ) < 0.002, np.mean(differ)
     with_none = spec.model_copy(update={"spray": None})
     assert not any(k.startswith("spray") for k in build.scene_dict(with_none, scene_geometry(with_none)))
+    images["none"], _ = render_radiance(with_none, scene_geometry(with_none), 4)
+    ref = float(np.percentile(images["merged"], 99))
+
+    def differ(a, b):
+        return float(np.mean(np.abs(images[a] - images[b]) > 1e-3 * ref))
+
+    # the drops change a share of the pixels, and the instanced ones change the same pixels alike
+    assert differ("merged", "none") > 0.001     # 37 drops: about 35 of the 19,200 pixels
+    assert differ("merged", "instanced") < 0.1 * differ("merged", "none")
