@@ -143,3 +143,38 @@ def test_deck_state_matches_sea_state_and_camera_motion():
     assert np.allclose(np.einsum("nji,nj->ni", T[:, :3, :3], v_L), v_C, atol=1e-7)
     dR = np.einsum("nji,njk->nik", T[:, :3, :3], (Tp[:, :3, :3] - Tm[:, :3, :3]) / (2 * h))
     assert np.allclose([dR[:, 2, 1], dR[:, 0, 2], dR[:, 1, 0]], w_C.T, atol=1e-7)
+
+
+def test_tau_touchdown_point_rides_the_deck_and_keeps_the_array_in_view():
+    # The touchdown point o on the deck rolls and pitches with it: at touchdown the IMU is at
+    # p_D + R_D o, touchdown_height_m above it, moving with that point of the deck.
+    from deckmark.bench.detect.pose import T_vehicle_cam_thesis
+    from deckmark.camera import load_camera
+
+    o = np.array([-0.5, 0.1, 0.0])
+    wave = THESIS_TABLE_6_1[6]                      # 0.15 m, 0.5 Hz, 30 degrees: roll and pitch
+    at_point = TauDescent(duration_s=5.0, sway=NO_SWAY, wave=wave, touchdown_point_m=tuple(o[:2]))
+    s = at_point.at([5.0])
+    expect = s.p_L_D[0] + s.R_L_D[0] @ o + np.array([0.0, 0.0, -0.2])
+    assert np.allclose(s.p_L_V[0], expect, atol=1e-9)
+    assert not np.allclose(s.R_L_D[0] @ o, o, atol=1e-3)          # the deck is tilted then
+    # the point's velocity: the deck's plus R_D (omega_D x o), within the difference step's error
+    v_point = s.v_L_D[0] + s.R_L_D[0] @ np.cross(s.omega_D[0], o)
+    assert np.allclose(s.v_L_V[0], v_point, atol=1e-5)
+    # The thesis's camera looks ahead and down: landing on the array's centre leaves the array
+    # behind its view at touchdown, landing half a metre aft keeps the centre in the image.
+    cam = load_camera("jevois-ar0135-125deg")
+    T_V_C = T_vehicle_cam_thesis()
+
+    def centre_in_image(traj):
+        st = traj.at([5.0])
+        T_L_C = st.camera_motion(T_V_C)[0][0]
+        p_C = np.linalg.solve(T_L_C, np.append(st.p_L_D[0], 1.0))[:3]
+        return p_C[2] > 0 and bool(cam.in_image(cam.project(p_C[None]))[0])
+
+    on_centre = TauDescent(duration_s=5.0, sway=NO_SWAY, wave=None)
+    aft = TauDescent(duration_s=5.0, sway=NO_SWAY, wave=None, touchdown_point_m=(-0.5, 0.0))
+    assert not centre_in_image(on_centre)
+    assert centre_in_image(aft)
+    with pytest.raises(DeckmarkError, match="touchdown_point_m|x, y"):
+        TauDescent(duration_s=5.0, sway=NO_SWAY, touchdown_point_m=(1.0, 2.0, 3.0)).at([1.0])

@@ -330,11 +330,17 @@ class TauDescent(Trajectory):
     start_m : the vehicle's position in L at t = 0 (m).
     tau_dot : k, in (0, 1); (0, 0.5) for a touchdown at zero speed and zero deceleration.
     duration_s : time to touchdown (s).
+    touchdown_point_m : (x, y) of the touchdown point on the deck, in D (m; x to the bow, y to
+        starboard, the array's centre at the origin). It rolls and pitches with the deck. The
+        default (0, 0) lands on the array's centre, where a camera looking ahead and down has
+        the array behind its view for the last few decimetres; a point aft of the array keeps
+        it in view to touchdown.
     """
 
     start_m: tuple[float, float, float] = (-1.0, 0.0, -2.5)
     tau_dot: float = TAU_DOT
     touchdown_height_m: float = 0.2
+    touchdown_point_m: tuple[float, float] = (0.0, 0.0)
 
     @property
     def tau0_s(self) -> float:
@@ -362,7 +368,26 @@ class TauDescent(Trajectory):
     def _target(self, t, deck):
         p_D, v_D, a_D = deck[0], deck[1], deck[2]
         up = np.array([0.0, 0.0, -self.touchdown_height_m])
-        return p_D + up, v_D, a_D
+        q, qd, qdd = self._point_on_deck(np.asarray(t, float))
+        return p_D + q + up, v_D + qd, a_D + qdd
+
+    def _point_on_deck(self, t: np.ndarray):
+        """R_D o in L and its two time derivatives (central differences, as the deck's own)."""
+        o = np.zeros(3)
+        try:
+            o[:2] = np.asarray(self.touchdown_point_m, float).reshape(2)
+        except ValueError:
+            raise DeckmarkError(f"expected [x, y] in metres, got {self.touchdown_point_m!r}",
+                                field="trajectory.touchdown_point_m") from None
+        if not np.all(np.isfinite(o)):
+            raise DeckmarkError(f"expected finite [x, y] in metres, got {self.touchdown_point_m!r}",
+                                field="trajectory.touchdown_point_m")
+        zero = np.zeros((len(t), 3))
+        if not o.any():
+            return zero, zero.copy(), zero.copy()
+        h = _DECK_DIFF_STEP_S
+        q = [_deck_state(self.wave, t + d, self.wave_seed)[3] @ o for d in (-h, 0.0, h)]
+        return q[1], (q[2] - q[0]) / (2 * h), (q[2] - 2 * q[1] + q[0]) / h ** 2
 
     def path(self, t, deck):
         pt, vt, at = self._target(t, deck)
