@@ -1,6 +1,5 @@
 """The cost model's arithmetic and input checks (no emulation: runs without qemu)."""
 
-
 import numpy as np
 import pytest
 
