@@ -199,9 +199,7 @@ def dome_shapes(spec: SceneSpec, geo, *, exterior=None) -> dict:
     """The scene dictionary's entry for the refracting drops (one merged mesh), or {}."""
     if not refracts(spec):
         return {}
-    import mitsuba as mi
-
-    from .environment import WATER_BSDF
+    from .environment import water_mesh
 
     check(spec)
     theta = math.radians(spec.spray.dome_drop_contact_angle_deg)
@@ -217,19 +215,7 @@ def dome_shapes(spec: SceneSpec, geo, *, exterior=None) -> dict:
         faces.append(f + offset)
         offset += len(v)
     verts, norms, faces = np.concatenate(verts), np.concatenate(norms), np.concatenate(faces)
-    props = mi.Properties()
-    props["bsdf"] = mi.load_dict(WATER_BSDF)
-    if exterior is not None:
-        props["exterior"] = exterior
-    mesh = mi.Mesh("dome_drops", vertex_count=len(verts), face_count=len(faces), props=props,
-                   has_vertex_normals=True, has_vertex_texcoords=False)
-    params = mi.traverse(mesh)
-    F, U = type(params["vertex_positions"]), type(params["faces"])
-    params["vertex_positions"] = F(verts.astype(np.float32).ravel())
-    params["vertex_normals"] = F(norms.astype(np.float32).ravel())
-    params["faces"] = U(faces.astype(np.uint32).ravel())
-    params.update()
-    return {"dome_drops": mesh}
+    return {"dome_drops": water_mesh("dome_drops", verts, norms, faces, exterior=exterior)}
 
 
 def after_render(radiance: np.ndarray, spec: SceneSpec, geo) -> np.ndarray:

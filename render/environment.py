@@ -113,31 +113,36 @@ def _icosphere(subdivisions: int = 1) -> tuple[np.ndarray, np.ndarray]:
     return np.array(verts), f
 
 
-def spray_mesh(centers: np.ndarray, radii: np.ndarray, *, exterior=None):
-    """One Mitsuba mesh of all droplets (icospheres with smooth normals), or None for no drops."""
+def water_mesh(name: str, verts: np.ndarray, normals: np.ndarray, faces: np.ndarray, *, exterior=None):
+    """A Mitsuba mesh of water (``WATER_BSDF``) from (n, 3) vertices (m), unit normals and faces."""
     import mitsuba as mi
 
-    if len(centers) == 0:
-        return None
-    v0, f0 = _icosphere(1)
-    n_drops, nv, nf = len(centers), len(v0), len(f0)
-    verts = (v0[None, :, :] * radii[:, None, None] + centers[:, None, :]).reshape(-1, 3)
-    normals = np.broadcast_to(v0[None], (n_drops, nv, 3)).reshape(-1, 3)
-    faces = (f0[None, :, :] + (np.arange(n_drops) * nv)[:, None, None]).reshape(-1, 3)
     props = mi.Properties()
     props["bsdf"] = mi.load_dict(WATER_BSDF)
     if exterior is not None:
         props["exterior"] = exterior
-    mesh = mi.Mesh("spray", vertex_count=n_drops * nv, face_count=n_drops * nf, props=props,
+    mesh = mi.Mesh(name, vertex_count=len(verts), face_count=len(faces), props=props,
                    has_vertex_normals=True, has_vertex_texcoords=False)
     params = mi.traverse(mesh)
     # the buffers' own types: mi.Float on the JIT variants, dr.scalar.ArrayXf on scalar ones
     F, U = type(params["vertex_positions"]), type(params["faces"])
-    params["vertex_positions"] = F(verts.astype(np.float32).ravel())
-    params["vertex_normals"] = F(normals.astype(np.float32).ravel())
-    params["faces"] = U(faces.astype(np.uint32).ravel())
+    params["vertex_positions"] = F(np.asarray(verts, np.float32).ravel())
+    params["vertex_normals"] = F(np.asarray(normals, np.float32).ravel())
+    params["faces"] = U(np.asarray(faces, np.uint32).ravel())
     params.update()
     return mesh
+
+
+def spray_mesh(centers: np.ndarray, radii: np.ndarray, *, exterior=None):
+    """One Mitsuba mesh of all droplets (icospheres with smooth normals), or None for no drops."""
+    if len(centers) == 0:
+        return None
+    v0, f0 = _icosphere(1)
+    n_drops, nv = len(centers), len(v0)
+    verts = (v0[None, :, :] * radii[:, None, None] + centers[:, None, :]).reshape(-1, 3)
+    normals = np.broadcast_to(v0[None], (n_drops, nv, 3)).reshape(-1, 3)
+    faces = (f0[None, :, :] + (np.arange(n_drops) * nv)[:, None, None]).reshape(-1, 3)
+    return water_mesh("spray", verts, normals, faces, exterior=exterior)
 
 
 def spray_instances(centers: np.ndarray, radii: np.ndarray, *, exterior=None) -> dict:
