@@ -7,14 +7,11 @@
 #
 # Differences from the thesis, on purpose: frames every 12th of the camera's 48 Hz (4 Hz
 # measurements; the thesis's filter had 48), so that the seven sequences (7 x 121 frames) fit
-# in under 30 minutes on 2 cores. That is an estimate from CPU time, not an idle run: the
-# landing run (scenarios/thesis-landing.yaml, 2026-12-18) cost 1.74 CPU s a frame in calm
-# water and 3.45-3.53 with waves, and bench/speed/sequence_cost.py gave 2.3-2.8 for this
-# scenario's 5.2:4 hover (24 frames, load 5-9 on the 2 shared cores), 97 % of it inside the
-# render, which Mitsuba spreads over both cores. At 4 Hz that is 31-46 CPU-minutes (the
-# hover's figure to the landing's, with the calm row at 1.74), about 16-23 min on 2 idle cores
-# if the render keeps both busy; at the former 6 Hz (stride 8, 7 x 181 frames, the README's
-# Table 5.3 run) 47-69 CPU-minutes, 23-35 min: no margin under 30. Also: 30 s, not its 35 s
+# in under 30 minutes on 2 cores: chosen from CPU time (1.74-3.53 CPU s a frame in the landing
+# run, 2.3-2.8 in bench/speed/sequence_cost.py; at 6 Hz, 7 x 181 frames, 47-69 CPU-minutes
+# left no margin), then run: 25 min 45 s of wall time and 41 CPU-minutes (commit 54d0b11,
+# 640x480, 16 spp, load 0.6-2.5, nothing else rendering; README, "Landing approaches as image
+# sequences"). Also: 30 s, not its 35 s
 # averages; sway (x, y, z and yaw) from deckmark's stated model (bench/sequence/trajectory.py
 # Sway), as the thesis did not characterise its vehicle's.
 name: thesis-hover-sequence
