@@ -58,8 +58,9 @@ def main() -> None:
     args = ap.parse_args()
 
     from deckmark.render import deck
-    from deckmark.render.frame import render_radiance
     from deckmark.render.geometry import scene_geometry
+    # run as a script from bench/speed/, its neighbour's timing loop is importable
+    from render_features_speed import interleaved_medians, print_against_base
     from deckmark.render.load import load_scene
     from deckmark.render.variant import ensure_variant
 
@@ -68,19 +69,8 @@ def main() -> None:
     size = {"camera.width_px": args.width, "camera.height_px": args.height}
     specs = {name: load_scene(SCENE, overrides={**size, **o}) for name, o in VARIANTS.items()}
     geos = {name: scene_geometry(s) for name, s in specs.items()}
-    times: dict[str, list[float]] = {name: [] for name in specs}
-    for rnd in range(args.reps + 1):
-        for name, s in specs.items():
-            t0 = time.perf_counter()
-            render_radiance(s, geos[name], s.render.spp)
-            if rnd:
-                times[name].append(time.perf_counter() - t0)
-    base = statistics.median(times["base"])
-    print(f"{SCENE.name}, {args.width}x{args.height}, {specs['base'].render.spp} spp, {variant}, "
-          f"medians of {args.reps} rounds")
-    for name, ts in times.items():
-        med = statistics.median(ts)
-        print(f"  {name:14s} {med * 1000:8.0f} ms   {med / base:5.2f}x the base")
+    print_against_base(SCENE, specs, interleaved_medians(specs, args.reps, geos), args.reps, variant,
+                       (args.width, args.height))
 
     s, g = specs["deck map"], geos["deck map"]
     level = deck.prefilter_level(s, g)

@@ -35,6 +35,33 @@ VARIANTS = {
 }
 
 
+def interleaved_medians(specs: dict, reps: int, geos: dict | None = None) -> dict[str, float]:
+    """Median seconds of ``frame.render_radiance`` per named scene, the scenes rendered in turn,
+    round after round (the first round warms up and is not counted)."""
+    from deckmark.render.frame import render_radiance
+    from deckmark.render.geometry import scene_geometry
+
+    geos = geos or {name: scene_geometry(s) for name, s in specs.items()}
+    times: dict[str, list[float]] = {name: [] for name in specs}
+    for rnd in range(reps + 1):
+        for name, s in specs.items():
+            t0 = time.perf_counter()
+            render_radiance(s, geos[name], s.render.spp)
+            if rnd:
+                times[name].append(time.perf_counter() - t0)
+    return {name: statistics.median(ts) for name, ts in times.items()}
+
+
+def print_against_base(scene: Path, specs: dict, medians: dict[str, float], reps: int, variant: str,
+                       size_px: tuple[int, int]) -> None:
+    """Each scene's median (ms) and its ratio to the one named ``base``."""
+    print(f"{scene.name}, {size_px[0]}x{size_px[1]}, {specs['base'].render.spp} spp, {variant}, "
+          f"medians of {reps} rounds")
+    width = max(len(name) for name in medians)
+    for name, med in medians.items():
+        print(f"  {name:{width}s} {med * 1000:8.0f} ms   {med / medians['base']:5.2f}x the base")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description="Cost of each render feature against the base frame (medians).")
     ap.add_argument("--reps", type=int, default=5, help="timed rounds (after one warm-up round); default 5")
@@ -42,29 +69,14 @@ def main() -> None:
     ap.add_argument("--height", type=int, default=480)
     args = ap.parse_args()
 
-    from deckmark.render.frame import render_radiance
-    from deckmark.render.geometry import scene_geometry
     from deckmark.render.load import load_scene
     from deckmark.render.variant import ensure_variant
 
     variant = ensure_variant(None)
     size = {"camera.width_px": args.width, "camera.height_px": args.height}
     specs = {name: load_scene(SCENE, overrides={**size, **o}) for name, o in VARIANTS.items()}
-    times: dict[str, list[float]] = {name: [] for name in specs}
-    for rnd in range(args.reps + 1):
-        for name, s in specs.items():
-            geo = scene_geometry(s)
-            t0 = time.perf_counter()
-            render_radiance(s, geo, s.render.spp)
-            if rnd:
-                times[name].append(time.perf_counter() - t0)
-    base = statistics.median(times["base"])
-    print(f"{SCENE.name}, {args.width}x{args.height}, {specs['base'].render.spp} spp, {variant}, "
-          f"medians of {args.reps} rounds")
-    for name, ts in times.items():
-        med = statistics.median(ts)
-        print(f"  {name:16s} {med * 1000:8.0f} ms   {med / base:5.2f}x the base")
-
+    print_against_base(SCENE, specs, interleaved_medians(specs, args.reps), args.reps, variant,
+                       (args.width, args.height))
 
 if __name__ == "__main__":
     main()
