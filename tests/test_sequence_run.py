@@ -88,6 +88,12 @@ def test_sequence_scenario_checks(tmp_path):
     from deckmark.bench.sequence.run import build_trajectory
     with pytest.raises(DeckmarkError, match="sway"):
         build_trajectory({**TINY["trajectory"], "sway": {"sigma_yaw": 1.0}}, None, 0)
+    # a value the trajectory refuses only when evaluated names the scenario file, before any frame
+    bad.write_text(yaml.safe_dump({**TINY, "trajectory": {"kind": "tau", "duration_s": 1.0, "tau_dot": 1.5}}))
+    with pytest.raises(DeckmarkError) as err:
+        run_sequences(bad, tmp_path / "out")
+    assert err.value.source == str(bad) and err.value.field == "trajectory.tau_dot"
+    assert not list((tmp_path / "out").rglob("*.png"))
 
 
 def test_irregular_sea_renders_the_trajectory_deck(tmp_path):

@@ -178,3 +178,6 @@ def test_tau_touchdown_point_rides_the_deck_and_keeps_the_array_in_view():
     assert centre_in_image(aft)
     with pytest.raises(DeckmarkError, match="touchdown_point_m|x, y"):
         TauDescent(duration_s=5.0, sway=NO_SWAY, touchdown_point_m=(1.0, 2.0, 3.0)).at([1.0])
+    for bad in (None, "aft", (0.5, float("nan"))):
+        with pytest.raises(DeckmarkError):
+            TauDescent(duration_s=5.0, sway=NO_SWAY, touchdown_point_m=bad).at([1.0])

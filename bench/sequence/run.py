@@ -169,7 +169,12 @@ def run_sequences(path, out_dir, *, conditions: list[str] | None = None, max_fra
         for cname in conditions or sc["conditions"]:
             wave = _condition(cname, sc["_source"])
             seq_seed = int(sc["seed"]) * 1000 + wave.row + (0 if wave.table == "5.2" else 100)
-            traj = build_trajectory(tr, wave, seq_seed, wave_seed=base.world_rng_seed)
+            try:    # built and evaluated once here, so a bad trajectory value names the file
+                traj = build_trajectory(tr, wave, seq_seed, wave_seed=base.world_rng_seed)
+                traj.at([0.0])
+            except DeckmarkError as exc:
+                exc.source = exc.source or str(sc["_source"])
+                raise
             times = traj.frame_times(rate_hz=rate, stride=stride)
             if max_frames is not None:
                 times = times[:max_frames]

@@ -376,7 +376,7 @@ class TauDescent(Trajectory):
         o = np.zeros(3)
         try:
             o[:2] = np.asarray(self.touchdown_point_m, float).reshape(2)
-        except ValueError:
+        except (TypeError, ValueError):     # null, text, or not two numbers
             raise DeckmarkError(f"expected [x, y] in metres, got {self.touchdown_point_m!r}",
                                 field="trajectory.touchdown_point_m") from None
         if not np.all(np.isfinite(o)):
