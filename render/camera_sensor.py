@@ -51,6 +51,7 @@ from deckmark.camera import CameraModel
 
 PLUGIN_NAME = "deckmark_camera"
 NEWTON_ITERATIONS = 12
+TABLE_NEWTON_STEPS = 2   # from the lens table's start (bilinear, float32); see undistort_pixels
 RAY_MODES = ("table", "newton")
 _PENDING: dict[str, tuple["RayModel", str]] = {}
 _keys = count()
@@ -143,7 +144,8 @@ def lens_coefficients(camera: CameraModel) -> SimpleNamespace:
 
 
 def undistort_newton(xd, yd, camera: CameraModel, ops=NUMPY_OPS, iterations: int = NEWTON_ITERATIONS,
-                     start=None, lens: SimpleNamespace | None = None, converge: bool = False):
+                     start=None, lens: SimpleNamespace | None = None, converge: bool = False,
+                     first_steps: int = 0):
     """Undistorted normalized (x, y) of distorted normalized (xd, yd), and whether each has a ray.
 
     Newton's method on the 2-D Brown-Conrady map of ``CameraModel.distort_normalized`` (its
@@ -170,6 +172,10 @@ def undistort_newton(xd, yd, camera: CameraModel, ops=NUMPY_OPS, iterations: int
     converge : bool
         Stop each position's iteration once its step is under 1e-10 (normalized; the next is
         then below float64's rounding), at most ``iterations`` steps (needs ``ops.while_loop``).
+    first_steps : int
+        With ``converge``, steps taken by every position before the loop (one straight run of
+        code, not a loop: from the table's start nearly every position has converged after
+        them, and the loop then runs only at the rim of the image circle).
     """
     lens = lens if lens is not None else lens_coefficients(camera)
     x, y = (xd, yd) if start is None else start
@@ -182,7 +188,11 @@ def undistort_newton(xd, yd, camera: CameraModel, ops=NUMPY_OPS, iterations: int
             return i + 1, nx, ny, (nx - x) * (nx - x) + (ny - y) * (ny - y)
 
         zero = x * 0.0      # the step counter, as an array of the iterate's type
-        _, x, y, _ = ops.while_loop((zero, x, y, zero + 1.0), cond, body)
+        step2 = zero + 1.0
+        for _ in range(first_steps):
+            nx, ny = _newton_step(x, y, xd, yd, lens, ops)
+            x, y, step2 = nx, ny, (nx - x) * (nx - x) + (ny - y) * (ny - y)
+        _, x, y, _ = ops.while_loop((zero + first_steps, x, y, step2), cond, body)
     else:
         for _ in range(iterations):
             x, y = _newton_step(x, y, xd, yd, lens, ops)
@@ -248,7 +258,8 @@ def undistort_pixels(camera: CameraModel, u: np.ndarray, v: np.ndarray):
     fu, fv = (gx - i)[..., None], (gy - j)[..., None]
     start = ((1 - fu) * (1 - fv) * t[j, i] + fu * (1 - fv) * t[j, i + 1]
              + (1 - fu) * fv * t[j + 1, i] + fu * fv * t[j + 1, i + 1])
-    return undistort_newton(xd, yd, camera, start=(start[..., 0], start[..., 1]), converge=True)
+    return undistort_newton(xd, yd, camera, start=(start[..., 0], start[..., 1]), converge=True,
+                            first_steps=TABLE_NEWTON_STEPS)
 
 
 def perspective_ok(model: RayModel) -> bool:
@@ -365,7 +376,7 @@ def _make_class():
             yd = (F64(sample2.y) * self.H64 - 0.5 - self.cy) / self.fy
             if self.table is not None:
                 x, y, valid = undistort_newton(xd, yd, self.lens, dr, start=self._table_start(sample2.x, sample2.y),
-                                               lens=self.coef, converge=True)
+                                               lens=self.coef, converge=True, first_steps=TABLE_NEWTON_STEPS)
             elif self.distorted:
                 x, y, valid = undistort_newton(xd, yd, self.lens, dr, lens=self.coef)
             else:
@@ -404,8 +415,12 @@ def _make_class():
                 o = o + mi.Vector3f(R[0][0] * lens.x + R[0][1] * lens.y + R[0][2] * lens.z,
                                     R[1][0] * lens.x + R[1][1] * lens.y + R[1][2] * lens.z,
                                     R[2][0] * lens.x + R[2][1] * lens.y + R[2][2] * lens.z)
-            weight = dr.select(valid, 1.0, 0.0)
-            return mi.Ray3f(o, dw, time, []), mi.Spectrum(weight)
+            ray = mi.Ray3f(o, dw, time, [])
+            if self.distorted:
+                # a pixel the lens does not image gets a ray of no length: it meets nothing, so the
+                # integrator's path there ends at once (traced to the end, it cost the lens ~10 %)
+                ray.maxt = dr.select(valid, ray.maxt, 0.0)
+            return ray, mi.Spectrum(dr.select(valid, 1.0, 0.0))
 
         def sample_ray_differential(self, time, sample1, sample2, sample3, active=True):
             ray, weight = self.sample_ray(time, sample1, sample2, sample3, active)

@@ -138,3 +138,23 @@ def test_numpy_and_plugin_undistortion_agree_on_the_imaged_pixels():
     assert np.max(gap[both & inner]) < 1e-6 and np.max(gap[both]) < 1e-4
     x, y, ok = undistort_newton(np.array([0.0, 0.3]), np.array([0.0, -0.2]), cam)
     assert ok.all() and np.allclose(np.stack(cam.distort_normalized(x, y), 1), [[0.0, 0.0], [0.3, -0.2]], atol=1e-12)
+
+
+def test_pixels_the_lens_does_not_image_get_rays_of_no_length():
+    # Their weight is 0 either way; a ray of no length meets nothing, so the path ends there
+    # instead of being traced through the scene for nothing (12.6 % of the thesis lens's pixels).
+    variant = ensure_variant()
+    if variant.startswith("scalar"):
+        pytest.skip("one Python call per ray: the JIT variants' rays are what the renderer traces")
+    import mitsuba as mi
+
+    cam = JEVOIS_AR0135_125DEG
+    film = {"type": "hdrfilm", "width": cam.width_px, "height": cam.height_px, "rfilter": {"type": "box"}}
+    sensor = mi.load_dict(sensor_dict(RayModel(cam, np.eye(4)), film=film, sampler={"type": "independent"},
+                                      force_plugin=True))
+    u, v = film_grid(cam, 4)
+    pos = mi.Point2f(((u + 0.5) / cam.width_px).astype(np.float32), ((v + 0.5) / cam.height_px).astype(np.float32))
+    ray, wt = sensor.sample_ray(0.0, 0.5, pos, mi.Point2f(0.5, 0.5))
+    maxt, w = np.array(ray.maxt), np.array(wt).reshape(len(u), -1)[:, 0]
+    assert 0.05 < np.mean(w == 0) < 0.3
+    assert np.all(maxt[w == 0] == 0.0) and np.all(maxt[w > 0] > 1e30)
