@@ -106,6 +106,27 @@ def _box(T: np.ndarray, half: tuple[float, float, float], bsdf: dict, **extra) -
             "bsdf": bsdf, **extra}
 
 
+def scene_bounds(half_m: float):
+    """A mesh of two triangles of no area at opposite corners of a cube of half-side ``half_m``
+    (m) about the level frame's origin: no ray can meet it, and it fixes the scene's bounding box.
+
+    Mitsuba's sun and sky write the scene's bounding sphere into the kernel as constants, so a
+    deck that heaves, rolls or pitches (its slab sets the box's height) built a new kernel for
+    every frame; with these corners the box, and the kernel, is the same for every frame of a
+    scene class. A degenerate triangle is never hit (it has no area, ray tracers skip it).
+    """
+    import mitsuba as mi
+
+    mesh = mi.Mesh("scene_bounds", vertex_count=6, face_count=2, has_vertex_normals=False,
+                   has_vertex_texcoords=False)
+    params = mi.traverse(mesh)
+    h = float(half_m)
+    params["vertex_positions"] = [-h, -h, -h] * 3 + [h, h, h] * 3
+    params["faces"] = [0, 1, 2, 3, 4, 5]
+    params.update()
+    return mesh
+
+
 def scene_dict(spec: SceneSpec, geo: Geometry, *, force_plugin: bool = False) -> dict:
     """The full Mitsuba scene dictionary (needs the variant set)."""
     import mitsuba as mi
@@ -151,6 +172,7 @@ def scene_dict(spec: SceneSpec, geo: Geometry, *, force_plugin: bool = False) ->
     else:
         sea_bsdf = env.surface_bsdf(spec.deck.sea_reflectance)
     d["sea"] = _rect_shape(sea, sea_bsdf, **ext)
+    d["bounds"] = scene_bounds(half)
 
     if spec.marker is not None and geo.array is not None:
         if spec.marker.image is not None:   # the user's own print (``images.py``)

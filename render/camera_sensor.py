@@ -51,6 +51,7 @@ from deckmark.camera import CameraModel
 
 PLUGIN_NAME = "deckmark_camera"
 NEWTON_ITERATIONS = 12
+SHUTTER_UNIT = 1.0       # Mitsuba's shutter interval; the plugin maps it onto the exposure
 TABLE_NEWTON_STEPS = 2   # from the lens table's start (bilinear, float32); see undistort_pixels
 RAY_MODES = ("table", "newton")
 _PENDING: dict[str, tuple["RayModel", str]] = {}
@@ -283,7 +284,10 @@ def sensor_dict(model: RayModel, *, film: dict, sampler: dict, medium: object | 
         raise ValueError(f"ray_mode {ray_mode!r}; expected one of {RAY_MODES}")
 
     c = model.camera
-    common = {"film": film, "sampler": sampler, "shutter_open": 0.0, "shutter_close": max(model.exposure_s, 0.0)}
+    # Mitsuba writes its shutter into the kernel as a constant, so a frame's own exposure would
+    # build a new kernel for every frame; the shutter is one unit instead, and the plugin scales
+    # the time it samples by the exposure (a kernel input). Every frame's sensor samples a time.
+    common = {"film": film, "sampler": sampler, "shutter_open": 0.0, "shutter_close": SHUTTER_UNIT}
     if medium is not None:
         common["medium"] = medium
     if perspective_ok(model) and not force_plugin:
@@ -393,7 +397,7 @@ def _make_class():
                     d = dr.normalize(d * (self.focus_distance / d.z) - lens)
             if self.timed:
                 row = dr.floor(sample2.y * self.H)
-                t = time - 0.5 * self.exposure + (row - 0.5 * (self.H - 1.0)) * self.line_time
+                t = (time / SHUTTER_UNIT - 0.5) * self.exposure + (row - 0.5 * (self.H - 1.0)) * self.line_time
                 if self.spins:
                     ang = t * self.w_norm
                     s, cth = dr.sin(ang), dr.cos(ang)

@@ -7,8 +7,8 @@ acceleration structure) is what :class:`SequenceRenderer` avoids: it builds each
 scene dictionary as ``build.scene_dict`` does, compares it with the loaded one, and where
 only poses differ, updates the loaded scene through ``mi.traverse``: a rectangle's
 ``to_world``, a cube's vertex positions and normals (Mitsuba bakes a cube's transform into
-its mesh), the camera plugin's model (``camera_sensor.set_model``) and the shutter's open
-time. Anything else that differs (spray drops placed anew, a haze medium, other shapes, a
+its mesh) and the camera plugin's model (``camera_sensor.set_model``: its pose, motion and
+exposure; Mitsuba's own shutter is one fixed unit, ``camera_sensor.SHUTTER_UNIT``). Anything else that differs (spray drops placed anew, a haze medium, other shapes, a
 different film) makes it load the frame afresh, counted in ``rebuilds``.
 
 Always on the camera plugin (``force_plugin``), also for a frame at rest, so that a frame
@@ -122,6 +122,8 @@ class SequenceRenderer:
         moved, self._changes = [], []
         for key, new in d.items():
             prev = old[key]
+            if key == "bounds":     # a new mesh object every frame, of the sea's extent (fixed here)
+                continue
             if key == "camera":
                 if not (isinstance(new, dict) and new.get("deckmark_key") and prev.get("deckmark_key")
                         and _same(_without(new, "deckmark_key", "shutter_close"),
@@ -153,7 +155,7 @@ class SequenceRenderer:
                 N = np.array(params[f"{key}.vertex_normals"], dtype=np.float64).reshape(-1, 3)
                 self._local[key] = (P @ T_inv[:3, :3].T + T_inv[:3, 3], N @ _rotation(T))
 
-    def _move(self, d: dict, moved: list, model, exposure_s: float) -> None:
+    def _move(self, d: dict, moved: list, model) -> None:
         import mitsuba as mi
 
         params = mi.traverse(self._scene)
@@ -168,7 +170,6 @@ class SequenceRenderer:
             params[f"{key}.vertex_normals"] = mi.Float((N_local @ _rotation(T).T).astype(np.float32).ravel())
         for name, value in self._changes:
             params[name] = mi.TensorXf(value) if isinstance(value, np.ndarray) else value
-        params["camera.shutter_open_time"] = float(max(exposure_s, 0.0))
         params.update()
         self._scene.sensors()[0].set_model(*model)
         self._dict = d
@@ -197,7 +198,7 @@ class SequenceRenderer:
             self._load(d)
             self.rebuilds += 1
         else:
-            self._move(d, moved, model, geo.ray_model.exposure_s)
+            self._move(d, moved, model)
             self.updates += 1
         img = mi.render(self._scene, seed=scene.seed, spp=spp)
         arr = np.array(img, dtype=np.float32)
