@@ -44,8 +44,8 @@ more slowly (tiny-test's tag36h11 at 8 m, 160x120: 0.52 at 16 spp, 0.41 at 32), 
 the count is measured, not only extrapolated. Mitsuba's multijitter sampler traces a grid of
 floor(sqrt(n)) rows (22 becomes 24), so :func:`next_spp` picks only counts it traces as asked.
 
-Where thesis-hover's noise comes from now (``bench/speed/noise_sources.py``: 640x480, 16 spp,
-3 m, the ratio with parts switched off; load 7.8):
+Where thesis-hover's noise comes from under Mitsuba's ``path`` (``bench/speed/noise_sources.py``:
+640x480, 16 spp, 3 m, the ratio with parts switched off; load 7.8):
 
 ====================================================  =====
 scene                                                 ratio
@@ -64,9 +64,11 @@ reflected sky or the water body: the waves' normal map and the wind add nothing 
 then the sky's envmap reflected in it; the print's edges hold about a fifth. The sun is already a
 ``directional`` emitter apart from the envmap, taking nearly all emitter samples (any share for
 the sky raises the noise: the sun-or-sky choice is a Bernoulli noise of the sun's whole light),
-and multijitter is already the best sampler. None of these can be cut further without changing
-the expected image (a deterministic split of the interface's lobes needs an integrator of our
-own), so ``spp: auto`` pays for them in samples.
+and multijitter is already the best sampler. With Mitsuba's ``path`` none of these can be cut
+without changing the expected image; ``integrator.py``'s ``deckpath`` samples the sun and the
+sky each at every vertex (no choice between them) and cuts the sky's share of the noise: at 5 m
+0.615 to 0.471 at 16 spp, at 3 m 0.375 to 0.301, at 0.5 m 0.293 to 0.301 (640x480), which
+``spp: auto`` turns into fewer samples.
 """
 
 from __future__ import annotations

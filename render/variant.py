@@ -155,8 +155,9 @@ def ensure_variant(variant: str | None = None) -> str:
         wanted = "scalar_rgb"
         mi.set_variant(wanted)
     _chosen = wanted
-    from . import camera_sensor
+    from . import camera_sensor, integrator
 
     camera_sensor.register()
+    integrator.register()
     return wanted
 

@@ -28,7 +28,8 @@ def _pair(spec, spp):
 
     geo = scene_geometry(spec)
     a, _ = render_radiance(spec, geo, spp)
-    b, _ = render_radiance(spec.model_copy(update={"seed": spec.seed + 7919}), geo, spp)
+    # the sampler's seed alone: the world's (deck grain, wave phases) stays (frame.measured_noise_ratio)
+    b, _ = render_radiance(spec.model_copy(update={"seed": spec.seed + 7919, "world_seed": spec.world_rng_seed}), geo, spp)
     return a, b, geo
 
 
@@ -56,24 +57,35 @@ def main(argv=None) -> None:
         ("no marker (no print edges)", {"marker": None}),
         ("no sun (sky only)", {"sun.irradiance_w_m2": 0.0}),
     ]
-    print(f"thesis-hover at {a.range_m:g} m, {a.width}x{a.height}, {a.spp} spp, load {os.getloadavg()[0]:.2f}")
+    print(f"thesis-hover at {a.range_m:g} m, {a.width}x{a.height}, {a.spp} spp, load {os.getloadavg()[0]:.2f}; "
+          f"Mitsuba's path integrator (one emitter per vertex), then the full scene with deckpath")
+    from deckmark.render import integrator
+
     full = None
-    for label, over in cases:
-        spec = load_scene(SCENE, overrides={**base, **over})
-        x, y, geo = _pair(spec, a.spp)
-        r = noise_ratio(x, y, spec, geo.exposure_s)
-        if full is None:
-            full = (x, y, spec, geo)
-        print(f"  {label:<40} ratio {r:.3f}")
-    # MIS between the sun and the sky: the sky's share of the emitter samples
-    saved = env.SUN_SAMPLING_WEIGHT
-    for w in (1.0, 10.0, 100.0):
-        env.SUN_SAMPLING_WEIGHT = w
-        spec = load_scene(SCENE, overrides=base)
-        x, y, geo = _pair(spec, a.spp)
-        print(f"  {'sun sampling weight ' + format(w, 'g') + ' (1e4 today)':<40} ratio "
-              f"{noise_ratio(x, y, spec, geo.exposure_s):.3f}")
-    env.SUN_SAMPLING_WEIGHT = saved
+    wanted = integrator.wanted
+    integrator.wanted = lambda *args: False      # the table of parts is Mitsuba's path's
+    try:
+        for label, over in cases:
+            spec = load_scene(SCENE, overrides={**base, **over})
+            x, y, geo = _pair(spec, a.spp)
+            r = noise_ratio(x, y, spec, geo.exposure_s)
+            if full is None:
+                full = (x, y, spec, geo)
+            print(f"  {label:<40} ratio {r:.3f}")
+        # path's one pick between the sun and the sky: the sky's share of the emitter samples
+        saved = env.SUN_SAMPLING_WEIGHT
+        for w in (1.0, 10.0, 100.0):
+            env.SUN_SAMPLING_WEIGHT = w
+            spec = load_scene(SCENE, overrides=base)
+            x, y, geo = _pair(spec, a.spp)
+            print(f"  {'sun sampling weight ' + format(w, 'g') + ' (1e4 today)':<40} ratio "
+                  f"{noise_ratio(x, y, spec, geo.exposure_s):.3f}")
+        env.SUN_SAMPLING_WEIGHT = saved
+    finally:
+        integrator.wanted = wanted
+    spec = load_scene(SCENE, overrides=base)
+    x, y, geo = _pair(spec, a.spp)
+    print(f"  {'full scene, deckpath (every light sampled)':<40} ratio {noise_ratio(x, y, spec, geo.exposure_s):.3f}")
     # where the full scene's noise lies: relative energy of (a - b) by region of the image
     x, y, spec, geo = full
     d2 = (x - y) ** 2

@@ -1,0 +1,124 @@
+"""A path tracer that samples every light at every vertex: the sun and the sky each, not one of them.
+
+Mitsuba's ``path`` integrator picks one emitter per vertex. Under a sunlit sky that is a
+Bernoulli choice between the sun's whole light and the sky's: any share of the picks given to
+the sky leaves the sun out of those samples (thesis-hover's noise rose from 0.375 to 0.54-0.71
+of the sensor's at 16 spp, ``bench/speed/noise_sources.py``), so ``environment`` gives the sun
+nearly all of them, and the sky then reaches a surface only through BSDF samples: the sea's
+Fresnel interface takes one of its two lobes per sample (the reflected sky or the water body,
+which the sky lights too), and a Perez sky's gradient rides on that choice.
+
+``deckpath`` takes one sample of each emitter at every vertex (the sun, a delta direction, and
+the sky by its importance map, each with its own shadow ray), and combines the sky's sample
+with the BSDF's by multiple importance sampling (the power heuristic; no emitter-selection
+probability, since each is sampled). The expected image is the same as ``path``'s: the same
+radiance, estimated with less variance where the sky's light matters and one more shadow ray per
+vertex. Measured (640x480, 16 spp, thesis-hover with water and Perez sky, llvm_ad_mono; ratio of
+Monte Carlo noise to the sensor's): 0.615 to 0.471 at 5 m, 0.375 to 0.301 at 3 m, 0.293 to 0.301
+at 0.5 m, at 1.15-1.4x the time per sample; under a uniform sky, where a BSDF sample is already
+the sky's best sampling, it is worse (0.256 to 0.287 at 5 m), so ``build`` uses it for an
+envmap sky only (see :func:`wanted`).
+
+Surfaces only: a volume (haze) keeps Mitsuba's ``volpath``. No Russian roulette (the depths
+here are 3 to 6). Delta BSDFs (the spray's and the dome's water) are followed by their BSDF
+sample alone, as in ``path``.
+"""
+
+from __future__ import annotations
+
+NAME = "deckpath"
+
+
+def wanted(spec, haze_volume: bool) -> bool:
+    """Whether a scene renders with :data:`NAME`: an envmap sky (Perez or CIE), no volume, a JIT
+    variant (on the scalar one a Python integrator is one call per sample)."""
+    import mitsuba as mi
+
+    return (not haze_volume and spec.sky.model != "uniform" and not mi.variant().startswith("scalar"))
+
+
+def _mis(a, b):
+    import drjit as dr
+
+    a2 = a * a
+    return dr.select(a > 0, a2 / (a2 + b * b), 0.0)
+
+
+def _make_class():
+    import drjit as dr
+    import mitsuba as mi
+
+    class DeckPath(mi.SamplingIntegrator):
+        """Unidirectional path tracing, every emitter sampled at every vertex, ``max_depth`` as ``path``'s."""
+
+        def __init__(self, props):
+            super().__init__(props)
+            self.max_depth = int(props.get("max_depth", 3))
+            if self.max_depth < 1:
+                raise ValueError(f"{NAME}: max_depth must be at least 1, got {self.max_depth}")
+
+        def sample(self, scene, sampler, ray, medium=None, active=True):
+            ctx = mi.BSDFContext()
+            emitters = scene.emitters()
+            L = mi.Spectrum(0.0)
+            beta = mi.Spectrum(1.0)
+            active = mi.Bool(active)
+            prev_si = dr.zeros(mi.SurfaceInteraction3f)
+            prev_pdf = mi.Float(1.0)
+            prev_delta = mi.Bool(True)
+            ray = mi.Ray3f(ray)
+            # max_depth is small: the vertices are unrolled, not a symbolic loop
+            for depth in range(self.max_depth):
+                si = scene.ray_intersect(ray, ray_flags=mi.RayFlags.All, coherent=(depth == 0), active=active)
+                # an emitter reached by the last BSDF sample (or seen from the camera)
+                ds = mi.DirectionSample3f(scene, si=si, ref=prev_si)
+                hit = active & (ds.emitter != None)  # noqa: E711 (a Dr.Jit pointer array)
+                if depth == 0:
+                    w = mi.Float(1.0)
+                else:
+                    p_em = ds.emitter.pdf_direction(prev_si, ds, hit & ~prev_delta)
+                    w = dr.select(prev_delta, 1.0, _mis(prev_pdf, p_em))
+                L += dr.select(hit, beta * w * ds.emitter.eval(si, hit), 0.0)
+                if depth + 1 >= self.max_depth:
+                    break
+                active &= si.is_valid()
+                bsdf = si.bsdf(ray)
+                smooth = active & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
+                for emitter in emitters:       # each light once: no choice between sun and sky
+                    ds_e, w_e = emitter.sample_direction(si, sampler.next_2d(smooth), smooth)
+                    ok = smooth & (ds_e.pdf != 0)
+                    ok &= ~scene.ray_test(si.spawn_ray_to(ds_e.p), ok)
+                    f, pdf_b = bsdf.eval_pdf(ctx, si, si.to_local(ds_e.d), ok)
+                    w_mis = dr.select(ds_e.delta, 1.0, _mis(ds_e.pdf, pdf_b))
+                    L += dr.select(ok, beta * f * w_e * w_mis, 0.0)
+                bs, bw = bsdf.sample(ctx, si, sampler.next_1d(active), sampler.next_2d(active), active)
+                beta *= bw
+                active &= dr.max(mi.unpolarized_spectrum(beta)) > 0
+                prev_si = dr.detach(si, True)
+                prev_pdf = bs.pdf
+                prev_delta = mi.has_flag(bs.sampled_type, mi.BSDFFlags.Delta)
+                ray = si.spawn_ray(si.to_world(bs.wo))
+            return L, mi.Bool(True), []
+
+        def aov_names(self):
+            return []
+
+        def to_string(self):
+            return f"DeckPath[max_depth={self.max_depth}]"
+
+    return DeckPath
+
+
+_registered_for: str | None = None
+
+
+def register() -> None:
+    """Register :data:`NAME` for the active variant (idempotent)."""
+    global _registered_for
+    import mitsuba as mi
+
+    if _registered_for == mi.variant():
+        return
+    cls = _make_class()
+    mi.register_integrator(NAME, lambda props: cls(props))
+    _registered_for = mi.variant()
