@@ -17,7 +17,9 @@ vertex. Measured (640x480, 16 spp, thesis-hover with water and Perez sky, llvm_a
 Monte Carlo noise to the sensor's): 0.615 to 0.471 at 5 m, 0.375 to 0.301 at 3 m, 0.293 to 0.301
 at 0.5 m, at 1.15-1.4x the time per sample; under a uniform sky, where a BSDF sample is already
 the sky's best sampling, it is worse (0.256 to 0.287 at 5 m), so ``build`` uses it for an
-envmap sky only (see :func:`wanted`).
+envmap sky only (see :func:`wanted`); a scene's ``render.integrator`` (``path`` or ``deckpath``)
+overrides that, e.g. for a sequence at a fixed sample count, where ``deckpath`` costs more per
+frame for its lower noise.
 
 Surfaces only: a volume (haze) keeps Mitsuba's ``volpath``. No Russian roulette (the depths
 here are 3 to 6). Delta BSDFs (the spray's and the dome's water) are followed by their BSDF
@@ -30,11 +32,15 @@ NAME = "deckpath"
 
 
 def wanted(spec, haze_volume: bool) -> bool:
-    """Whether a scene renders with :data:`NAME`: an envmap sky (Perez or CIE), no volume, a JIT
-    variant (on the scalar one a Python integrator is one call per sample)."""
+    """Whether a scene renders with :data:`NAME`: its ``render.integrator``; ``auto``: an envmap
+    sky (Perez or CIE), no volume, a JIT variant (on the scalar one a Python integrator is one
+    call per sample)."""
     import mitsuba as mi
 
-    return (not haze_volume and spec.sky.model != "uniform" and not mi.variant().startswith("scalar"))
+    choice = spec.render.integrator
+    if choice != "auto":
+        return choice == NAME
+    return not haze_volume and spec.sky.model != "uniform" and not mi.variant().startswith("scalar")
 
 
 def _mis(a, b):

@@ -64,7 +64,7 @@ def _error_from_validation(exc: ValidationError, source: str) -> DeckmarkError:
             msg += f"; expected one of {sorted(set(model.model_fields) - {'source'})}"
     elif msg.startswith("Value error, "):
         inner = msg.removeprefix("Value error, ")
-        m = re.match(r"^(\w+): (.*)$", inner)
+        m = re.match(r"^(\w+(?:\.\w+)*): (.*)$", inner)
         if m and fieldname is not None:
             fieldname, inner = f"{fieldname}.{m.group(1)}", m.group(2)
         elif m:

@@ -606,12 +606,16 @@ class RenderSpec(_Model):
 
     ``spp`` is samples per pixel, or ``auto``: the fewest that keep the Monte Carlo noise's rms at
     most ``target_noise_ratio`` times the sensor's own noise's rms (dimensionless), measured by
-    pilot renders (``frame.choose_spp``; at most :data:`AUTO_MAX_SPP`).
+    pilot renders (``frame.choose_spp``; at most :data:`AUTO_MAX_SPP`). ``integrator``: ``auto``,
+    ``path`` or ``deckpath`` (``integrator.py``; surfaces only, so not with a volume haze).
     """
 
     spp: Annotated[int | Literal["auto"], BeforeValidator(_spp_value)] = 16
     target_noise_ratio: float = Field(0.4, gt=0.0, le=10.0)   # samples.NOISE_RATIO; only for spp: auto
     max_depth: int | None = Field(None, ge=2, le=32)   # None: from the scene's content (samples.path_depth)
+    # Mitsuba's path (one emitter per vertex) or deckpath (each, integrator.py); auto: deckpath
+    # under an envmap sky without a volume on the JIT variants, else path (volpath in a volume)
+    integrator: Literal["auto", "path", "deckpath"] = "auto"
 
     @property
     def spp_bound(self) -> int:
@@ -663,6 +667,13 @@ class SceneSpec(_Model):
                 raise ValueError(f"render: {w} x {h} pixels x {self.render.spp_bound} spp = {samples:,} samples a frame; "
                                  f"expected at most {MAX_SAMPLES_PER_FRAME:,} (about 3.5 minutes a frame at the "
                                  f"5 million samples a second measured on 2 cores)")
+        return self
+
+    @model_validator(mode="after")
+    def _integrator(self):
+        if self.render.integrator == "deckpath" and self.haze is not None and self.haze.model == "volume":
+            raise ValueError("render.integrator: deckpath traces surfaces only; a volume haze needs 'auto' or "
+                             "'path' (volpath)")
         return self
 
     @model_validator(mode="after")

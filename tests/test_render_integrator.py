@@ -56,6 +56,9 @@ def test_the_integrator_follows_the_sky_and_the_haze(jit):
     assert kind(**{"sky.model": "uniform"}) == "path"     # a BSDF sample is the uniform sky's best already
     assert kind(**{"haze.visibility_m": 20}) == "volpath"
     assert kind(**{"haze.visibility_m": 20, "haze.model": "koschmieder"}) == "aov/" + integrator.NAME
+    # the scene's own choice stands
+    assert kind(**{"render.integrator": "path"}) == "path"
+    assert kind(**{"render.integrator": "deckpath", "sky.model": "uniform"}) == integrator.NAME
 
 
 @pytest.mark.parametrize("scene", ["thesis-hover", "thesis-hover-spray"], ids=["water-sky", "spray-drops"])

@@ -29,6 +29,8 @@ BASE = {"marker": {"array": "thesis_48h12_24in"}}
     ({"pose": {"range_m": 2, "elevation_deg": -30}}, "pose.range_m", "under the sea"),
     ({"sensor": {"exposure_s": -1}}, "sensor.exposure_s", "expected 'auto'"),
     ({"sun": {"elevation_deg": -5}}, "sun.elevation_deg", "above the horizon"),
+    ({"render": {"integrator": "deckpath"}, "haze": {"visibility_m": 20}}, "render.integrator", "surfaces only"),
+    ({"render": {"integrator": "bdpt"}}, "render.integrator", "'auto', 'path' or 'deckpath'"),
     ({"deck": {"size_m": [0.3, 0.3]}}, "marker.offset_m", "does not fit"),
     ({"camera": {"preset": "hasselblad"}}, "camera.preset", "unknown camera preset"),
     # lengths that must be positive, and no NaN or infinity anywhere
