@@ -140,11 +140,9 @@ def scene_dict(spec: SceneSpec, geo: Geometry, *, force_plugin: bool = False) ->
     medium_ref = mi.load_dict(env.haze_medium(haze)) if haze is not None else None
     ext = {"exterior": medium_ref} if haze is not None else {}
     d: dict = {"type": "scene"}
-    if integrator.wanted(spec, haze is not None):   # every light sampled at every vertex (integrator.py)
-        d["integrator"] = {"type": integrator.NAME, "max_depth": dome.path_depth(spec)}
-    else:
-        d["integrator"] = {"type": "volpath" if haze is not None else "path", "max_depth": dome.path_depth(spec),
-                           "hide_emitters": False}
+    kind = integrator.resolved(spec)     # deckpath: every light sampled at every vertex (integrator.py)
+    d["integrator"] = {"type": kind, "max_depth": dome.path_depth(spec),
+                       **({} if kind == integrator.NAME else {"hide_emitters": False})}
     if distance_aov:   # Koschmieder haze needs each pixel's distance to the first surface
         d["integrator"] = {"type": "aov", "aovs": "dd:depth", "radiance": d["integrator"]}
     film = {"type": "hdrfilm", "width": cam.width_px, "height": cam.height_px, "rfilter": {"type": "box"},

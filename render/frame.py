@@ -21,6 +21,7 @@ from deckmark.store import check_digests, claimed, content_hash, file_digest, re
 
 from . import dome
 from . import environment as env
+from . import integrator
 from .geometry import rng_for, scene_geometry
 from .groundtruth import ground_truth
 from .load import load_scene
@@ -330,6 +331,7 @@ def _render_new(scene: SceneSpec, out: Path, fid: str, v: str, spp: int, array, 
     exposure = dataclasses.replace(exposure, saturated_fraction=float(np.mean(image == 255)))
     truth = {"frame_id": fid, "scene": scene.to_dict(), **ground_truth(scene, geo, exposure),
              "render": {"spp": spp, "max_depth": scene.render.max_depth, "sampler": SAMPLER, "variant": v,
+                        "integrator": integrator.resolved(scene),
                         "code_version": code_version(),
                         **({"spp_auto": spp_choice.truth()} if spp_choice is not None else {})},
              "files": {"png": f"{fid}.png", "exr": f"{fid}.exr"}}

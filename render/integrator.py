@@ -31,6 +31,15 @@ from __future__ import annotations
 NAME = "deckpath"
 
 
+def resolved(spec) -> str:
+    """The Mitsuba integrator a scene renders with: :data:`NAME` where :func:`wanted`, else
+    ``volpath`` in a volume haze, else ``path`` (written to the frame's truth)."""
+    volume = spec.haze is not None and spec.haze.model == "volume"
+    if wanted(spec, volume):
+        return NAME
+    return "volpath" if volume else "path"
+
+
 def wanted(spec, haze_volume: bool) -> bool:
     """Whether a scene renders with :data:`NAME`: its ``render.integrator``; ``auto``: an envmap
     sky (Perez or CIE), no volume, a JIT variant (on the scalar one a Python integrator is one

@@ -88,3 +88,11 @@ def test_deckpath_has_less_noise_where_the_sky_lights_the_sea(jit):
 
     path_ratio, ours = ratio(True), ratio(False)
     assert ours < 0.93 * path_ratio, (ours, path_ratio)
+
+
+def test_the_frame_truth_names_the_integrator(jit, tmp_path):
+    from deckmark.render.frame import render_frame
+
+    for over, name in (({}, integrator.NAME), ({"sky.model": "uniform"}, "path")):
+        spec = load_scene(SCENES / "thesis-hover.yaml", overrides={**SMALL, **over, "render.spp": 2})
+        assert render_frame(spec, tmp_path).truth["render"]["integrator"] == name
