@@ -16,6 +16,9 @@ seed: 61
 spp: 16
 scene:
   camera: {preset: jevois-ar0135-125deg}
+  # Mitsuba's path, as the README's runs of this scenario were measured (deckpath, the default
+  # under this sky, costs 1.15-1.6x a frame at a fixed 16 spp for its lower noise)
+  render: {integrator: path}
   marker: {array: thesis_48h12_24in}
   sun: {elevation_deg: 55.0, azimuth_deg: 135.0}
 detector: {family: "tagCustom48h12[0-3]", bits_corrected: 2, nthreads: 2}
