@@ -300,7 +300,8 @@ def sensor_dict(model: RayModel, *, film: dict, sampler: dict, medium: object | 
     return {"type": PLUGIN_NAME, "deckmark_key": key, **common}
 
 
-def _make_class():
+def plugin_class():
+    """The sensor plugin's class for the active variant (``variant.py`` registers it)."""
     import drjit as dr
     import mitsuba as mi
 
@@ -437,18 +438,3 @@ def _make_class():
             return f"DeckmarkCamera[{self.name}]"
 
     return DeckmarkCamera
-
-
-_registered_for: str | None = None
-
-
-def register() -> None:
-    """Register the plugin for the active variant (idempotent)."""
-    global _registered_for
-    import mitsuba as mi
-
-    if _registered_for == mi.variant():
-        return
-    cls = _make_class()
-    mi.register_sensor(PLUGIN_NAME, lambda props: cls(props))
-    _registered_for = mi.variant()

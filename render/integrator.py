@@ -59,7 +59,8 @@ def _mis(a, b):
     return dr.select(a > 0, a2 / (a2 + b * b), 0.0)
 
 
-def _make_class():
+def plugin_class():
+    """The integrator's class for the active variant (``variant.py`` registers it as :data:`NAME`)."""
     import drjit as dr
     import mitsuba as mi
 
@@ -122,18 +123,3 @@ def _make_class():
             return f"DeckPath[max_depth={self.max_depth}]"
 
     return DeckPath
-
-
-_registered_for: str | None = None
-
-
-def register() -> None:
-    """Register :data:`NAME` for the active variant (idempotent)."""
-    global _registered_for
-    import mitsuba as mi
-
-    if _registered_for == mi.variant():
-        return
-    cls = _make_class()
-    mi.register_integrator(NAME, lambda props: cls(props))
-    _registered_for = mi.variant()

@@ -8,8 +8,10 @@ scene dictionary as ``build.scene_dict`` does, compares it with the loaded one, 
 only poses differ, updates the loaded scene through ``mi.traverse``: a rectangle's
 ``to_world``, a cube's vertex positions and normals (Mitsuba bakes a cube's transform into
 its mesh) and the camera plugin's model (``camera_sensor.set_model``: its pose, motion and
-exposure; Mitsuba's own shutter is one fixed unit, ``camera_sensor.SHUTTER_UNIT``). Anything else that differs (spray drops placed anew, a haze medium, other shapes, a
-different film) makes it load the frame afresh, counted in ``rebuilds``.
+exposure; Mitsuba's own shutter is one fixed unit, ``camera_sensor.SHUTTER_UNIT``). Anything
+else that differs (spray drops placed anew, a haze medium, other shapes, a different film)
+makes it load the frame afresh, counted in ``rebuilds``; the scene's fixed bounds
+(``build.scene_bounds``, a new mesh object every frame) are not compared.
 
 Always on the camera plugin (``force_plugin``), also for a frame at rest, so that a frame
 renders the same whichever way it was reached (a fresh build of the same frame with

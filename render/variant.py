@@ -155,9 +155,25 @@ def ensure_variant(variant: str | None = None) -> str:
         wanted = "scalar_rgb"
         mi.set_variant(wanted)
     _chosen = wanted
+    _register_plugins()
+    return wanted
+
+
+_plugins_for: str | None = None
+
+
+def _register_plugins() -> None:
+    """deckmark's own Mitsuba plugins for the active variant, once per variant: the camera
+    (``camera_sensor.PLUGIN_NAME``) and the path tracer ``deckpath`` (``integrator.NAME``)."""
+    global _plugins_for
+    import mitsuba as mi
+
     from . import camera_sensor, integrator
 
-    camera_sensor.register()
-    integrator.register()
-    return wanted
+    if _plugins_for == mi.variant():
+        return
+    camera, tracer = camera_sensor.plugin_class(), integrator.plugin_class()
+    mi.register_sensor(camera_sensor.PLUGIN_NAME, lambda props: camera(props))
+    mi.register_integrator(integrator.NAME, lambda props: tracer(props))
+    _plugins_for = mi.variant()
 
