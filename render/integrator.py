@@ -11,11 +11,15 @@ which the sky lights too), and a Perez sky's gradient rides on that choice.
 ``deckpath`` takes one sample of each emitter at every vertex (the sun, a delta direction, and
 the sky by its importance map, each with its own shadow ray), and combines the sky's sample
 with the BSDF's by multiple importance sampling (the power heuristic; no emitter-selection
-probability, since each is sampled). The expected image is the same as ``path``'s: the same
-radiance, estimated with less variance where the sky's light matters and one more shadow ray per
-vertex. Measured (640x480, 16 spp, thesis-hover with water and Perez sky, llvm_ad_mono; ratio of
-Monte Carlo noise to the sensor's): 0.615 to 0.471 at 5 m, 0.375 to 0.301 at 3 m, 0.293 to 0.301
-at 0.5 m, at 1.15-1.4x the time per sample; under a uniform sky, where a BSDF sample is already
+probability, since each is sampled). The sky gets its sample at the first vertex only
+(:data:`SKY_SAMPLED_VERTICES`): a second one at the next vertex changed the noise by nothing
+measurable (0.471 and 0.470 at 5 m, 0.301 at 0.5 m) and cost 10-20 % of the frame (at 3 m 1.15
+against 0.94 s, medians of 3, load 1.5). The expected image is the same as ``path``'s: the same
+radiance, estimated with less variance where the sky's light matters. Measured (640x480, 16 spp,
+thesis-hover with water and Perez sky, llvm_ad_mono; ratio of Monte Carlo noise to the
+sensor's): 0.615 to 0.471 at 5 m, 0.375 to 0.301 at 3 m, 0.293 to 0.301 at 0.5 m; time per
+frame against ``path`` at the same spp (medians of 3, interleaved, load 1.2-1.5): thesis-hover
+1.17-1.18x, thesis-hover-spray 1.34x, negative-deck 1.09x. Under a uniform sky, where a BSDF sample is already
 the sky's best sampling, it is worse (0.256 to 0.287 at 5 m), so ``build`` uses it for an
 envmap sky only (see :func:`wanted`); a scene's ``render.integrator`` (``path`` or ``deckpath``)
 overrides that, e.g. for a sequence at a fixed sample count, where ``deckpath`` costs more per
@@ -29,6 +33,9 @@ sample alone, as in ``path``.
 from __future__ import annotations
 
 NAME = "deckpath"
+# the vertices (from the camera) at which the sky and any other non-delta light get their own
+# sample; deeper ones sample the sun and reach the sky by their BSDF sample alone (MIS weight 1)
+SKY_SAMPLED_VERTICES = 1
 
 
 def resolved(spec) -> str:
@@ -91,6 +98,8 @@ def plugin_class():
                 hit = active & (ds.emitter != None)  # noqa: E711 (a Dr.Jit pointer array)
                 if depth == 0:
                     w = mi.Float(1.0)
+                elif depth > SKY_SAMPLED_VERTICES:   # from a vertex whose sky was not sampled: BSDF alone
+                    w = mi.Float(1.0)
                 else:
                     p_em = ds.emitter.pdf_direction(prev_si, ds, hit & ~prev_delta)
                     w = dr.select(prev_delta, 1.0, _mis(prev_pdf, p_em))
@@ -101,6 +110,8 @@ def plugin_class():
                 bsdf = si.bsdf(ray)
                 smooth = active & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
                 for emitter in emitters:       # each light once: no choice between sun and sky
+                    if depth >= SKY_SAMPLED_VERTICES and not mi.has_flag(emitter.flags(), mi.EmitterFlags.Delta):
+                        continue
                     ds_e, w_e = emitter.sample_direction(si, sampler.next_2d(smooth), smooth)
                     ok = smooth & (ds_e.pdf != 0)
                     ok &= ~scene.ray_test(si.spawn_ray_to(ds_e.p), ok)
