@@ -1,4 +1,4 @@
-"""A path tracer that samples every light at every vertex: the sun and the sky each, not one of them.
+"""A path tracer sampling the sun at every vertex and the sky at the first, not one of the two.
 
 Mitsuba's ``path`` integrator picks one emitter per vertex. Under a sunlit sky that is a
 Bernoulli choice between the sun's whole light and the sky's: any share of the picks given to
@@ -8,8 +8,8 @@ nearly all of them, and the sky then reaches a surface only through BSDF samples
 Fresnel interface takes one of its two lobes per sample (the reflected sky or the water body,
 which the sky lights too), and a Perez sky's gradient rides on that choice.
 
-``deckpath`` takes one sample of each emitter at every vertex (the sun, a delta direction, and
-the sky by its importance map, each with its own shadow ray), and combines the sky's sample
+``deckpath`` takes one sample of each emitter at a vertex (the sun, a delta direction, and the
+sky by its importance map, each with its own shadow ray), and combines the sky's sample
 with the BSDF's by multiple importance sampling (the power heuristic; no emitter-selection
 probability, since each is sampled). The sky gets its sample at the first vertex only
 (:data:`SKY_SAMPLED_VERTICES`): a second one at the next vertex changed the noise by nothing
