@@ -56,11 +56,12 @@ _local = threading.local()
 # -- frames ------------------------------------------------------------------------------------
 
 def render_task(scene: Any, frames_root: str, spp: int | None, spp_choice: Any = None) -> Any:
-    """Render one frame into ``frames_root/frames`` (or find it cached); one render per process at a time."""
+    """Render one frame into ``frames_root/frames`` (or find it cached); one render per process at a
+    time (Dr.Jit's pool already uses every core), while another thread builds the next frame's
+    scene or reads out and writes the last one (``render_frame``'s ``render_lock``)."""
     from deckmark.render import render_frame
 
-    with _render_lock:
-        return render_frame(scene, frames_root, spp=spp, spp_choice=spp_choice)
+    return render_frame(scene, frames_root, spp=spp, spp_choice=spp_choice, render_lock=_render_lock)
 
 
 def _truth(record: Any) -> dict:
@@ -785,6 +786,14 @@ def _machine() -> dict[str, Any]:
     return info
 
 
+def _mean_spp(records: list[Any], spp: int | None) -> float | None:
+    """Samples per pixel over the run's frames (``render.mean_spp`` of each frame's truth)."""
+    values = [t["render"].get("mean_spp", t["render"].get("spp")) for t in map(_truth, records)
+              if isinstance(t.get("render"), dict)]
+    values = [float(v) for v in values if isinstance(v, (int, float))]
+    return round(sum(values) / len(values), 3) if values else (float(spp) if isinstance(spp, int) else None)
+
+
 def run_metadata(sc: Scenario, plan: Plan, records: list[Any], spp: int | None, started: _dt.datetime,
                  scheduler: str | None) -> dict[str, Any]:
     """``run.json``: what was run, on what, when (the reports show it)."""
@@ -801,6 +810,9 @@ def run_metadata(sc: Scenario, plan: Plan, records: list[Any], spp: int | None, 
         "layouts": [layout.name for layout in sc.layouts],
         "configurations": len(plan.configs),
         "spp": render_info.get("spp", spp),
+        # the edge pass (render/refine.py): samples at the edge pixels, and per pixel over all frames
+        "edge_spp": render_info.get("edge_spp"),
+        "mean_spp": _mean_spp(records, spp),
         "render_variant": render_info.get("variant"),
         "render_code_version": render_info.get("code_version"),
         "camera": (first.get("camera") or {}).get("name"),

@@ -24,7 +24,8 @@ from .sensor import exposure_for
 from .spray import drop_density_m3
 
 # Separate random streams per purpose, so adding clutter does not move the spray.
-_STREAM = {"spray": 1, "dome": 2, "clutter": 3, "waves": 4, "sensor": 5, "random_textures": 6}
+_STREAM = {"spray": 1, "dome": 2, "clutter": 3, "waves": 4, "sensor": 5, "random_textures": 6,
+           "edges": 7}
 
 
 def rng_for(seed: int, purpose: str) -> np.random.Generator:

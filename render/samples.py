@@ -69,6 +69,11 @@ without changing the expected image; ``integrator.py``'s ``deckpath`` samples th
 sky each at every vertex (no choice between them) and cuts the sky's share of the noise: at 5 m
 0.615 to 0.471 at 16 spp, at 3 m 0.375 to 0.301, at 0.5 m 0.293 to 0.301 (640x480), which
 ``spp: auto`` turns into fewer samples.
+
+Where the noise is. On a sun-lit deck almost all of it sits on edges (the print's, the board's,
+the shadows'), so ``spp: auto`` chooses two counts: ``spp`` for every pixel and ``edge_spp`` for
+the edge pixels, which ``refine.py`` traces again (:func:`noise_parts` measures the two parts
+apart, :func:`edge_allocation` picks the cheapest pair the spp^-``SPP_EXPONENT`` model allows).
 """
 
 from __future__ import annotations
@@ -77,12 +82,16 @@ import math
 
 import numpy as np
 
-from .scene import SceneSpec
+from .scene import SceneSpec, traced_spp
 
 SAMPLER = "multijitter"
 NOISE_RATIO = 0.4        # Monte Carlo noise over the sensor's own (rms), the default target
 PILOT_SPP = 4
 SPP_EXPONENT = 0.9
+# an edge pass gives its pixels at least this many samples: the print's corners are read off the
+# edge pixels, and with fewer (2 + 12) the face-on check's corners moved from seed to seed more
+# than at today's 16 spp (refine.EDGE_RADIUS_PX: 0.059 against 0.043 px, medians of 6 seeds)
+EDGE_MIN_SPP = 18
 DEPTH_SUNLIT = 3
 DEPTH_THROUGH_DROPS = 4
 DEPTH_VOLUME = 4
@@ -116,6 +125,16 @@ def noise_ratio(a: np.ndarray, b: np.ndarray, spec: SceneSpec, shutter_s: float)
     shutter_s : float
         The shutter the frame was traced with (s); the sensor then meters the frame.
     """
+    edge, rest, sensor = noise_parts(a, b, spec, shutter_s)
+    return float(math.sqrt((edge + rest) / sensor)) if sensor > 0 else 0.0
+
+
+def noise_parts(a: np.ndarray, b: np.ndarray, spec: SceneSpec, shutter_s: float,
+                mask: np.ndarray | None = None) -> tuple[float, float, float]:
+    """The Monte Carlo noise's variance on the pixels of ``mask`` and on the others, and the
+    sensor noise's variance, each summed over the imaged, unclipped pixels and divided by their
+    number (DN^2): :func:`noise_ratio` is the square root of the first two's sum over the third.
+    All zero where no pixel is seen."""
     from .sensor import choose_exposure, dn_per_electron, electrons, noise_std_dn
 
     exposure = choose_exposure((a + b) / 2, spec, shutter_s)
@@ -125,17 +144,12 @@ def noise_ratio(a: np.ndarray, b: np.ndarray, spec: SceneSpec, shutter_s: float)
     mean = (dn_a + dn_b) / 2
     seen = (mean > 2) & (mean < 250)        # black outside the image circle, clipped highlights
     if not np.any(seen):
-        return 0.0
-    mc = (dn_a - dn_b)[seen] / math.sqrt(2)    # the difference of two holds twice the variance
+        return 0.0, 0.0, 0.0
+    mc2 = ((dn_a - dn_b) / math.sqrt(2)) ** 2    # the difference of two holds twice the variance
+    n = int(np.count_nonzero(seen))
+    on = seen & mask if mask is not None else np.zeros_like(seen)
     sensor = np.array([noise_std_dn(m, spec, gain=exposure.gain) for m in mean[seen][::7]])
-    return float(np.sqrt(np.mean(mc ** 2)) / np.sqrt(np.mean(sensor ** 2)))
-
-
-def traced_spp(spp: int) -> int:
-    """The samples per pixel Mitsuba's multijitter sampler traces when asked for ``spp``: a grid of
-    floor(sqrt(spp)) rows and as many columns as cover ``spp`` (it rounds 22 up to 24, 5 to 6)."""
-    rows = max(1, math.isqrt(int(spp)))
-    return rows * -(-int(spp) // rows)
+    return float(mc2[on].sum() / n), float(mc2[seen & ~on].sum() / n), float(np.mean(sensor ** 2))
 
 
 def next_spp(spp: int, ratio: float, target: float = NOISE_RATIO, exponent: float = SPP_EXPONENT,
@@ -148,3 +162,48 @@ def next_spp(spp: int, ratio: float, target: float = NOISE_RATIO, exponent: floa
     while traced_spp(n) != n and n < max_spp:
         n += 1
     return n if traced_spp(n) == n else int(min(max_spp, spp + 1))
+
+
+def edge_allocation(parts, pilot_spp: int, target: float = NOISE_RATIO, *, exponent: float = SPP_EXPONENT,
+                    max_spp: int = 64, min_edge_spp: int | None = None) -> tuple[int, int]:
+    """The cheapest (``spp``, ``edge_spp``) whose modelled noise ratio is at most ``target`` on
+    every probe (``refine.py``: every pixel at ``spp``, the edge pixels at ``edge_spp`` in all).
+
+    Parameters
+    ----------
+    parts : list of (edge_var, rest_var, sensor_var, edge_fraction)
+        Per probe, measured at ``pilot_spp`` on every pixel: the Monte Carlo variance on its edge
+        pixels and on the others and the sensor's variance (:func:`noise_parts`, DN^2), and the
+        share of its pixels that are edge pixels.
+    pilot_spp : int
+    target : float
+    exponent : float
+        Each part's rms noise is modelled as falling as spp^-``exponent``.
+    max_spp : int
+    min_edge_spp : int, optional
+        The fewest samples an edge pass gives its pixels (default :data:`EDGE_MIN_SPP`).
+
+    Returns
+    -------
+    spp, edge_spp : int
+        ``edge_spp == spp`` where an edge pass would not pay. The cost minimised is samples per
+        pixel over the frame: ``spp + edge_fraction * (edge_spp - spp)``, the largest fraction.
+    """
+    counts = [n for n in range(1, max_spp + 1) if traced_spp(n) == n]
+    share = max((f for *_, f in parts), default=0.0)
+    least = min(EDGE_MIN_SPP if min_edge_spp is None else int(min_edge_spp), max_spp)
+    best = None
+    for n in counts:
+        for extra in [0] + counts:
+            m = n + extra
+            if m > max_spp:
+                break
+            if extra and m < least:
+                continue
+            if all(e * (pilot_spp / m) ** (2 * exponent) + r * (pilot_spp / n) ** (2 * exponent) <= target ** 2 * s
+                   for e, r, s, _ in parts):
+                cost = n + share * extra
+                if best is None or cost < best[0]:
+                    best = (cost, n, m)
+                break      # more edge samples at this spp only cost more
+    return (best[1], best[2]) if best is not None else (max_spp, max_spp)

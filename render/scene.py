@@ -601,6 +601,13 @@ def _spp_value(v):
 AUTO_MAX_SPP = 64     # the most samples per pixel ``spp: auto`` chooses (and the frame-size check assumes)
 
 
+def traced_spp(spp: int) -> int:
+    """The samples per pixel Mitsuba's multijitter sampler traces when asked for ``spp``: a grid of
+    floor(sqrt(spp)) rows and as many columns as cover ``spp`` (it rounds 22 up to 24, 5 to 6)."""
+    rows = max(1, math.isqrt(int(spp)))
+    return rows * -(-int(spp) // rows)
+
+
 class RenderSpec(_Model):
     """How a frame is traced.
 
@@ -616,6 +623,18 @@ class RenderSpec(_Model):
     # Mitsuba's path (one emitter per vertex) or deckpath (each, integrator.py); auto: deckpath
     # under an envmap sky without a volume on the JIT variants, else path (volpath in a volume)
     integrator: Literal["auto", "path", "deckpath"] = "auto"
+    # samples in all at the frame's edge pixels, traced in a second pass (refine.py); None: every
+    # pixel at ``spp``. Set by ``spp: auto``; a fixed ``spp`` may name it too
+    edge_spp: int | None = Field(None, ge=2, le=MAX_SAMPLES_PER_PIXEL)
+
+    @model_validator(mode="after")
+    def _edge_spp_above_spp(self):
+        if self.edge_spp is not None and self.spp != "auto":
+            extra = self.edge_spp - int(self.spp)
+            if extra < 1 or traced_spp(extra) != extra:
+                raise ValueError(f"render.edge_spp: expected more than spp ({self.spp}) by a count the "
+                                 f"multi-jittered sampler traces as asked (a rows x columns grid: 1-4, 6, 8, 9, 12, 15, 16, 20, ...), got {self.edge_spp}")
+        return self
 
     @property
     def spp_bound(self) -> int:

@@ -18,6 +18,7 @@ import os
 import re
 import shutil
 import sys
+import threading
 from pathlib import Path
 
 from deckmark.errors import DeckmarkError
@@ -27,6 +28,7 @@ MIN_LLVM_MAJOR = 18
 KNOWN_VARIANTS = ("cuda_ad_mono", "cuda_ad_rgb", "llvm_ad_mono", "llvm_ad_rgb", "scalar_rgb")
 
 _chosen: str | None = None
+_choosing = threading.Lock()
 
 
 def _llvm_major(path: str) -> int | None:
@@ -116,6 +118,13 @@ def ensure_variant(variant: str | None = None) -> str:
         different variant gets a DeckmarkError (Mitsuba keeps one variant per process here, so
         that plugins and scene dictionaries built earlier stay valid).
     """
+    if _chosen is None:
+        with _choosing:    # threads of one process (the bench's Dask worker) set it once, not at once
+            return _set_variant(variant)
+    return _set_variant(variant)
+
+
+def _set_variant(variant: str | None) -> str:
     global _chosen
     if _chosen is not None:
         if variant is not None and variant != _chosen:

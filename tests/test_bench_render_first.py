@@ -30,17 +30,26 @@ def test_auto_spp_renders_every_frame_at_the_measured_count(tmp_path):
     from deckmark.scenario import load_scenario
 
     out = run_scenario(TINY, tmp_path, spp="auto", progress=False)
-    spps = {json.loads(p.read_text())["render"]["spp"] for p in (tmp_path / "frames").glob("*.json")}
-    assert out.frames_rendered == 6 and len(spps) == 1
-    spp = spps.pop()
+    counts = {(r["spp"], r["edge_spp"]) for r in (json.loads(p.read_text())["render"]
+                                                   for p in (tmp_path / "frames").glob("*.json"))}
+    assert out.frames_rendered == 6 and len(counts) == 1
+    spp, edge_spp = counts.pop()
     plan = build_plan(load_scenario(TINY))
     positives = [s for f, s in zip(plan.frames, plan.scenes) if not f.is_negative]
     probes = [min(positives, key=lambda s: s.pose.range_m), max(positives, key=lambda s: s.pose.range_m)]
-    assert max(measured_noise_ratio(s, spp) for s in probes) <= NOISE_RATIO
-    assert spp == 4 or max(measured_noise_ratio(s, spp // 2) for s in probes) > NOISE_RATIO
+
+    def at(s, n, m):
+        return s.model_copy(update={"render": s.render.model_copy(update={"spp": n, "edge_spp": m})})
+
+    assert max(measured_noise_ratio(at(s, spp, edge_spp), spp) for s in probes) <= NOISE_RATIO
+    # the cheaper choices would not do: the first pass alone, or half its samples with the same edges
+    assert max(measured_noise_ratio(at(s, spp, None), spp) for s in probes) > NOISE_RATIO or edge_spp is None
+    if edge_spp is None and spp > 4:
+        assert max(measured_noise_ratio(at(s, spp // 2, None), spp // 2) for s in probes) > NOISE_RATIO
     # the choice is kept in the run folder and named in run.json and every frame's truth
     meta = json.loads((tmp_path / "run.json").read_text())
-    assert meta["spp"] == spp and meta["spp_auto"]["target_noise_ratio"] == NOISE_RATIO
+    assert meta["spp"] == spp and meta["edge_spp"] == edge_spp and meta["spp_auto"]["target_noise_ratio"] == NOISE_RATIO
+    assert meta["mean_spp"] >= spp
     assert len(list((tmp_path / "spp_auto").glob("*.json"))) == 1
 
 

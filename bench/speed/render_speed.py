@@ -47,6 +47,7 @@ ROOT = Path(__file__).resolve().parents[2]
 BEFORE = "127af52"        # main when the render throughput work (issue 16) began
 HOVER_SCENE = ROOT / "scenarios/render/thesis-hover.yaml"
 FACEON_SCENE = ROOT / "scenarios/render/thesis-faceon.yaml"
+FACEON_SEEDS = (1, 6, 7, 8, 9, 10)    # the face-on frame's own seed (1) and five more
 BENCH_SCENARIO = ROOT / "scenarios/thesis-hover.yaml"
 LINKED = ("render", "bench", "families", "markers", "reports")
 # today's path has no water and no Perez sky (merged after it): the new path renders its scene with
@@ -164,23 +165,25 @@ def worker(job: dict) -> dict:
             if kind == "loop":
                 plan = build_plan(sc)
                 t1 = time.perf_counter()
+                choice = None
                 if spp == "auto":
                     from deckmark.bench.sweep import _spp_by_noise
 
-                    spp = _spp_by_noise(plan, Path(tmp), sc.target_noise_ratio).spp
+                    choice = _spp_by_noise(plan, Path(tmp), sc.target_noise_ratio)
+                    spp = choice.spp
                 t2 = time.perf_counter()
                 for scene in plan.scenes:
-                    render_frame(scene, tmp, spp=spp)
+                    rec = render_frame(scene, tmp, spp=spp, **({"spp_choice": choice} if choice else {}))
                 end = time.perf_counter()
                 return {"frames": len(plan.scenes), "render_s": render_span(Path(tmp)), "spp_s": t2 - t1,
-                        "run_s": end - t0, "spp": spp}
+                        "run_s": end - t0, "spp": spp, **samples_of(Path(tmp))}
             from deckmark.bench.sweep import run_scenario
 
             out = run_scenario(sc, tmp, spp=spp, progress=False)
             end = time.perf_counter()
             truth = json.loads(next(Path(tmp, "frames").glob("*.json")).read_text())
             return {"frames": out.frames_rendered, "render_s": render_span(Path(tmp)), "run_s": end - t0,
-                    "spp": truth["render"]["spp"]}
+                    "spp": truth["render"]["spp"], **samples_of(Path(tmp))}
     if kind == "quality":
         return quality(job)
     if kind == "lens":
@@ -372,6 +375,29 @@ def render_span(out: Path) -> float:
     return (stamps[-1] - stamps[0]) * len(stamps) / max(len(stamps) - 1, 1)
 
 
+def corner_moves(q: dict, ref: dict) -> tuple[float, float]:
+    """How far the face-on corners of ``q`` lie from ``ref``'s (px): the largest shift of a corner's
+    mean over the seeds, and the median over seeds of a frame's worst corner against ``ref``'s
+    frame at the same seed (``ref`` itself: against the next seed's, today's own spread)."""
+    ids = sorted(set.intersection(*(set(c) for c in q["corners"] + ref["corners"])))
+    if not ids:
+        return math.nan, math.nan
+    a = np.array([[c[i] for i in ids] for c in q["corners"]])      # seeds x tags x 4 x 2
+    b = np.array([[c[i] for i in ids] for c in ref["corners"]])
+    shift = float(np.max(np.linalg.norm(a.mean(axis=0) - b.mean(axis=0), axis=-1)))
+    other = np.roll(b, 1, axis=0) if q is ref else b
+    return shift, float(np.median(np.max(np.linalg.norm(a - other, axis=-1), axis=(1, 2))))
+
+
+def samples_of(out: Path) -> dict:
+    """The edge pass's samples over a run's frames (``refine.py``; none in today's code): the most
+    at edge pixels and the mean samples per pixel over all frames."""
+    truths = [json.loads(p.read_text())["render"] for p in (out / "frames").glob("*.json")]
+    edge = [t["edge_spp"] for t in truths if t.get("edge_spp")]
+    return {"edge_spp": max(edge) if edge else None,
+            "mean_spp": statistics.mean(t.get("mean_spp", t["spp"]) for t in truths) if truths else math.nan}
+
+
 def quality(job: dict) -> dict:
     """The noise ratio on thesis hover (its lens) and libapriltag's face-on corners against the truth."""
     import cv2
@@ -396,15 +422,19 @@ def quality(job: dict) -> dict:
     mc = (da - db)[seen] / math.sqrt(2)
     sensor = np.array([noise_std_dn(m, spec, gain=exposure.gain) for m in mean[seen][::7]])
     ratio = float(np.sqrt(np.mean(mc ** 2)) / np.sqrt(np.mean(sensor ** 2)))
-    with tempfile.TemporaryDirectory() as tmp:
-        rec = render_frame(load_scene(FACEON_SCENE, overrides=over), tmp, spp=spp)
-        image = cv2.imread(str(rec.png_path), cv2.IMREAD_GRAYSCALE)
-        with make_detector(DetectorConfig(family="tagCustom48h12[0-3]", bits_corrected=2)) as det:
-            found = det.detect(image)
-    truth = {t["id"]: np.asarray(t["corners_px"], float) for t in rec.truth["tags"]}
-    corners = {str(d.id): np.asarray(d.corners_px, float).tolist() for d in found if d.id in truth}
-    errors = [float(np.max(np.hypot(*(np.asarray(c) - truth[int(i)]).T))) for i, c in corners.items()]
-    return {"ratio": ratio, "corners": corners, "worst_corner_err_px": max(errors) if errors else math.nan,
+    corners, worst = [], []
+    for seed in FACEON_SEEDS:     # the face-on frame has no sensor noise: only the sampler's moves its corners
+        with tempfile.TemporaryDirectory() as tmp:
+            rec = render_frame(load_scene(FACEON_SCENE, overrides={**over, "seed": seed}), tmp, spp=spp)
+            image = cv2.imread(str(rec.png_path), cv2.IMREAD_GRAYSCALE)
+            with make_detector(DetectorConfig(family="tagCustom48h12[0-3]", bits_corrected=2)) as det:
+                found = det.detect(image)
+        truth = {t["id"]: np.asarray(t["corners_px"], float) for t in rec.truth["tags"]}
+        found = {str(d.id): np.asarray(d.corners_px, float).tolist() for d in found if d.id in truth}
+        errors = [float(np.max(np.hypot(*(np.asarray(c) - truth[int(i)]).T))) for i, c in found.items()]
+        corners.append(found)
+        worst.append(max(errors) if errors else math.nan)
+    return {"ratio": ratio, "corners": corners, "worst_corner_err_px": statistics.median(worst),
             "max_depth": rec.truth.get("render", {}).get("max_depth")}
 
 
@@ -487,8 +517,8 @@ def compare(args) -> None:
                     runs[key].append(run({"kind": key.split()[1].rstrip(","), "spp": 16 if today else "auto",
                                           "frames": args.frames, "overrides": over}, today))
             print(f"\nthesis-hover bench run (ARM cost off), load average {os.getloadavg()[0]:.1f} now")
-            print(f"{'':<26}{'frames':>7}{'spp':>5}{'render s':>10}{'render fps':>12}{'run s':>8}{'run fps':>9}"
-                  f"{'bench / loop':>14}")
+            print(f"{'':<26}{'frames':>7}{'spp':>5}{'edges':>6}{'mean':>6}{'render s':>10}{'render fps':>12}"
+                  f"{'run s':>8}{'run fps':>9}{'bench / loop':>14}")
             fps = {}
             for key, results in runs.items():
                 r = min(results, key=lambda x: x["render_s"]) if len(results) > 1 else results[0]
@@ -498,27 +528,34 @@ def compare(args) -> None:
                 ratio = ""
                 if " bench" in key:
                     ratio = f"{fps[key][0] / fps[key.replace('bench', 'loop')][0]:.3f}"
-                print(f"{key:<26}{r['frames']:>7}{r['spp']:>5}{render_s:>10.1f}{fps[key][0]:>12.3f}{run_s:>8.1f}"
+                print(f"{key:<26}{r['frames']:>7}{r['spp']:>5}{str(r.get('edge_spp') or '-'):>6}"
+                      f"{r.get('mean_spp', r['spp']):>6.1f}{render_s:>10.1f}{fps[key][0]:>12.3f}{run_s:>8.1f}"
                       f"{fps[key][1]:>9.3f}{ratio:>14}")
             for suffix in ("", ", today's scene"):
                 new_loop_spp = runs["new loop" + suffix][0]
                 print(f"new bench{suffix} against today's bench: {fps['new bench' + suffix][0] / fps['today bench'][0]:.2f}x "
                       f"the render frames per second, {fps['new bench' + suffix][1] / fps['today bench'][1]:.2f}x the "
                       f"run's (the spp rule's pilot renders: {new_loop_spp.get('spp_s', math.nan):.1f} s of the loop)")
-            spp_new = {"": runs["new bench"][0]["spp"], ", today's scene": runs["new bench, today's scene"][0]["spp"]}
+            spp_new = {k: (runs["new bench" + k][0]["spp"], runs["new bench" + k][0].get("edge_spp"))
+                       for k in ("", ", today's scene")}
         else:
-            spp_new = {"": 16, ", today's scene": 16}
+            spp_new = {"": (16, None), ", today's scene": (16, None)}
+
         q_today = run({"kind": "quality", "spp": 16}, True)
+        shift, spread = corner_moves(q_today, q_today)
         print(f"\nimage quality: Monte Carlo noise / sensor noise (thesis hover, its lens, two seeds): today "
-              f"{q_today['ratio']:.3f} at 16 spp, depth {q_today['max_depth']}; face-on libapriltag corners' worst "
-              f"error against the truth {q_today['worst_corner_err_px']:.3f} px")
+              f"{q_today['ratio']:.3f} at 16 spp, depth {q_today['max_depth']}; face-on libapriltag corners over "
+              f"{len(FACEON_SEEDS)} seeds: worst error against the truth {q_today['worst_corner_err_px']:.3f} px (median), "
+              f"a frame's corners moved from another seed's by {spread:.3f} px (median of the worst)")
         for suffix, over in (("", {}), (", today's scene", TODAY_SCENE)):
-            q_new = run({"kind": "quality", "spp": spp_new[suffix], "overrides": over}, False)
-            moved = [float(np.max(np.hypot(*(np.asarray(q_new["corners"][i]) - np.asarray(c)).T)))
-                     for i, c in q_today["corners"].items() if i in q_new["corners"]]
-            print(f"new{suffix}: ratio {q_new['ratio']:.3f} at {spp_new[suffix]} spp, depth {q_new['max_depth']}; "
-                  f"face-on corners' worst error {q_new['worst_corner_err_px']:.3f} px, moved from today's by at most "
-                  f"{max(moved) if moved else math.nan:.3f} px over {len(moved)} tags")
+            spp, edge = spp_new[suffix]
+            q_new = run({"kind": "quality", "spp": spp, "overrides": {**over, **({"render.spp": spp, "render.edge_spp": edge} if edge else {})}},
+                        False)
+            shift, spread = corner_moves(q_new, q_today)
+            print(f"new{suffix}: ratio {q_new['ratio']:.3f} at {spp} spp ({edge or spp} at edges), depth "
+                  f"{q_new['max_depth']}; face-on corners' worst error {q_new['worst_corner_err_px']:.3f} px (median), "
+                  f"moved from today's at the same seed by {spread:.3f} px (median of the worst), their means over the "
+                  f"seeds by {shift:.3f} px (target 0.05)")
 
 
 # -- our own work against a bare mi.render ----------------------------------------------------
