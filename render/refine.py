@@ -20,9 +20,12 @@ more samples is independent of the values its samples take, and the mean of its 
 the mean of its radiance whatever their count. A rule that looked at the pixel's own value would
 give more samples to pixels whose first samples happened to differ, which biases them.
 
-Measured (``bench/speed/render_speed.py``; thesis-hover, today's scene, 640x480, llvm_ad_mono, on
-2 cores): at 5 m, 2 spp with the edges at 18 reached a noise ratio of 0.31 (:mod:`samples`)
-in 0.10 s of rendering, against 0.34 at a uniform 12 spp in 0.45 s.
+Measured (``bench/speed/render_speed.py --edges``: thesis-hover, sea diffuse and sky uniform,
+640x480, llvm_ad_mono, 2 cores, medians of 5 renders from ``mi.load_dict`` to the refined image):
+at 5 m, 2 spp with 18 at its edge pixels (4.4 % of the frame) reached a Monte Carlo noise of 0.357
+of the sensor's (:mod:`samples`) in 0.106 s, every pixel at 12 spp 0.339 in 0.421 s; at 0.5 m
+(11.7 % edge pixels) 0.309 in 0.145 s against 0.303 in 0.433 s. An edge sample costs 1.0-1.5x
+a first-pass sample (its wavefront of scattered pixels, and the pass's few milliseconds).
 """
 
 from __future__ import annotations

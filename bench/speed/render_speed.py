@@ -21,8 +21,12 @@ cache (a sweep's frames are new frames), the two paths alternated, medians:
 ``mi.render`` and stage by stage (sensor model, ground truth, scene dictionary, EXR, PNG, JSON),
 and the Monte Carlo noise of the default 16 spp.
 
+``--edges`` prints the edge pass (``render/refine.py``) against every pixel at one count: time
+and noise of a frame, and what an edge sample costs against a first-pass sample.
+
 Run: ``.venv/bin/python bench/speed/render_speed.py [--before REV] [--reps N] [--frames N]
-[--overhead] [--stages-only]``.
+[--rounds N] [--bench-cases "new loop; new bench"] [--skip-frames] [--skip-bench] [--skip-quality]
+[--edges] [--overhead] [--stages-only]``.
 """
 
 from __future__ import annotations
@@ -66,6 +70,12 @@ def main() -> None:
                     help="drops of the merged-against-instanced spray measurement (default 200)")
     ap.add_argument("--skip-bench", action="store_true", help="single frames and quality only")
     ap.add_argument("--skip-frames", action="store_true", help="the bench run and quality only")
+    ap.add_argument("--skip-quality", action="store_true", help="no image quality measurement")
+    ap.add_argument("--edges", action="store_true",
+                    help="the edge pass (render/refine.py) against every pixel at one count instead")
+    ap.add_argument("--bench-cases", default=None,
+                    help="the bench runs to time, ';'-separated (default all: 'today loop; today bench; new loop; "
+                         "new bench; new loop, today's scene; new bench, today's scene')")
     ap.add_argument("--variant", default=None, help="Mitsuba variant (default: the best available here)")
     ap.add_argument("--width", type=int, default=640, help="image width in pixels (default 640)")
     ap.add_argument("--height", type=int, default=480, help="image height in pixels (default 480)")
@@ -78,6 +88,9 @@ def main() -> None:
         return
     if args.overhead or args.stages_only:
         overhead(args)
+        return
+    if args.edges:
+        edges(args)
         return
     compare(args)
 
@@ -508,6 +521,8 @@ def compare(args) -> None:
         if not args.skip_bench:
             keys = ("today loop", "today bench", "new loop", "new bench", "new loop, today's scene",
                     "new bench, today's scene")
+            if args.bench_cases:
+                keys = tuple(k for k in keys if any(c.strip() == k for c in args.bench_cases.split(";")))
             runs: dict[str, list] = {k: [] for k in keys}
             for r in range(args.rounds):
                 for key in (list(runs) if r % 2 == 0 else list(runs)[::-1]):
@@ -526,20 +541,29 @@ def compare(args) -> None:
                 run_s = statistics.median(x["run_s"] for x in results)
                 fps[key] = (r["frames"] / render_s, r["frames"] / run_s)
                 ratio = ""
-                if " bench" in key:
+                if " bench" in key and key.replace("bench", "loop") in fps:
                     ratio = f"{fps[key][0] / fps[key.replace('bench', 'loop')][0]:.3f}"
+                    if len(results) > 1:    # each round's own bench / loop, in the order run
+                        per = [b["frames"] / b["render_s"] / (lp["frames"] / lp["render_s"])
+                               for b, lp in zip(results, runs[key.replace("bench", "loop")])]
+                        print(f"{'':<26}rounds' bench / loop: {', '.join(f'{x:.3f}' for x in per)}; "
+                              f"median {statistics.median(per):.3f}")
                 print(f"{key:<26}{r['frames']:>7}{r['spp']:>5}{str(r.get('edge_spp') or '-'):>6}"
                       f"{r.get('mean_spp', r['spp']):>6.1f}{render_s:>10.1f}{fps[key][0]:>12.3f}{run_s:>8.1f}"
                       f"{fps[key][1]:>9.3f}{ratio:>14}")
             for suffix in ("", ", today's scene"):
+                if not {"new loop" + suffix, "new bench" + suffix, "today bench"} <= set(runs):
+                    continue
                 new_loop_spp = runs["new loop" + suffix][0]
                 print(f"new bench{suffix} against today's bench: {fps['new bench' + suffix][0] / fps['today bench'][0]:.2f}x "
                       f"the render frames per second, {fps['new bench' + suffix][1] / fps['today bench'][1]:.2f}x the "
                       f"run's (the spp rule's pilot renders: {new_loop_spp.get('spp_s', math.nan):.1f} s of the loop)")
             spp_new = {k: (runs["new bench" + k][0]["spp"], runs["new bench" + k][0].get("edge_spp"))
-                       for k in ("", ", today's scene")}
+                       for k in ("", ", today's scene") if "new bench" + k in runs}
         else:
-            spp_new = {"": (16, None), ", today's scene": (16, None)}
+            spp_new = {}
+        if args.skip_quality:
+            return
 
         q_today = run({"kind": "quality", "spp": 16}, True)
         shift, spread = corner_moves(q_today, q_today)
@@ -548,7 +572,7 @@ def compare(args) -> None:
               f"{len(FACEON_SEEDS)} seeds: worst error against the truth {q_today['worst_corner_err_px']:.3f} px (median), "
               f"a frame's corners moved from another seed's by {spread:.3f} px (median of the worst)")
         for suffix, over in (("", {}), (", today's scene", TODAY_SCENE)):
-            spp, edge = spp_new[suffix]
+            spp, edge = spp_new.get(suffix, (16, None))
             q_new = run({"kind": "quality", "spp": spp, "overrides": {**over, **({"render.spp": spp, "render.edge_spp": edge} if edge else {})}},
                         False)
             shift, spread = corner_moves(q_new, q_today)
@@ -556,6 +580,69 @@ def compare(args) -> None:
                   f"{q_new['max_depth']}; face-on corners' worst error {q_new['worst_corner_err_px']:.3f} px (median), "
                   f"moved from today's at the same seed by {spread:.3f} px (median of the worst), their means over the "
                   f"seeds by {shift:.3f} px (target 0.05)")
+
+
+# -- the edge pass against every pixel at one count ------------------------------------------
+
+def edges(args) -> None:
+    """Time and noise of a frame with the edge pass against every pixel at 12 and 16 spp (thesis
+    hover on today's scene, the nearest and farthest ranges), and what an edge sample costs
+    against a first-pass sample (a random 3 % and 25 % of the pixels refined)."""
+    from deckmark.render.variant import ensure_variant
+
+    ensure_variant(args.variant)
+    import mitsuba as mi
+
+    from deckmark.render import refine
+    from deckmark.render.build import scene_dict
+    from deckmark.render.frame import measured_noise_ratio, render_with_edges
+    from deckmark.render.geometry import scene_geometry
+    from deckmark.render.load import load_scene
+
+    size = {"camera.width_px": args.width, "camera.height_px": args.height}
+    reps = max(args.reps, 5)
+    print(f"edge pass, thesis hover on today's scene, {args.width}x{args.height}, {mi.variant()}, medians of {reps} "
+          f"(mi.load_dict to the refined image), load average {os.getloadavg()[0]:.1f}")
+    for range_m in (5.0, 0.5):
+        base = load_scene(HOVER_SCENE, overrides={**size, **TODAY_SCENE, "render.max_depth": 3, "pose.range_m": range_m})
+        geo = scene_geometry(base)
+
+        def at(n, m):
+            return base.model_copy(update={"render": base.render.model_copy(update={"spp": n, "edge_spp": m})})
+
+        cases = [(2, 18), (12, None), (16, None)]
+        for n, m in cases:                    # kernels built before timing
+            render_with_edges(at(n, m), geo, n)
+        times: dict = {c: [] for c in cases}
+        share: dict = {}
+        for rep in range(reps):
+            for n, m in cases:
+                _, s, mask = render_with_edges(at(n, m).model_copy(update={"seed": 50 + rep}), geo, n)
+                times[(n, m)].append(s)
+                share[(n, m)] = 0.0 if mask is None else float(mask.mean())
+        for n, m in cases:
+            print(f"  {range_m:g} m, {n} spp{f' + {m} at edges' if m else ''}: {statistics.median(times[(n, m)]):.3f} s, "
+                  f"noise ratio {measured_noise_ratio(at(n, m), n, geo):.3f}, edge pixels {share[(n, m)]:.3f}")
+    for name, over in (("today's scene", TODAY_SCENE), ("ready scene", {})):
+        spec = load_scene(HOVER_SCENE, overrides={**size, **over, "pose.range_m": 5.0})
+        d = scene_dict(spec, scene_geometry(spec))
+        scene = mi.load_dict(d)
+        first = np.array(mi.render(scene, seed=1, spp=8))[..., 0]
+        rng = np.random.default_rng(0)
+        for share_px in (0.03, 0.25):
+            mask = rng.random(first.shape) < share_px
+            refine.refine_edges(scene, first, 8, 24, 5, mask)
+            t_first, t_edge = [], []
+            for rep in range(reps):
+                t0 = time.perf_counter()
+                np.array(mi.render(scene, seed=rep + 2, spp=8))
+                t_first.append(time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                refine.refine_edges(scene, first, 8, 24, rep + 9, mask)
+                t_edge.append(time.perf_counter() - t0)
+            a, b = statistics.median(t_first), statistics.median(t_edge)
+            print(f"  {name}, 5 m, {share_px:.0%} of the pixels refined: 8 spp {a:.3f} s, 16 more at them {b:.3f} s: "
+                  f"an edge sample costs {(b / (16 * share_px)) / (a / 8):.2f}x a first-pass sample")
 
 
 # -- our own work against a bare mi.render ----------------------------------------------------
