@@ -443,10 +443,12 @@ def _dask_log(path: Path | None) -> Iterator[None]:
     """Dask's own log (its task tracebacks among it) to ``path``, or nowhere; never to the terminal,
     where our one-line error says what went wrong."""
     # Dask's configuration gives some loggers below "distributed" handlers of their own, not
-    # propagating (distributed.client: "Failed to reconnect to scheduler"); each goes to the file
-    loggers = [logging.getLogger("distributed")] + [
+    # propagating (distributed.client: "Failed to reconnect to scheduler"); each goes to the file.
+    # So does tornado's, Dask's event loop: a signal that lands inside a blocking Dask call had its
+    # loop log a traceback of Dask's own (distributed.utils.sync's cancel) on the terminal
+    loggers = [logging.getLogger("distributed"), logging.getLogger("tornado")] + [
         logger for name, logger in logging.root.manager.loggerDict.items()
-        if name.startswith("distributed.") and isinstance(logger, logging.Logger) and logger.handlers]
+        if name.startswith(("distributed.", "tornado.")) and isinstance(logger, logging.Logger) and logger.handlers]
     saved = [(logger.handlers[:], logger.propagate, logger.level) for logger in loggers]
     handler: logging.Handler = logging.NullHandler()
     if path is not None:

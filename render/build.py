@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
+
+from deckmark.store import atomic_write_text
 
 from . import deck as deck_surface
 from . import dome
@@ -100,6 +103,31 @@ def _rect_shape(rect: Rect, bsdf: dict, **extra) -> dict:
     return {"type": "rectangle", "to_world": mi.ScalarTransform4f(rect.to_world()), "bsdf": bsdf, **extra}
 
 
+def _unit_square_obj(uv_scale: int) -> str:
+    """An OBJ file of Mitsuba's rectangle ([-1, 1]^2, normal +z) as two triangles whose texture
+    coordinates run over ``uv_scale`` tiles (the corner at (-1, -1) is (0, 0)), written once per
+    scale into the temporary folder (a dictionary can name a mesh file, not hold a mesh)."""
+    import tempfile
+
+    path = Path(tempfile.gettempdir()) / "deckmark-meshes" / f"square-uv{int(uv_scale)}.obj"
+    if not path.is_file():
+        s = int(uv_scale)
+        text = ("v -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\n"
+                f"vt 0 0\nvt {s} 0\nvt {s} {s}\nvt 0 {s}\n"
+                "f 1/1 2/2 3/3\nf 1/1 3/3 4/4\n")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(path, text)
+    return str(path)
+
+
+def _rect_mesh(rect: Rect, bsdf: dict, *, uv_scale: int = 1, **extra) -> dict:
+    """:func:`_rect_shape` as a mesh whose texture coordinates run over ``uv_scale`` tiles."""
+    import mitsuba as mi
+
+    return {"type": "obj", "filename": _unit_square_obj(uv_scale), "flip_tex_coords": False,
+            "face_normals": True, "to_world": mi.ScalarTransform4f(rect.to_world()), "bsdf": bsdf, **extra}
+
+
 def _box(T: np.ndarray, half: tuple[float, float, float], bsdf: dict, **extra) -> dict:
     import mitsuba as mi
 
@@ -170,10 +198,13 @@ def scene_dict(spec: SceneSpec, geo: Geometry, *, force_plugin: bool = False) ->
     half = env.haze_box_half_extent(spec) if haze is not None else 2000.0
     sea = Rect(np.array([0.0, 0.0, spec.deck.freeboard_m]), np.array([1.0, 0, 0]), np.array([0, -1.0, 0]), half, half)
     if spec.sea.surface == "water":
-        sea_bsdf = water.sea_bsdf(spec, water.sea_state_description(spec), half)
+        state = water.sea_state_description(spec)
+        tiles = water.sea_tiles(state, half)
+        # the wave map's tiling in the mesh's texture coordinates (data), not in the texture's
+        # to_uv (a kernel constant): frames of other wave spectra reuse one kernel
+        d["sea"] = _rect_mesh(sea, water.sea_bsdf(spec, state, half, tiles_in_uv=True), uv_scale=tiles, **ext)
     else:
-        sea_bsdf = env.surface_bsdf(spec.deck.sea_reflectance)
-    d["sea"] = _rect_shape(sea, sea_bsdf, **ext)
+        d["sea"] = _rect_shape(sea, env.surface_bsdf(spec.deck.sea_reflectance), **ext)
     d["bounds"] = scene_bounds(half)
 
     if spec.marker is not None and geo.array is not None:

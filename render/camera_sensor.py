@@ -346,7 +346,9 @@ def plugin_class():
             self.v = [opaque(x) for x in model.velocity_cam_mps]
             w = np.asarray(model.angular_velocity_cam_rps, float)
             w_norm = float(np.linalg.norm(w))
-            self.spins = w_norm > 0
+            # a moving camera always runs the rotation (by an angle of 0 when it does not turn), so
+            # a frame whose deck happens to stop turning builds no kernel of its own
+            self.spins = bool(model.moves) or w_norm > 0
             self.w_norm = opaque(w_norm)
             self.k = [opaque(x) for x in (w / w_norm if w_norm > 0 else w)]
             self.timed = model.moves or model.line_time_s > 0

@@ -168,16 +168,26 @@ def sea_state_description(spec) -> dict:
             "tile_m": side, "slopes": slopes, "wave_direction_deg": direction}
 
 
-def sea_bsdf(spec, sea: dict, sea_half_m: float) -> dict:
-    """The water surface's BSDF: rough Fresnel interface over the water body, normal-mapped with the waves."""
+def sea_tiles(sea: dict, sea_half_m: float) -> int:
+    """How many tiles of the wave map cross the sea rectangle's side: whole tiles, so the map's
+    period is the tile's side exactly (1 where the sea has no map)."""
+    return max(1, round(2 * sea_half_m / sea["tile_m"])) if sea["slopes"] is not None else 1
+
+
+def sea_bsdf(spec, sea: dict, sea_half_m: float, *, tiles_in_uv: bool = False) -> dict:
+    """The water surface's BSDF: rough Fresnel interface over the water body, normal-mapped with the waves.
+
+    ``tiles_in_uv``: the shape's own texture coordinates already run over :func:`sea_tiles` tiles
+    (``build``'s sea mesh), so the map is not scaled here. Mitsuba writes a texture's ``to_uv``
+    into the kernel as a constant, and the tiling differs with the wave spectrum: scaled here,
+    each spectrum built a kernel of its own."""
     import mitsuba as mi
 
     base = {"type": "roughplastic", "distribution": "beckmann", "alpha": sea["alpha"], "int_ior": WATER_IOR,
             "ext_ior": AIR_IOR, "diffuse_reflectance": {"type": "uniform", "value": spec.deck.sea_reflectance}}
     if sea["slopes"] is None:
         return base
-    # whole tiles across the sea rectangle, so the map's period is the tile's side exactly
-    repeats = max(1, round(2 * sea_half_m / sea["tile_m"]))
+    repeats = 1 if tiles_in_uv else sea_tiles(sea, sea_half_m)
     tex = {"type": "bitmap", "bitmap": mi.Bitmap(normal_map(sea["slopes"])), "raw": True, "wrap_mode": "repeat",
            "to_uv": mi.ScalarTransform4f().scale([repeats, repeats, 1.0])}
     return {"type": "normalmap", "normalmap": tex, "bsdf": base}

@@ -113,8 +113,12 @@ def test_dask_log_goes_to_the_run_folder_not_the_terminal(tmp_path, capfd):
     log = tmp_path / "run" / "dask.log"
     with sweep._dask_log(log):
         logging.getLogger("distributed.worker").error("Compute Failed: a task's traceback")
-    assert "Compute Failed" in log.read_text()
-    assert "Compute Failed" not in capfd.readouterr().err
+        # Dask's event loop (tornado) logs a callback's exception: once a signal landed inside a
+        # blocking Dask call, a traceback of Dask's own reached the terminal beside our one line
+        logging.getLogger("tornado.application").error("Exception in callback sync.<locals>.cancel")
+    assert "Compute Failed" in log.read_text() and "Exception in callback" in log.read_text()
+    err = capfd.readouterr().err
+    assert "Compute Failed" not in err and "Exception in callback" not in err
     with sweep._dask_log(tmp_path / "quiet" / "dask.log"):
         pass
     assert not (tmp_path / "quiet").exists()  # nothing logged, nothing written

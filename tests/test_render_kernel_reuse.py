@@ -77,3 +77,56 @@ def test_the_bounds_mesh_is_never_hit(kernel_history):
     without = np.array(mi.render(mi.load_dict(d), seed=spec.seed, spp=4))
     dr.sync_thread()
     assert np.array_equal(with_bounds, without)
+
+
+# thesis Table 5.2's fourth regular row: another wave spectrum, so another tiling of the sea's map
+OTHER_WAVE = {"kind": "regular", "amplitude_m": 0.24, "frequency_hz": 0.5, "roll_amplitude_deg": 0.87,
+              "pitch_amplitude_deg": 6.54}
+
+
+def test_frames_of_other_wave_spectra_reuse_one_kernel(kernel_history):
+    from deckmark.render import water
+
+    # t = 3 s on the second row: the deck's turn rate is 0 there (the camera's rotation, by an angle
+    # of 0, is traced all the same)
+    frames = [load_scene(HOVER, overrides={**SIZE, "motion.wave": w, "motion.time_s": t})
+              for w, t in ((WAVE, 3.0), (OTHER_WAVE, 3.0), (OTHER_WAVE, 3.3))]
+    tiles = [water.sea_tiles(water.sea_state_description(s), 2000.0) for s in frames]
+    assert tiles[0] != tiles[1]                     # the map tiles the sea differently
+    spin = [float(np.linalg.norm(scene_geometry(s).ray_model.angular_velocity_cam_rps)) for s in frames]
+    assert spin[1] == 0.0 and spin[0] > 0 and spin[2] > 0
+    hashes = [_render_kernels(s)[1] for s in frames]
+    assert all(h for h in hashes) and hashes[1] == hashes[0] and hashes[2] == hashes[0], hashes
+
+
+def test_the_sea_mesh_renders_what_the_sea_rectangle_rendered(kernel_history):
+    # the map's tiling moved from the texture's to_uv into the mesh's texture coordinates
+    import drjit as dr
+    import mitsuba as mi
+
+    from deckmark.render import water
+    from deckmark.render.build import scene_dict
+
+    spec = load_scene(HOVER, overrides={**SIZE, "motion.wave": OTHER_WAVE, "motion.time_s": 3.3})
+    geo = scene_geometry(spec)
+    d = scene_dict(spec, geo)
+    assert d["sea"]["type"] == "obj"
+    state = water.sea_state_description(spec)
+    rect = scene_dict(spec, geo)      # a dictionary loads once (its camera is handed over on loading)
+    rect["sea"] = {"type": "rectangle", "to_world": d["sea"]["to_world"],
+                   "bsdf": water.sea_bsdf(spec, state, 2000.0)}
+    scale = [float(np.array(x["bsdf"]["normalmap"]["to_uv"].matrix)[0, 0]) for x in (rect["sea"], d["sea"])]
+    assert scale == [water.sea_tiles(state, 2000.0), 1.0] and scale[0] > 1
+
+    def render(scene, seed):
+        img = np.array(mi.render(scene, seed=seed, spp=64))[..., 0]
+        dr.sync_thread()
+        return img
+
+    rect_scene = mi.load_dict(rect)
+    mesh, ref, ref2 = render(mi.load_dict(d), 1), render(rect_scene, 2), render(rect_scene, 3)
+    blocks = lambda x: x[:120, :160].reshape(15, 8, 20, 8).mean(axis=(1, 3))  # noqa: E731
+    own = np.sqrt(np.mean((blocks(ref) - blocks(ref2)) ** 2))
+    gap = np.sqrt(np.mean((blocks(mesh) - blocks(ref)) ** 2))
+    assert gap < 1.5 * own, (gap, own)
+    assert abs(mesh.mean() / ref.mean() - 1.0) < 3e-3

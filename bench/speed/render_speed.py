@@ -21,12 +21,15 @@ cache (a sweep's frames are new frames), the two paths alternated, medians:
 ``mi.render`` and stage by stage (sensor model, ground truth, scene dictionary, EXR, PNG, JSON),
 and the Monte Carlo noise of the default 16 spp.
 
-``--edges`` prints the edge pass (``render/refine.py``) against every pixel at one count: time
-and noise of a frame, and what an edge sample costs against a first-pass sample.
+``--kernels`` prints the kernel builds over thesis-hover frames of every wave row at 3 ranges,
+today's path (its scene: no water, no Perez sky) and this one (the ready scene), each with an
+empty kernel cache. ``--edges`` prints the edge pass (``render/refine.py``) against every pixel
+at one count: time and noise of a frame, and what an edge sample costs against a first-pass
+sample.
 
 Run: ``.venv/bin/python bench/speed/render_speed.py [--before REV] [--reps N] [--frames N]
 [--rounds N] [--bench-cases "new loop; new bench"] [--skip-frames] [--skip-bench] [--skip-quality]
-[--edges] [--overhead] [--stages-only]``.
+[--edges] [--kernels] [--overhead] [--stages-only]``.
 """
 
 from __future__ import annotations
@@ -71,6 +74,8 @@ def main() -> None:
     ap.add_argument("--skip-bench", action="store_true", help="single frames and quality only")
     ap.add_argument("--skip-frames", action="store_true", help="the bench run and quality only")
     ap.add_argument("--skip-quality", action="store_true", help="no image quality measurement")
+    ap.add_argument("--kernels", action="store_true",
+                    help="kernel builds over thesis-hover frames of every wave row, today's path and this one, instead")
     ap.add_argument("--edges", action="store_true",
                     help="the edge pass (render/refine.py) against every pixel at one count instead")
     ap.add_argument("--bench-cases", default=None,
@@ -91,6 +96,16 @@ def main() -> None:
         return
     if args.edges:
         edges(args)
+        return
+    if args.kernels:
+        with tempfile.TemporaryDirectory() as tmp:
+            code = snapshot(args.before, Path(tmp))
+            for name, root in ((f"today's path ({args.before})", code), ("this checkout", None)):
+                with tempfile.TemporaryDirectory() as home:
+                    r = run_worker({"kind": "kernels", "variant": args.variant}, root, Path(home))
+                print(f"{name}: {r['frames']} thesis-hover frames (7 wave rows x 3 ranges, random wave times, 320x240, "
+                      f"8 spp, empty kernel cache): {r['builds']} kernel builds, {r['compile_s']:.1f} s of LLVM compile, "
+                      f"{r['total_s']:.1f} s in all")
         return
     compare(args)
 
@@ -199,6 +214,8 @@ def worker(job: dict) -> dict:
                     "spp": truth["render"]["spp"], **samples_of(Path(tmp))}
     if kind == "quality":
         return quality(job)
+    if kind == "kernels":
+        return kernels(job)
     if kind == "lens":
         return lens(job)
     if kind == "spray":
@@ -386,6 +403,34 @@ def render_span(out: Path) -> float:
     first frame's own render. The cluster's start and the spp rule's pilot renders lie outside."""
     stamps = sorted(p.stat().st_mtime for p in (out / "frames").glob("*.json"))
     return (stamps[-1] - stamps[0]) * len(stamps) / max(len(stamps) - 1, 1)
+
+
+def kernels(job: dict) -> dict:
+    """Kernel builds (Dr.Jit's kernel history: the path tracer's kernels not found in its cache)
+    over thesis-hover frames of every wave row of the bench scenario at 3 ranges, random times."""
+    import drjit as dr
+    import yaml
+
+    from deckmark.render.frame import render_radiance
+    from deckmark.render.geometry import scene_geometry
+    from deckmark.render.load import load_scene
+
+    waves = yaml.safe_load(BENCH_SCENARIO.read_text())["sweep"]["grid"]["motion.wave"]
+    rng = np.random.default_rng(21)
+    dr.set_flag(dr.JitFlag.KernelHistory, True)
+    builds, compile_s, t0, n = 0, 0.0, time.perf_counter(), 0
+    for wave in waves:
+        for range_m in (1.0, 3.0, 5.0):
+            spec = load_scene(HOVER_SCENE, overrides={"camera.width_px": 320, "camera.height_px": 240,
+                                                      "motion.wave": wave, "pose.range_m": range_m,
+                                                      "motion.time_s": float(rng.uniform(0, 30))})
+            dr.kernel_history()
+            render_radiance(spec, scene_geometry(spec), 8)
+            big = [k for k in dr.kernel_history() if k.get("operation_count", 0) > 1000]
+            builds += sum(not k.get("cache_hit") for k in big)
+            compile_s += sum(k.get("codegen_time", 0) + k.get("backend_time", 0) for k in big if not k.get("cache_hit")) / 1000
+            n += 1
+    return {"frames": n, "builds": builds, "compile_s": compile_s, "total_s": time.perf_counter() - t0}
 
 
 def corner_moves(q: dict, ref: dict) -> tuple[float, float]:
