@@ -103,21 +103,32 @@ def _rect_shape(rect: Rect, bsdf: dict, **extra) -> dict:
     return {"type": "rectangle", "to_world": mi.ScalarTransform4f(rect.to_world()), "bsdf": bsdf, **extra}
 
 
+MESH_CACHE = Path(__file__).resolve().parents[1] / ".cache" / "meshes"
+
+
 def _unit_square_obj(uv_scale: int) -> str:
     """An OBJ file of Mitsuba's rectangle ([-1, 1]^2, normal +z) as two triangles whose texture
     coordinates run over ``uv_scale`` tiles (the corner at (-1, -1) is (0, 0)), written once per
-    scale into the temporary folder (a dictionary can name a mesh file, not hold a mesh)."""
+    scale into :data:`MESH_CACHE` (the repository's ``.cache/meshes``; the temporary folder where
+    that cannot be written): a scene dictionary can name a mesh file, not hold a mesh that the
+    sequence renderer could compare from frame to frame."""
     import tempfile
 
-    path = Path(tempfile.gettempdir()) / "deckmark-meshes" / f"square-uv{int(uv_scale)}.obj"
-    if not path.is_file():
-        s = int(uv_scale)
-        text = ("v -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\n"
-                f"vt 0 0\nvt {s} 0\nvt {s} {s}\nvt 0 {s}\n"
-                "f 1/1 2/2 3/3\nf 1/1 3/3 4/4\n")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(path, text)
-    return str(path)
+    s = int(uv_scale)
+    name = f"square-uv{s}.obj"
+    for folder in (MESH_CACHE, Path(tempfile.gettempdir()) / "deckmark-meshes"):
+        path = folder / name
+        if path.is_file():
+            return str(path)
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            atomic_write_text(path, "v -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\n"
+                                    f"vt 0 0\nvt {s} 0\nvt {s} {s}\nvt 0 {s}\n"
+                                    "f 1/1 2/2 3/3\nf 1/1 3/3 4/4\n")
+            return str(path)
+        except OSError:
+            continue
+    raise OSError(f"cannot write the sea's mesh {name} into {MESH_CACHE} or the temporary folder")
 
 
 def _rect_mesh(rect: Rect, bsdf: dict, *, uv_scale: int = 1, **extra) -> dict:
