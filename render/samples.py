@@ -19,8 +19,9 @@ negative-deck (clutter, drops)    31.2      8.1       0.81
 
 A bias is kept under the same share of the sensor's noise as the Monte Carlo noise (0.4 of it,
 about 1 DN): a sun-lit deck needs 3 (one bounce: the board's edges, the occluder's belly), a
-ray through a spray drop 4 (in and out of the drop, then the deck). A volume haze keeps 4
-(not measured here). A scene's own ``render.max_depth`` overrides the rule.
+ray through a spray drop 4 (in and out of the drop, then the deck). A volume haze needs 16
+(:data:`DEPTH_VOLUME`: a fog scatters light many times). A scene's own ``render.max_depth``
+overrides the rule.
 
 Samples. Mitsuba's samplers, measured on thesis-hover (640x480, depth 3, llvm_ad_mono; the
 Monte Carlo noise's rms from two seeds over the sensor's noise's rms, at the metered exposure):
@@ -94,7 +95,11 @@ SPP_EXPONENT = 0.9
 EDGE_MIN_SPP = 18
 DEPTH_SUNLIT = 3
 DEPTH_THROUGH_DROPS = 4
-DEPTH_VOLUME = 4
+# a volume haze scatters most of the light many times: thesis-hover in a 20 m fog (10 m layer,
+# 160x120, 64 spp) at depth 4 is half as bright as at 32 (-20.6 DN in the mean), at 8 -3.0 DN,
+# at 16 0.0 (``bench/speed/render_speed.py``'s haze table); volpath's Russian roulette from
+# depth 5 keeps depth 16 within 1.2x depth 4's time
+DEPTH_VOLUME = 16
 
 
 def path_depth(spec: SceneSpec) -> int:

@@ -577,9 +577,12 @@ class HazeSpec(_Model):
     """Haze of a given meteorological visibility (``environment.py``).
 
     ``model: volume`` is a homogeneous participating medium path-traced by Mitsuba's
-    ``volpath`` (exact, but noisy at low sample counts); ``model: koschmieder`` applies
-    Koschmieder's law per pixel, L = L0 exp(-sigma_t d) + L_air (1 - exp(-sigma_t d)), from a
-    rendered distance channel, with single-scattered sun and sky as the airlight (noise-free).
+    ``volpath`` to depth 16 (exact where it converges, but noisy at low sample counts);
+    ``model: koschmieder`` applies Koschmieder's law per pixel,
+    L = L0 exp(-sigma_t d) + L_air (1 - exp(-sigma_t d)), from a rendered distance channel, with
+    single-scattered sun and sky as the airlight (noise-free; thesis hover in a 20 m fog: 1.86x
+    a haze-free frame against the volume's 7.57x, -1.4 DN in the mean against it, README's
+    "Measured speed").
     """
 
     visibility_m: PositiveLength                 # meteorological visibility (2 % contrast)

@@ -39,3 +39,26 @@ def test_print_contrast_falls_with_distance_as_koschmieder_says(tmp_path, model,
     # the airlight adds the same to both patches; the difference is carried by the transmittance
     expected = math.exp(-3.912 * (D2 - D1) / V)
     assert contrast[1] / contrast[0] == pytest.approx(expected, rel=tol)
+
+
+def test_a_volume_haze_is_traced_deep_enough_to_converge():
+    # a fog scatters most light many times: at Mitsuba's depth 4 thesis hover in a 20 m fog was half
+    # as bright as converged (160x120, 64 spp: -20.6 DN in the mean); samples.DEPTH_VOLUME is 16
+    from pathlib import Path
+
+    from deckmark.render.frame import render_radiance
+    from deckmark.render.geometry import scene_geometry
+    from deckmark.render.samples import path_depth
+
+    hover = Path(__file__).resolve().parents[1] / "scenarios" / "render" / "thesis-hover.yaml"
+    over = {"camera.width_px": 80, "camera.height_px": 60, "camera.distortion": False, "haze.visibility_m": 20}
+    spec = load_scene(hover, overrides=over)
+    depth = path_depth(spec)
+
+    def mean(max_depth):
+        s = load_scene(hover, overrides={**over, "render.max_depth": max_depth})
+        return float(render_radiance(s, scene_geometry(s), 64)[0].mean())
+
+    chosen, deep, shallow = mean(depth), mean(32), mean(4)
+    assert abs(chosen / deep - 1.0) < 0.02, (chosen, deep)
+    assert shallow < 0.75 * deep           # what the rule guards against

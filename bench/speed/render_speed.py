@@ -74,6 +74,7 @@ def main() -> None:
     ap.add_argument("--skip-bench", action="store_true", help="single frames and quality only")
     ap.add_argument("--skip-frames", action="store_true", help="the bench run and quality only")
     ap.add_argument("--skip-quality", action="store_true", help="no image quality measurement")
+    ap.add_argument("--haze", action="store_true", help="only the haze models against the converged volume")
     ap.add_argument("--kernels", action="store_true",
                     help="kernel builds over thesis-hover frames of every wave row, today's path and this one, instead")
     ap.add_argument("--edges", action="store_true",
@@ -96,6 +97,9 @@ def main() -> None:
         return
     if args.edges:
         edges(args)
+        return
+    if args.haze:
+        haze_table(args, lambda job, today: run_worker(job, None, Path(tempfile.mkdtemp())))
         return
     if args.kernels:
         with tempfile.TemporaryDirectory() as tmp:
@@ -309,18 +313,21 @@ def spray(job: dict) -> dict:
 
 
 HAZE_MODELS = {            # name: the scene's haze and render fields
+    "volume, depth 16 (now)": {"haze.model": "volume", "render.max_depth": 16},
+    "volume, depth 8": {"haze.model": "volume", "render.max_depth": 8},
     "volume, depth 4 (today)": {"haze.model": "volume", "render.max_depth": 4},
     "volume, depth 3 (single scattering)": {"haze.model": "volume", "render.max_depth": 3},
     "Koschmieder": {"haze.model": "koschmieder"},
 }
+HAZE_REF_DEPTH = 32          # the reference's path depth: converged (16 already within 0.1 DN of it)
 
 
 def haze(job: dict) -> dict:
-    """Haze (20 m visibility, thesis hover, pinhole) three ways against a volume reference, in one
-    process (this checkout's code): each model's render time at 16 spp (interleaved, medians of
-    ``reps``, kernels built beforehand) and its per-pixel error against the volume traced at
-    ``ref_spp`` (today's volume, depth 4, converged), in 8-bit numbers at the reference's metered
-    exposure, beside the sensor's noise; and libapriltag on each model's frame and on the
+    """Haze (20 m visibility, thesis hover, pinhole) in each of :data:`HAZE_MODELS` against a
+    volume reference, in one process (this checkout's code): each model's render time at 16 spp
+    (interleaved, medians of ``reps``, kernels built beforehand) and its per-pixel error against
+    the volume traced at ``ref_spp`` and depth :data:`HAZE_REF_DEPTH` (converged), in 8-bit
+    numbers at the reference's metered exposure, beside the sensor's noise; and libapriltag on each model's frame and on the
     reference through the sensor (tags decoded, worst corner error against the truth)."""
     import drjit as dr
     import mitsuba as mi
@@ -334,7 +341,7 @@ def haze(job: dict) -> dict:
 
     size = {"camera.width_px": job["width"], "camera.height_px": job["height"], "camera.distortion": False,
             "haze.visibility_m": 20}
-    ref_spec = load_scene(HOVER_SCENE, overrides={**size, "render.max_depth": 4})
+    ref_spec = load_scene(HOVER_SCENE, overrides={**size, "render.max_depth": HAZE_REF_DEPTH})
     geo = scene_geometry(ref_spec)
     ref, _ = render_radiance(ref_spec, geo, job["ref_spp"])
     exposure = choose_exposure(ref, ref_spec, geo.exposure_s)
@@ -403,6 +410,25 @@ def render_span(out: Path) -> float:
     first frame's own render. The cluster's start and the spp rule's pilot renders lie outside."""
     stamps = sorted(p.stat().st_mtime for p in (out / "frames").glob("*.json"))
     return (stamps[-1] - stamps[0]) * len(stamps) / max(len(stamps) - 1, 1)
+
+
+def haze_table(args, run) -> None:
+    """Print the haze models against the converged volume (the ``haze`` worker's figures)."""
+    hz_size = (args.width // 2, args.height // 2)    # the 64-spp volume reference at 640x480 takes minutes
+    hz = run({"kind": "haze", "reps": args.reps, "width": hz_size[0], "height": hz_size[1],
+              "ref_spp": 64}, False)
+    print(f"\nhaze, 20 m visibility, {hz_size[0]}x{hz_size[1]}, one process, renders interleaved, 16 spp "
+          f"(error: per pixel against the volume at {hz['ref_spp']} spp, depth {HAZE_REF_DEPTH}, in 8-bit "
+          f"numbers, both renders' Monte Carlo noise in it; "
+          f"sensor noise rms {hz['sensor_rms_dn']:.2f} DN); the reference itself decodes "
+          f"{hz['reference']['decoded']}/{hz['reference']['tags']} tags, worst corner "
+          f"{hz['reference']['worst_corner_px']:.3f} px")
+    print(f"{'model':<38}{'s':>7}{'x base':>8}{'bias':>7}{'|err| med':>10}{'p99':>7}{'rms':>7}"
+          f"{'decoded':>9}{'worst corner px':>17}")
+    for name, m in hz["models"].items():
+        print(f"{name:<38}{m['s']:>7.3f}{m['s'] / hz['base_s']:>8.2f}{m['bias_dn']:>7.2f}"
+              f"{m['median_abs_dn']:>10.2f}{m['p99_abs_dn']:>7.2f}{m['rms_dn']:>7.2f}"
+              f"{str(m['decoded']) + '/' + str(m['tags']):>9}{m['worst_corner_px']:>17.3f}")
 
 
 def kernels(job: dict) -> dict:
@@ -548,20 +574,7 @@ def compare(args) -> None:
                   f"renders interleaved, medians of {args.reps}: merged {sp['merged']:.3f} s, instanced "
                   f"{sp['instanced']:.3f} s ({sp['instanced'] / sp['merged']:.2f}x merged); the two images differ by at "
                   f"most {sp['max_rel_diff']:.2e} of the 99th-percentile pixel (mean {sp['mean_rel_diff']:.2e})")
-            hz_size = (args.width // 2, args.height // 2)    # the 64-spp volume reference at 640x480 takes minutes
-            hz = run({"kind": "haze", "reps": args.reps, "width": hz_size[0], "height": hz_size[1],
-                      "ref_spp": 64}, False)
-            print(f"\nhaze, 20 m visibility, {hz_size[0]}x{hz_size[1]}, one process, renders interleaved, 16 spp "
-                  f"(error: per pixel against today's volume at {hz['ref_spp']} spp, depth 4, in 8-bit numbers; "
-                  f"sensor noise rms {hz['sensor_rms_dn']:.2f} DN); the reference itself decodes "
-                  f"{hz['reference']['decoded']}/{hz['reference']['tags']} tags, worst corner "
-                  f"{hz['reference']['worst_corner_px']:.3f} px")
-            print(f"{'model':<38}{'s':>7}{'x base':>8}{'bias':>7}{'|err| med':>10}{'p99':>7}{'rms':>7}"
-                  f"{'decoded':>9}{'worst corner px':>17}")
-            for name, m in hz["models"].items():
-                print(f"{name:<38}{m['s']:>7.3f}{m['s'] / hz['base_s']:>8.2f}{m['bias_dn']:>7.2f}"
-                      f"{m['median_abs_dn']:>10.2f}{m['p99_abs_dn']:>7.2f}{m['rms_dn']:>7.2f}"
-                      f"{str(m['decoded']) + '/' + str(m['tags']):>9}{m['worst_corner_px']:>17.3f}")
+            haze_table(args, run)
 
         if not args.skip_bench:
             keys = ("today loop", "today bench", "new loop", "new bench", "new loop, today's scene",
