@@ -179,7 +179,7 @@ def samples_for_noise_ratio(scenes, target: float = NOISE_RATIO, *,
         spp, ratio = spp_for_noise_ratio(scenes, target, max_spp=max_spp)
         return spp, None, ratio
     parts = [measured_noise_parts(_at_samples(s, None, None), PILOT_SPP) for s in scenes]
-    scale, tried, n, m, ratio = 1.0, set(), max_spp, max_spp, math.inf
+    scale, tried, measured = 1.0, set(), None
     for _ in range(8):
         model = [(e * scale, r * scale, s, f) for e, r, s, f in parts]
         # a little under the target at first: a pair measured just over it costs another round
@@ -189,12 +189,13 @@ def samples_for_noise_ratio(scenes, target: float = NOISE_RATIO, *,
             continue
         tried.add((n, m))
         ratio = max(measured_noise_ratio(_at_samples(s, n, m), n) for s in scenes)
+        measured = (n, (m if m > n else None), ratio)     # what is returned is what was measured
         if ratio <= target or (n, m) == (max_spp, max_spp):
             break
         predicted = max(math.sqrt((e * (PILOT_SPP / m) ** (2 * SPP_EXPONENT) + r * (PILOT_SPP / n) ** (2 * SPP_EXPONENT)) / s)
                         for e, r, s, _ in model)
         scale *= max((ratio / predicted) ** 2, 1.0) * 1.1   # what the model missed, and a step beyond
-    return n, (m if m > n else None), ratio
+    return measured
 
 
 def _edge_truth(scene: SceneSpec, spp: int, edges: np.ndarray | None) -> dict:
@@ -297,8 +298,9 @@ def choose_spp(scenes, cache_dir: str | Path | None, *, target: float = NOISE_RA
     if ratio > target:   # said once, where it is measured; the truth records the ratio reached
         import sys
 
-        print(f"spp auto: {spp} spp ({edge_spp or spp} at edges; the limit) leaves the Monte Carlo noise at {ratio:.3f} of the sensor's, above "
-              f"the target {target:g} ({', '.join(choice.probes)})", file=sys.stderr)
+        print(f"spp auto: {spp} spp ({edge_spp or spp} at edges; the limit, or the last count tried) leaves the Monte "
+              f"Carlo noise at {ratio:.3f} of the sensor's, above the target {target:g} ({', '.join(choice.probes)})",
+              file=sys.stderr)
     if path is not None:
         write_json(path, {"spp": spp, "edge_spp": edge_spp, "noise_ratio": ratio, "target_noise_ratio": float(target),
                           "probes": list(choice.probes), "variant": v})

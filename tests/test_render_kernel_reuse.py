@@ -34,6 +34,11 @@ def _render_kernels(spec) -> tuple[np.ndarray, list[str]]:
     return img, [str(k["hash"]) for k in big]
 
 
+def _assert_one_kernel(frames):
+    hashes = [_render_kernels(s)[1] for s in frames]
+    assert all(h for h in hashes) and all(h == hashes[0] for h in hashes), hashes
+
+
 @pytest.fixture()
 def kernel_history():
     variant = ensure_variant()
@@ -54,8 +59,7 @@ def test_frames_at_other_deck_poses_ranges_and_exposures_reuse_one_kernel(kernel
     # the deck really moves and the exposures differ, else this would test nothing
     assert not np.allclose(geos[0].T_L_deck, geos[1].T_L_deck, atol=1e-4)
     assert len({round(g.exposure_s, 12) for g in geos}) == 3
-    hashes = [_render_kernels(s)[1] for s in frames]
-    assert all(h for h in hashes) and hashes[1] == hashes[0] and hashes[2] == hashes[0], hashes
+    _assert_one_kernel(frames)
 
 
 def test_the_bounds_mesh_is_never_hit(kernel_history):
@@ -95,8 +99,7 @@ def test_frames_of_other_wave_spectra_reuse_one_kernel(kernel_history):
     assert tiles[0] != tiles[1]                     # the map tiles the sea differently
     spin = [float(np.linalg.norm(scene_geometry(s).ray_model.angular_velocity_cam_rps)) for s in frames]
     assert spin[1] == 0.0 and spin[0] > 0 and spin[2] > 0
-    hashes = [_render_kernels(s)[1] for s in frames]
-    assert all(h for h in hashes) and hashes[1] == hashes[0] and hashes[2] == hashes[0], hashes
+    _assert_one_kernel(frames)
 
 
 def test_the_sea_mesh_renders_what_the_sea_rectangle_rendered(kernel_history):
