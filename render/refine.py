@@ -18,7 +18,9 @@ Why this stays unbiased: a pixel is chosen from the first pass's values of its n
 pixel's (the multi-jittered sampler permutes and jitters per pixel), so whether a pixel gets
 more samples is independent of the values its samples take, and the mean of its samples stays
 the mean of its radiance whatever their count. A rule that looked at the pixel's own value would
-give more samples to pixels whose first samples happened to differ, which biases them.
+give more samples to pixels whose first samples happened to differ, which biases them. (The
+thresholds are frame-wide medians, which one pixel's value moves by at most one rank of the
+frame's 300,000: a dependence left as negligible.)
 
 Measured (``bench/speed/render_speed.py --edges``: thesis-hover, sea diffuse and sky uniform,
 640x480, llvm_ad_mono, 2 cores, medians of 5 renders from ``mi.load_dict`` to the refined image):
