@@ -5,7 +5,7 @@ edge, the board's rim or a shadow's boundary crosses takes a value that depends 
 pixel each sample lands, while a flat patch of deck, print or sea under a directional sun and a
 uniform sky is nearly noise-free. On thesis-hover at 5 m (640x480, 8 spp, today's scene: sea
 diffuse, sky uniform) the 1.8 % of pixels with a gradient above 3 DN held 96 % of the noise's
-variance, and the noisiest 1 % of pixels 99 % of it. So a frame is traced in two passes:
+variance, and the noisiest 1 % of pixels 99 % of it (``bench/speed/render_speed.py --edge-noise``). So a frame is traced in two passes:
 
 1. the whole film at ``spp`` samples per pixel (``mi.render``, as always);
 2. the edge pixels (:func:`edge_pixels`: those an edge passes within :data:`EDGE_RADIUS_PX` of)
@@ -44,9 +44,10 @@ EDGE_CONTRAST = 0.1
 NOISE_FACTOR = 6.0
 # ... within this many pixels (the pixel left out): AprilTag's edge refinement reads the image
 # up to quad_decimate + 1 pixels either side of an edge, so the band refined around an edge is
-# 2 radius + 1 pixels wide (the face-on check's corners, at 2 + 12 samples, moved from today's
-# 16 spp by 0.068 px with radius 1 and 0.059 with radius 2, medians over 6 seeds; today's 16 spp
-# from itself between seeds 0.043; at 2 + 16 with radius 2, 0.045: samples.EDGE_MIN_SPP)
+# 2 radius + 1 pixels wide (the face-on check's corners, at 2 + 12 samples, moved from 16 spp's
+# frame at the same seed by 0.070 px with radius 1 and 0.059 with radius 2, medians over 6 seeds;
+# at 2 + 16 with radius 2, 0.045; 16 spp's own between seeds 0.052: samples.EDGE_MIN_SPP,
+# ``bench/speed/render_speed.py --edge-noise``)
 EDGE_RADIUS_PX = 2
 
 

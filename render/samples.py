@@ -90,8 +90,9 @@ NOISE_RATIO = 0.4        # Monte Carlo noise over the sensor's own (rms), the de
 PILOT_SPP = 4
 SPP_EXPONENT = 0.9
 # an edge pass gives its pixels at least this many samples: the print's corners are read off the
-# edge pixels, and with fewer (2 + 12) the face-on check's corners moved from seed to seed more
-# than at today's 16 spp (refine.EDGE_RADIUS_PX: 0.059 against 0.043 px, medians of 6 seeds)
+# edge pixels, and with fewer (2 + 12) the face-on check's corners moved from 16 spp's frame at
+# the same seed more than 16 spp's own move between seeds (0.059 against 0.052 px, medians of 6
+# seeds, refine.EDGE_RADIUS_PX; 2 + 16: 0.045)
 EDGE_MIN_SPP = 18
 DEPTH_SUNLIT = 3
 DEPTH_THROUGH_DROPS = 4

@@ -25,11 +25,12 @@ and the Monte Carlo noise of the default 16 spp.
 today's path (its scene: no water, no Perez sky) and this one (the ready scene), each with an
 empty kernel cache. ``--edges`` prints the edge pass (``render/refine.py``) against every pixel
 at one count: time and noise of a frame, and what an edge sample costs against a first-pass
-sample.
+sample; ``--edge-noise`` where the noise is, and the face-on corners by the pass's band and
+samples.
 
 Run: ``.venv/bin/python bench/speed/render_speed.py [--before REV] [--reps N] [--frames N]
 [--rounds N] [--bench-cases "new loop; new bench"] [--skip-frames] [--skip-bench] [--skip-quality]
-[--edges] [--kernels] [--overhead] [--stages-only]``.
+[--edges] [--edge-noise] [--kernels] [--haze] [--overhead] [--stages-only]``.
 """
 
 from __future__ import annotations
@@ -77,6 +78,8 @@ def main() -> None:
     ap.add_argument("--haze", action="store_true", help="only the haze models against the converged volume")
     ap.add_argument("--kernels", action="store_true",
                     help="kernel builds over thesis-hover frames of every wave row, today's path and this one, instead")
+    ap.add_argument("--edge-noise", action="store_true",
+                    help="where the Monte Carlo noise is, and the face-on corners by the edge pass's band and samples")
     ap.add_argument("--edges", action="store_true",
                     help="the edge pass (render/refine.py) against every pixel at one count instead")
     ap.add_argument("--bench-cases", default=None,
@@ -97,6 +100,9 @@ def main() -> None:
         return
     if args.edges:
         edges(args)
+        return
+    if args.edge_noise:
+        edge_noise(args)
         return
     if args.haze:
         haze_table(args, lambda job, today: run_worker(job, None, Path(tempfile.mkdtemp())))
@@ -701,6 +707,66 @@ def edges(args) -> None:
             a, b = statistics.median(t_first), statistics.median(t_edge)
             print(f"  {name}, 5 m, {share_px:.0%} of the pixels refined: 8 spp {a:.3f} s, 16 more at them {b:.3f} s: "
                   f"an edge sample costs {(b / (16 * share_px)) / (a / 8):.2f}x a first-pass sample")
+
+
+def edge_noise(args) -> None:
+    """Where a frame's Monte Carlo noise is (the share of its variance on pixels with a gradient
+    above 3 DN: thesis hover on today's scene at 5 m, 8 spp, two seeds, the gradient from a 64-spp
+    render), and how far the face-on corners move over :data:`FACEON_SEEDS` with the edge pass's
+    band and samples against every pixel at 16 spp (no timings: load does not move these)."""
+    from deckmark.render.variant import ensure_variant
+
+    ensure_variant(args.variant)
+    import cv2
+
+    from deckmark.bench.detect import DetectorConfig, make_detector
+    from deckmark.render import refine
+    from deckmark.render.frame import render_frame, render_radiance
+    from deckmark.render.geometry import scene_geometry
+    from deckmark.render.load import load_scene
+    from deckmark.render.sensor import choose_exposure, dn_per_electron, electrons
+
+    size = {"camera.width_px": args.width, "camera.height_px": args.height}
+    spec = load_scene(HOVER_SCENE, overrides={**size, **TODAY_SCENE, "render.max_depth": 3, "pose.range_m": 5.0})
+    geo = scene_geometry(spec)
+    a, b = (render_radiance(spec.model_copy(update={"seed": k}), geo, 8)[0] for k in (1, 2))
+    ref = render_radiance(spec.model_copy(update={"seed": 3}), geo, 64)[0]
+    exposure = choose_exposure((a + b) / 2, spec, geo.exposure_s)
+    g = dn_per_electron(spec, exposure.gain)
+    da, db, dref = (electrons(x, spec, exposure.exposure_s) * g for x in (a, b, ref))
+    mean = (da + db) / 2
+    seen = (mean > 2) & (mean < 250)
+    mc2 = ((da - db) / math.sqrt(2)) ** 2
+    edge = np.hypot(*np.gradient(dref)) > 3.0
+    top = np.sort(mc2[seen])[::-1]
+    print(f"where the noise is (thesis hover, today's scene, 5 m, {args.width}x{args.height}, 8 spp): "
+          f"{np.mean(edge[seen]):.1%} of the seen pixels have a gradient over 3 DN and hold "
+          f"{mc2[edge & seen].sum() / mc2[seen].sum():.1%} of the Monte Carlo variance; the noisiest 1 % of "
+          f"pixels hold {top[:len(top) // 100].sum() / top.sum():.1%}")
+
+    def corners(spp, edge_spp, seed):
+        s = load_scene(FACEON_SCENE, overrides={**size, **TODAY_SCENE, "render.spp": spp, "render.edge_spp": edge_spp,
+                                                "seed": seed})
+        with tempfile.TemporaryDirectory() as tmp:
+            rec = render_frame(s, tmp, spp=spp)
+            image = cv2.imread(str(rec.png_path), cv2.IMREAD_GRAYSCALE)
+        with make_detector(DetectorConfig(family="tagCustom48h12[0-3]", bits_corrected=2)) as det:
+            return {str(d.id): np.asarray(d.corners_px, float).tolist() for d in det.detect(image)}
+
+    radius = refine.EDGE_RADIUS_PX
+    today = {"corners": [corners(16, None, k) for k in FACEON_SEEDS]}
+    _, own = corner_moves(today, today)
+    print(f"face-on corners over {len(FACEON_SEEDS)} seeds, today's scene: every pixel at 16 spp, a frame's worst corner "
+          f"moves {own:.3f} px from another seed's (median)")
+    try:
+        for r, spp, edge_spp in ((1, 2, 14), (2, 2, 14), (2, 2, 18), (2, 4, 16)):
+            refine.EDGE_RADIUS_PX = r
+            q = {"corners": [corners(spp, edge_spp, k) for k in FACEON_SEEDS]}
+            shift, moved = corner_moves(q, today)
+            print(f"  {spp} spp + {edge_spp} at edges, band {2 * r + 1} px: {moved:.3f} px from 16 spp's frame at the same "
+                  f"seed (median of the worst), the means over the seeds {shift:.3f} px apart")
+    finally:
+        refine.EDGE_RADIUS_PX = radius
 
 
 # -- our own work against a bare mi.render ----------------------------------------------------
