@@ -635,7 +635,7 @@ class RenderSpec(_Model):
         if self.edge_spp is not None and self.spp != "auto":
             extra = self.edge_spp - int(self.spp)
             if extra < 1 or traced_spp(extra) != extra:
-                raise ValueError(f"render.edge_spp: expected more than spp ({self.spp}) by a count the "
+                raise ValueError(f"edge_spp: expected more than spp ({self.spp}) by a count the "
                                  f"multi-jittered sampler traces as asked (a rows x columns grid: 1-4, 6, 8, 9, 12, 15, 16, 20, ...), got {self.edge_spp}")
         return self
 

@@ -123,5 +123,6 @@ def test_spp_auto_chooses_an_edge_pass_on_a_sunlit_deck(jit, tmp_path):
 
 @pytest.mark.parametrize("edge_spp", [1, 2, 9])   # not above spp 2; 7 more is not a grid the sampler traces
 def test_an_edge_count_the_sampler_cannot_trace_is_refused(edge_spp):
-    with pytest.raises(DeckmarkError, match="edge_spp"):
+    with pytest.raises(DeckmarkError, match="edge_spp") as err:
         load_scene(SCENES / "thesis-hover.yaml", overrides={**SMALL, "render.spp": 2, "render.edge_spp": edge_spp})
+    assert err.value.field == "render.edge_spp", err.value.field     # the field named once, as written
