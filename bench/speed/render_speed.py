@@ -9,7 +9,9 @@ cache (a sweep's frames are new frames), the two paths alternated, medians:
   undistorted: Mitsuba's own perspective sensor), with the AR0135 lens (the Python
   Brown-Conrady sensor), with ~3,000 spray drops, with a 20 m haze (volume and Koschmieder); today
   at 16 spp and its scene's depth, the new path at the same 16 spp and the depth the scene's
-  content asks for (``render/samples.py``); each first render (kernel build) apart;
+  content asks for (``render/samples.py``); each first render (kernel build) apart; then the
+  same frames at equal quality: today's at 16 spp, the new path's at the samples ``spp: auto``
+  chooses for its 0.4 noise ratio (the edge pass where it applies), its pilot renders apart;
 - the thesis-hover bench run (``scenarios/thesis-hover.yaml``, the demo's 48 frames, the ARM
   cost model off in both: it is not rendering) against a plain ``render_frame`` loop over the
   same frames in one process: today at the scenario's 16 spp, the new path at the spp its
@@ -30,6 +32,7 @@ samples.
 
 Run: ``.venv/bin/python bench/speed/render_speed.py [--before REV] [--reps N] [--frames N]
 [--rounds N] [--bench-cases "new loop; new bench"] [--skip-frames] [--skip-bench] [--skip-quality]
+[--single-only]
 [--edges] [--edge-noise] [--kernels] [--haze] [--overhead] [--stages-only]``.
 """
 
@@ -75,6 +78,8 @@ def main() -> None:
     ap.add_argument("--skip-bench", action="store_true", help="single frames and quality only")
     ap.add_argument("--skip-frames", action="store_true", help="the bench run and quality only")
     ap.add_argument("--skip-quality", action="store_true", help="no image quality measurement")
+    ap.add_argument("--single-only", action="store_true",
+                    help="only the single frames, at 16 spp and at equal quality (spp auto)")
     ap.add_argument("--haze", action="store_true", help="only the haze models against the converged volume")
     ap.add_argument("--kernels", action="store_true",
                     help="kernel builds over thesis-hover frames of every wave row, today's path and this one, instead")
@@ -155,7 +160,7 @@ def single_cases(width: int, height: int) -> dict[str, dict]:
         "base (thesis hover, pinhole)": flat,
         "+ distortion (AR0135 lens)": size,
         "+ spray (~3000 drops, merged)": {**flat, "spray.density_m3": "DROPS3000"},
-        "+ haze (20 m, volume)": {**flat, "haze.visibility_m": 20},
+        "+ haze (20 m, volume)": {**flat, "haze.visibility_m": 20, "haze.model": "volume"},
         "+ haze (20 m, Koschmieder)": {**flat, "haze.visibility_m": 20, "haze.model": "koschmieder"},
     }
 
@@ -178,16 +183,27 @@ def worker(job: dict) -> dict:
             if job["today"]:
                 overrides["render.max_depth"] = 6     # what today's speed script gave spray
         spec = load_scene(HOVER_SCENE, overrides=overrides)
-        times, first = [], None
+        times, first, spp, choice, extra = [], None, job.get("spp", 16), None, {}
         with tempfile.TemporaryDirectory() as tmp:
+            if spp == "auto":      # the new path only: its pilots timed apart (a bench pays them once a bin)
+                from deckmark.render.frame import choose_spp, measured_noise_ratio
+
+                t0 = time.perf_counter()
+                choice = choose_spp([spec], tmp, target=spec.render.target_noise_ratio)
+                extra = {"pilot_s": time.perf_counter() - t0, "spp": choice.spp, "edge_spp": choice.edge_spp,
+                         "noise_ratio": choice.noise_ratio,
+                         # today's count measured by the same rule on the same scene (its depth: the new one)
+                         "noise_ratio_16": measured_noise_ratio(spec, 16)}
+                spp = choice.spp
             for i in range(job["reps"] + 1):
                 seeded = spec.model_copy(update={"seed": spec.seed + i})   # a new frame each time
                 t0 = time.perf_counter()
-                rec = render_frame(seeded, tmp, spp=16)
+                rec = render_frame(seeded, tmp, spp=spp, **({"spp_choice": choice} if choice else {}))
                 (times.append if i else lambda t: None)(time.perf_counter() - t0)
                 first = first if i else time.perf_counter() - t0
         return {"s": statistics.median(times), "first_s": first,
-                "max_depth": rec.truth.get("render", {}).get("max_depth", spec.render.max_depth)}
+                "max_depth": rec.truth.get("render", {}).get("max_depth", spec.render.max_depth),
+                "mean_spp": rec.truth.get("render", {}).get("mean_spp", spp), **extra}
     if kind in ("bench", "loop"):
         from deckmark.bench.scenario_run import build_plan
         from deckmark.scenario import load_scenario
@@ -346,7 +362,7 @@ def haze(job: dict) -> dict:
     from deckmark.render.sensor import choose_exposure, dn_per_electron, electrons, noise_std_dn
 
     size = {"camera.width_px": job["width"], "camera.height_px": job["height"], "camera.distortion": False,
-            "haze.visibility_m": 20}
+            "haze.visibility_m": 20, "haze.model": "volume"}
     ref_spec = load_scene(HOVER_SCENE, overrides={**size, "render.max_depth": HAZE_REF_DEPTH})
     geo = scene_geometry(ref_spec)
     ref, _ = render_radiance(ref_spec, geo, job["ref_spp"])
@@ -541,6 +557,22 @@ def print_frames(cases: dict, rows: dict) -> None:
               f"{depth:>8}{first:>16}")
 
 
+def print_equal_quality(cases: dict, rows: dict, auto: dict) -> None:
+    """Each single frame at today's 16 spp against the new path at ``spp: auto`` (noise ratio at
+    most 0.4): the frame's own seconds, and the pilot renders' apart (a bench pays them once a bin)."""
+    print(f"\n{'one frame at equal quality':<32}{'today s':>9}{'new s':>9}{'speed-up':>10}{'spp':>5}{'edges':>6}"
+          f"{'mean':>6}{'noise 16':>10}{'noise new':>11}{'pilots s':>10}")
+    for name in cases:
+        t = statistics.median(r["s"] for r in rows[name]["today"])
+        n = statistics.median(r["s"] for r in auto[name])
+        a = auto[name][0]
+        print(f"{name:<32}{t:>9.3f}{n:>9.3f}{t / n:>9.2f}x{a['spp']:>5}{str(a['edge_spp'] or '-'):>6}"
+              f"{a['mean_spp']:>6.1f}{a['noise_ratio_16']:>10.3f}{a['noise_ratio']:>11.3f}"
+              f"{statistics.median(r['pilot_s'] for r in auto[name]):>10.1f}")
+    print("(today's frame at 16 spp on its scene; the new one on the same scene at the samples its noise rule "
+          "chose; noise: Monte Carlo over sensor noise measured by the new code, at 16 spp and at the choice)")
+
+
 def compare(args) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -566,6 +598,11 @@ def compare(args) -> None:
                         run({"kind": "frame", "overrides": overrides, "reps": args.reps}, today))
         if not args.skip_frames:
             print_frames(cases, rows)
+            auto = {name: [run({"kind": "frame", "overrides": overrides, "reps": args.reps, "spp": "auto"}, False)
+                           for _ in range(args.rounds)] for name, overrides in cases.items()}
+            print_equal_quality(cases, rows, auto)
+            if args.single_only:
+                return
             medians = run({"kind": "lens", "reps": 3 * args.reps, "width": args.width, "height": args.height}, False)
             print(f"lens in one process, renders interleaved, medians of {3 * args.reps}: " + ", ".join(
                 f"{name} {t:.3f} s ({t / medians['pinhole']:.2f}x)" for name, t in medians.items()))
@@ -839,7 +876,7 @@ def overhead(args) -> None:
                                                                            "spray.density_m3": drops_target / volume,
                                                                            "render.max_depth": 6}),
         "+ haze (20 m, volume)": load_scene(hover, overrides={**size, "camera.distortion": False,
-                                                              "haze.visibility_m": 20}),
+                                                              "haze.visibility_m": 20, "haze.model": "volume"}),
         "+ haze (20 m, Koschmieder)": load_scene(hover, overrides={**size, "camera.distortion": False,
                                                                    "haze.visibility_m": 20, "haze.model": "koschmieder"}),
     }
