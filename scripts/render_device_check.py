@@ -1,7 +1,8 @@
 """Device check: the ready frames on cuda_ad_mono (if a GPU is here) against llvm_ad_mono.
 
-Prints, for the base, distorted, spray and haze (volume and Koschmieder) frames of the thesis
-hover view (640x480 unless ``--width``/``--height``), the frames per second of ``render_frame`` on the device's variant and on
+Prints, for the base (with and without the edge pass, ``render/refine.py``), distorted, spray and
+haze (volume and Koschmieder) frames of the thesis hover view (640x480 unless
+``--width``/``--height``), the frames per second of ``render_frame`` on the device's variant and on
 the LLVM variant (each in its own process: Mitsuba keeps one variant per process), and how the
 two images differ at equal spp, statistically: each variant renders every frame with four seeds,
 the two means are compared pixel by pixel against their Monte Carlo noise (estimated from the
@@ -36,11 +37,13 @@ sys.path.insert(0, str(ROOT))
 HOVER = ROOT / "scenarios/render/thesis-hover.yaml"
 CASES = {
     "base": {"camera.distortion": False},
+    "base, edge pass": {"camera.distortion": False},   # render.edge_spp: --spp + EDGE_EXTRA_SPP (refine.py)
     "distorted": {},
     "spray": {"camera.distortion": False, "spray.density_m3": 300},
-    "haze (volume)": {"camera.distortion": False, "haze.visibility_m": 20},
+    "haze (volume)": {"camera.distortion": False, "haze.visibility_m": 20, "haze.model": "volume"},
     "haze (Koschmieder)": {"camera.distortion": False, "haze.visibility_m": 20, "haze.model": "koschmieder"},
 }
+EDGE_CASE, EDGE_EXTRA_SPP = "base, edge pass", 16    # the edge pixels traced 16 more times
 SIGMAS = 5.0
 SEEDS = 4           # renders per frame and variant: the noise's variance from 6 degrees of freedom
 CORNER_TOLERANCE_PX = 0.05
@@ -52,7 +55,10 @@ def render_case(name: str, size: dict, spp: int, reps: int, out: Path) -> dict:
     from deckmark.render.load import load_scene
     from deckmark.render.output import read_exr
 
-    spec = load_scene(HOVER, overrides={**size, **CASES[name]})
+    over = {**size, **CASES[name]}
+    if name == EDGE_CASE:
+        over.update({"render.spp": spp, "render.edge_spp": spp + EDGE_EXTRA_SPP})
+    spec = load_scene(HOVER, overrides=over)
     times = []
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(reps + 1):         # the first builds the kernels: not timed
@@ -66,6 +72,9 @@ def render_case(name: str, size: dict, spp: int, reps: int, out: Path) -> dict:
             images.append(read_exr(rec.exr_path).astype(np.float64))
         np.save(out, np.stack(images))
         exposure = rec.truth["exposure"]
+    if name == EDGE_CASE and rec.truth["render"]["edge_spp"] != spp + EDGE_EXTRA_SPP:
+        raise SystemExit(f"{name}: no edge pass on {rec.truth['render']['variant']} (truth: "
+                         f"edge_spp {rec.truth['render']['edge_spp']})")
     return {"fps": 1.0 / statistics.median(times), "spp": spp, "exposure": exposure}
 
 
