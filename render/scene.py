@@ -576,19 +576,20 @@ class SprayGeometry(_Model):
 class HazeSpec(_Model):
     """Haze of a given meteorological visibility (``environment.py``).
 
-    ``model: volume`` is a homogeneous participating medium path-traced by Mitsuba's
-    ``volpath`` to depth 16 (exact where it converges, but noisy at low sample counts);
-    ``model: koschmieder`` applies Koschmieder's law per pixel,
+    ``model: koschmieder`` (the default) applies Koschmieder's law per pixel,
     L = L0 exp(-sigma_t d) + L_air (1 - exp(-sigma_t d)), from a rendered distance channel, with
-    single-scattered sun and sky as the airlight (noise-free; thesis hover in a 20 m fog: 1.86x
-    a haze-free frame against the volume's 7.57x, -1.4 DN in the mean against it, README's
-    "Measured speed").
+    single-scattered sun and sky as the airlight: it adds no Monte Carlo noise (thesis hover in
+    a 20 m fog: 1.86x a haze-free frame, -1.4 DN in the mean against the converged volume).
+    ``model: volume`` is a homogeneous participating medium path-traced by Mitsuba's
+    ``volpath`` to depth 16: the reference, exact where it converges, but far from converged at a
+    bench's sample counts (that fog's Monte Carlo noise 15 times the sensor's at 16 spp and 7.9
+    times at 64, where a haze-free frame's is 0.19 at 16; README's "Measured speed").
     """
 
     visibility_m: PositiveLength                 # meteorological visibility (2 % contrast)
     albedo: Fraction = 0.8
     layer_height_m: PositiveLength = 10.0        # haze from the sea up to this height above the deck
-    model: Literal["volume", "koschmieder"] = "volume"
+    model: Literal["koschmieder", "volume"] = "koschmieder"
     phase_g: float = Field(0.7, gt=-1.0, lt=1.0)  # Henyey-Greenstein asymmetry
 
 

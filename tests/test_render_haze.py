@@ -51,7 +51,8 @@ def test_a_volume_haze_is_traced_deep_enough_to_converge():
     from deckmark.render.samples import path_depth
 
     hover = Path(__file__).resolve().parents[1] / "scenarios" / "render" / "thesis-hover.yaml"
-    over = {"camera.width_px": 80, "camera.height_px": 60, "camera.distortion": False, "haze.visibility_m": 20}
+    over = {"camera.width_px": 80, "camera.height_px": 60, "camera.distortion": False, "haze.visibility_m": 20,
+            "haze.model": "volume"}
     spec = load_scene(hover, overrides=over)
     depth = path_depth(spec)
 
@@ -62,3 +63,21 @@ def test_a_volume_haze_is_traced_deep_enough_to_converge():
     chosen, deep, shallow = mean(depth), mean(32), mean(4)
     assert abs(chosen / deep - 1.0) < 0.02, (chosen, deep)
     assert shallow < 0.75 * deep           # what the rule guards against
+
+
+def test_the_default_haze_adds_no_monte_carlo_noise_where_the_volume_drowns_the_frame():
+    # why Koschmieder is the default: in thesis hover's 20 m fog the volume's Monte Carlo noise
+    # was 15 times the sensor's at 16 spp and 7.9 times at 64 (640x480, render_speed.py's
+    # equal-quality table), so a bench frame at its usual counts is mostly noise
+    from pathlib import Path
+
+    from deckmark.render.frame import measured_noise_ratio
+    from deckmark.render.samples import NOISE_RATIO
+
+    hover = Path(__file__).resolve().parents[1] / "scenarios" / "render" / "thesis-hover.yaml"
+    over = {"camera.width_px": 160, "camera.height_px": 120, "camera.distortion": False, "haze.visibility_m": 20}
+    default = load_scene(hover, overrides=over)
+    assert default.haze.model == "koschmieder"
+    volume = load_scene(hover, overrides={**over, "haze.model": "volume"})
+    assert measured_noise_ratio(default, 16) <= NOISE_RATIO
+    assert measured_noise_ratio(volume, 16) > 3 * NOISE_RATIO

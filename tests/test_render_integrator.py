@@ -54,8 +54,8 @@ def test_the_integrator_follows_the_sky_and_the_haze(jit):
     assert kind() == integrator.NAME                      # the Perez sky of the ready scenes
     assert kind(**{"sky.model": "cie-overcast"}) == integrator.NAME
     assert kind(**{"sky.model": "uniform"}) == "path"     # a BSDF sample is the uniform sky's best already
-    assert kind(**{"haze.visibility_m": 20}) == "volpath"
-    assert kind(**{"haze.visibility_m": 20, "haze.model": "koschmieder"}) == "aov/" + integrator.NAME
+    assert kind(**{"haze.visibility_m": 20, "haze.model": "volume"}) == "volpath"
+    assert kind(**{"haze.visibility_m": 20}) == "aov/" + integrator.NAME     # Koschmieder, the default
     # the scene's own choice stands
     assert kind(**{"render.integrator": "path"}) == "path"
     assert kind(**{"render.integrator": "deckpath", "sky.model": "uniform"}) == integrator.NAME

@@ -117,7 +117,7 @@ def test_haze_transmittance_follows_exp_minus_sigma_d(out):
     sigma = sigma_t_per_m(vis)
     means = {}
     for rng_m in (1.0, 4.0):
-        L, t = _hazed_deck_centre(out, rng_m, {"visibility_m": vis}, spp=64)
+        L, t = _hazed_deck_centre(out, rng_m, {"visibility_m": vis, "model": "volume"}, spp=64)
         means[rng_m] = (L.mean(), t.mean(), L.std() / math.sqrt(L.size))
     (l1, t1, e1), (l4, t4, e4) = means[1.0], means[4.0]
     measured, expected = l4 / l1, t4 / t1

@@ -544,6 +544,22 @@ def quality(job: dict) -> dict:
             "max_depth": rec.truth.get("render", {}).get("max_depth")}
 
 
+HARNESS_TARGET = 0.95       # the bench's render frames per second over the plain loop's
+
+
+def harness_verdict(ratios: list[float]) -> str:
+    """The rounds' geometric-mean bench / loop ratio with its 95 % bootstrap interval over the
+    rounds (``deckmark.stats``), and whether it decides the target: each round runs the two side by
+    side, so a round is the unit; a load that moves between rounds widens the interval."""
+    from deckmark.stats import bootstrap
+
+    est = bootstrap(np.log(ratios), np.mean)
+    lo, mid, hi = (math.exp(x) for x in (est.lo, est.value, est.hi))
+    said = ("met" if lo >= HARNESS_TARGET else "missed" if hi < HARNESS_TARGET else "not decided") \
+        if len(ratios) >= 3 else "not decided (fewer than 3 rounds)"
+    return f"geometric mean {mid:.3f} [{lo:.3f}, {hi:.3f}] over {len(ratios)} rounds: {HARNESS_TARGET} {said}"
+
+
 def print_frames(cases: dict, rows: dict) -> None:
     print(f"\n{'one frame, render_frame, 16 spp':<32}{'today s':>9}{'new s':>9}{'speed-up':>10}"
           f"{'x base today':>14}{'x base new':>12}{'depth':>8}{'first frame s':>16}")
@@ -648,7 +664,7 @@ def compare(args) -> None:
                         per = [b["frames"] / b["render_s"] / (lp["frames"] / lp["render_s"])
                                for b, lp in zip(results, runs[key.replace("bench", "loop")])]
                         print(f"{'':<26}rounds' bench / loop: {', '.join(f'{x:.3f}' for x in per)}; "
-                              f"median {statistics.median(per):.3f}")
+                              f"median {statistics.median(per):.3f}; {harness_verdict(per)}")
                 print(f"{key:<26}{r['frames']:>7}{r['spp']:>5}{str(r.get('edge_spp') or '-'):>6}"
                       f"{r.get('mean_spp', r['spp']):>6.1f}{render_s:>10.1f}{fps[key][0]:>12.3f}{run_s:>8.1f}"
                       f"{fps[key][1]:>9.3f}{ratio:>14}")

@@ -1,6 +1,7 @@
 # The hover view in haze: 20 m meteorological visibility (sigma_t = 3.912 / 20 m). Koschmieder's
-# law per pixel keeps the frame free of the volume path tracer's noise at 16 spp; set
-# haze.model: volume for the path-traced medium (needs a few hundred spp to be as clean).
+# law per pixel (the default haze.model) keeps the frame free of the volume path tracer's noise;
+# haze.model: volume path-traces the medium (the reference: its Monte Carlo noise, at 640x480 in
+# this fog, 15 times the sensor's at 16 spp and 7.9 times at 64: bench/speed/render_speed.py).
 name: thesis-hover-haze
 seed: 5
 camera: {preset: jevois-ar0135-125deg}
