@@ -87,19 +87,29 @@ def render_with_edges(scene: SceneSpec, geo, spp: int, *, force_plugin: bool = F
     from .build import scene_dict
 
     d = scene_dict(scene, geo, force_plugin=force_plugin)
+    koschmieder = scene.haze is not None and scene.haze.model == "koschmieder"
     with render_lock or contextlib.nullcontext():
         t0 = time.perf_counter()
         mscene = mi.load_dict(d)
         img = mi.render(mscene, seed=scene.seed, spp=spp)
         arr = np.array(img, dtype=np.float32)
         edges = None
-        if refine.applies(scene, mi.variant(), spp) and arr.ndim == 3 and arr.shape[2] == 1:
+        if refine.applies(scene, mi.variant(), spp) and arr.ndim == 3 and arr.shape[2] == 1 + koschmieder:
             seed = int(rng_for(scene.seed, "edges").integers(2**31))
-            refined, edges = refine.refine_edges(mscene, arr[:, :, 0], spp, scene.render.edge_spp, seed)
-            arr = refined[:, :, None]
+            # in haze the edges are picked on the image the camera sees: under the dimmed sun the
+            # haze-free radiance's frame-wide thresholds took 38 % of thesis hover's pixels at
+            # 2 spp (640x480, 20 m, sea diffuse, sky uniform), the hazed frame's 3.3 %
+            mask = refine.edge_pixels(_developed(arr, scene, geo)) if koschmieder else None
+            arr, edges = refine.refine_edges(mscene, arr, spp, scene.render.edge_spp, seed, mask)
         dr.sync_thread()
         del mscene, img
         elapsed = time.perf_counter() - t0
+    return _developed(arr, scene, geo), elapsed, edges
+
+
+def _developed(arr: np.ndarray, scene: SceneSpec, geo) -> np.ndarray:
+    """The (H, W) radiance of a rendered film: its luminance, hazed by Koschmieder's law from its
+    distance channel where the scene asks for that haze."""
     koschmieder = scene.haze is not None and scene.haze.model == "koschmieder"
     distance = None
     if arr.ndim == 3:
@@ -110,7 +120,7 @@ def render_with_edges(scene: SceneSpec, geo, spp: int, *, force_plugin: bool = F
         dirs, imaged = pixel_directions(geo.camera)
         arr = env.koschmieder_haze(arr, distance, dirs @ geo.T_L_cam[:3, :3].T, scene, geo.sun_dir_L)
         arr[~imaged] = 0.0    # outside the lens's image circle no ray is traced
-    return arr, elapsed, edges
+    return arr
 
 
 def measured_noise_ratio(scene: SceneSpec, spp: int, geo=None) -> float:
@@ -171,7 +181,7 @@ def samples_for_noise_ratio(scenes, target: float = NOISE_RATIO, *,
     edge pixels and on the rest apart; ``samples.edge_allocation`` picks the cheapest pair that
     model allows; the pair is measured (the edge pass included), and where the ratio is still
     above ``target`` the model is scaled by what it missed and the pair chosen again. Where no
-    edge pass is possible (``refine.possible``: the scalar variant, a haze) this is
+    edge pass is possible (``refine.possible``: the scalar variant, a volume haze) this is
     :func:`spp_for_noise_ratio`.
     """
     v = ensure_variant()

@@ -28,6 +28,12 @@ at 5 m, 2 spp with 18 at its edge pixels (4.4 % of the frame) reached a Monte Ca
 of the sensor's (:mod:`samples`) in 0.106 s, every pixel at 12 spp 0.339 in 0.421 s; at 0.5 m
 (11.7 % edge pixels) 0.309 in 0.145 s against 0.303 in 0.433 s. An edge sample costs 1.0-1.5x
 a first-pass sample (its wavefront of scattered pixels, and the pass's few milliseconds).
+
+A frame in Koschmieder haze (``haze.model: koschmieder``) carries each pixel's distance to the
+first surface as a second channel (the ``aov`` integrator's depth): the pass traces both, so an
+edge pixel's radiance and distance are both the means of its ``edge_spp`` samples, and the haze
+is then applied to the refined pair. A volume haze has no pass (its medium is the camera's, not
+handed to the pass's rays).
 """
 
 from __future__ import annotations
@@ -54,8 +60,8 @@ EDGE_RADIUS_PX = 2
 def applies(spec, variant: str, spp: int | None = None) -> bool:
     """Whether a frame of ``spec`` rendered at ``spp`` (default its ``render.spp``) on ``variant``
     gets an edge pass: it names ``render.edge_spp`` above ``spp`` by a count the sampler traces,
-    renders on a JIT variant (the pass traces its samples as one wavefront), and has no haze (a
-    volume's camera medium and the Koschmieder model's distance channel are not passed on)."""
+    renders on a JIT variant (the pass traces its samples as one wavefront), and has no volume
+    haze (the camera's medium is not passed on; Koschmieder's distance channel is traced)."""
     edge_spp = spec.render.edge_spp
     spp = spec.render.spp if spp is None else spp
     if edge_spp is None or spp == "auto" or not possible(spec, variant):
@@ -66,7 +72,7 @@ def applies(spec, variant: str, spp: int | None = None) -> bool:
 
 def possible(spec, variant: str) -> bool:
     """Whether frames of ``spec`` could have an edge pass on ``variant`` (:func:`applies`)."""
-    return not variant.startswith("scalar") and spec.haze is None
+    return not variant.startswith("scalar") and (spec.haze is None or spec.haze.model == "koschmieder")
 
 
 def neighbour_range(image: np.ndarray, radius: int = 1) -> np.ndarray:
@@ -113,31 +119,33 @@ def refine_edges(mscene, base: np.ndarray, spp: int, edge_spp: int, seed: int,
     ----------
     mscene : mitsuba.Scene
         The loaded scene the first pass rendered (its first sensor, its integrator).
-    base : (H, W) float32
-        The first pass: radiance at ``spp`` samples per pixel.
+    base : (H, W) or (H, W, C) float32
+        The first pass at ``spp`` samples per pixel: radiance, or radiance in channel 0 and the
+        integrator's last ``C - 1`` AOVs after it (Koschmieder's distance), each refined alike.
     spp, edge_spp : int
         Samples per pixel of the first pass, and in all at an edge pixel (``edge_spp - spp``
         must be a count the sampler traces as asked: ``samples.traced_spp``).
     seed : int
         The second pass's sampler seed (another than the first pass's).
     mask : (H, W) bool, optional
-        The pixels to refine; default :func:`edge_pixels` of ``base``.
+        The pixels to refine; default :func:`edge_pixels` of the radiance.
 
     Returns
     -------
-    image : (H, W) float32
+    image : float32, shaped as ``base``
     mask : (H, W) bool
         The pixels that got ``edge_spp`` samples.
     """
     import drjit as dr
     import mitsuba as mi
 
-    mask = edge_pixels(base) if mask is None else mask
+    planes = base[:, :, None] if base.ndim == 2 else base
+    mask = edge_pixels(planes[:, :, 0]) if mask is None else mask
     extra = int(edge_spp) - int(spp)
     chosen = np.flatnonzero(mask)
     if extra <= 0 or chosen.size == 0:
         return base, mask
-    h, w = base.shape
+    h, w, channels = planes.shape
     sensor, integrator = mscene.sensors()[0], mscene.integrator()
     sampler = sensor.sampler().clone()
     sampler.set_sample_count(extra)
@@ -154,8 +162,11 @@ def refine_edges(mscene, base: np.ndarray, spp: int, edge_spp: int, seed: int,
     if sensor.shutter_open_time() > 0:
         time += sampler.next_1d() * sensor.shutter_open_time()
     ray, weight = sensor.sample_ray_differential(time, 0.0, mi.Point2f(film_pos.x / w, film_pos.y / h), aperture)
-    value, _, _ = integrator.sample(mscene, sampler, ray, None, True)
-    sums = np.array(dr.block_sum(mi.unpolarized_spectrum(weight * value)[0], extra), dtype=np.float64)
-    out = base.astype(np.float32, copy=True).ravel()
-    out[chosen] = ((out[chosen] * spp + sums) / edge_spp).astype(np.float32)
-    return out.reshape(h, w), mask
+    value, _, aovs = integrator.sample(mscene, sampler, ray, None, True)
+    # the film weighs a sample's radiance by the sensor's ray weight and its AOVs by the filter alone
+    samples = [mi.unpolarized_spectrum(weight * value)[0]] + list(aovs)[len(aovs) - (channels - 1):]
+    out = planes.astype(np.float32, copy=True).reshape(h * w, channels)
+    for c, values in enumerate(samples):
+        sums = np.array(dr.block_sum(mi.Float(values), extra), dtype=np.float64)
+        out[chosen, c] = ((out[chosen, c] * spp + sums) / edge_spp).astype(np.float32)
+    return out.reshape(base.shape), mask

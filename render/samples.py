@@ -94,6 +94,11 @@ SPP_EXPONENT = 0.9
 # the same seed more than 16 spp's own move between seeds (0.059 against 0.052 px, medians of 6
 # seeds, refine.EDGE_RADIUS_PX; 2 + 16: 0.045)
 EDGE_MIN_SPP = 18
+# ... and its first pass at least this many: one sample a pixel is too rough to pick edges from
+# (heavy-tailed, unstratified: on the base thesis-hover frame, 640x480, refine.edge_pixels took
+# 18.3 % of the pixels at 1 spp against 4.3-5.8 % at 2-8), so the share the pilots measured at
+# PILOT_SPP, which prices the pass, would not hold there
+EDGE_MIN_FIRST_SPP = 2
 DEPTH_SUNLIT = 3
 DEPTH_THROUGH_DROPS = 4
 # a volume haze scatters most of the light many times: thesis-hover in a 20 m fog (10 m layer,
@@ -194,6 +199,7 @@ def edge_allocation(parts, pilot_spp: int, target: float = NOISE_RATIO, *, expon
     spp, edge_spp : int
         ``edge_spp == spp`` where an edge pass would not pay. The cost minimised is samples per
         pixel over the frame: ``spp + edge_fraction * (edge_spp - spp)``, the largest fraction.
+        A pass has at least :data:`EDGE_MIN_FIRST_SPP` in its first pass.
     """
     counts = [n for n in range(1, max_spp + 1) if traced_spp(n) == n]
     share = max((f for *_, f in parts), default=0.0)
@@ -204,7 +210,7 @@ def edge_allocation(parts, pilot_spp: int, target: float = NOISE_RATIO, *, expon
             m = n + extra
             if m > max_spp:
                 break
-            if extra and m < least:
+            if extra and (m < least or n < EDGE_MIN_FIRST_SPP):
                 continue
             if all(e * (pilot_spp / m) ** (2 * exponent) + r * (pilot_spp / n) ** (2 * exponent) <= target ** 2 * s
                    for e, r, s, _ in parts):

@@ -14,7 +14,7 @@ from deckmark.render import refine
 from deckmark.render.frame import measured_noise_ratio, render_frame, render_with_edges
 from deckmark.render.geometry import scene_geometry
 from deckmark.render.load import load_scene
-from deckmark.render.samples import edge_allocation
+from deckmark.render.samples import EDGE_MIN_FIRST_SPP, edge_allocation
 from deckmark.render.variant import ensure_variant
 
 SCENES = Path(__file__).resolve().parents[1] / "scenarios" / "render"
@@ -53,8 +53,10 @@ def test_noise_on_a_noisy_first_pass_is_not_taken_for_edges():
     assert refine.edge_pixels(noisy, noise_factor=0.0).mean() > 0.5
 
 
-def test_the_edge_pass_renders_what_a_plain_render_renders(jit):
-    spec = load_scene(SCENES / "thesis-hover.yaml", overrides={**LIGHT, "render.spp": 2, "render.edge_spp": 18})
+@pytest.mark.parametrize("haze", [{}, {"haze.visibility_m": 20, "haze.model": "koschmieder"}])
+def test_the_edge_pass_renders_what_a_plain_render_renders(jit, haze):
+    # in Koschmieder haze the pass refines each edge pixel's distance channel with its radiance
+    spec = load_scene(SCENES / "thesis-hover.yaml", overrides={**LIGHT, **haze, "render.spp": 2, "render.edge_spp": 18})
     plain = spec.model_copy(update={"render": spec.render.model_copy(update={"edge_spp": None, "spp": 64})})
     geo = scene_geometry(spec)
     ours, masks = [], []
@@ -92,7 +94,8 @@ def test_the_allocation_puts_samples_where_the_noise_is():
     # (edge variance, rest variance, sensor variance, edge share) at the 4-spp pilot
     edges_only = [(4.0, 0.05, 4.0, 0.03)]
     n, m = edge_allocation(edges_only, 4, 0.4)
-    assert n <= 4 and m >= 12
+    # the rest would allow 1 spp, too rough a first pass to pick edges from
+    assert n == EDGE_MIN_FIRST_SPP and m >= 12
     everywhere = [(0.1, 4.0, 4.0, 0.5)]                # the noise is spread: no pass pays
     n, m = edge_allocation(everywhere, 4, 0.4)
     assert m == n and n > 4
@@ -107,10 +110,13 @@ def test_the_truth_records_the_edge_pass(jit, tmp_path):
     r = render_frame(spec, tmp_path).truth["render"]
     assert r["spp"] == 2 and r["edge_spp"] == 8 and 0 < r["edge_pixel_fraction"] < 0.3
     assert r["mean_spp"] == pytest.approx(2 + 6 * r["edge_pixel_fraction"], abs=1e-3)
-    # a haze has no edge pass: the truth says so rather than naming a count not traced
-    hazy = load_scene(SCENES / "thesis-hover.yaml", overrides={**LIGHT, "render.spp": 2, "render.edge_spp": 8,
-                                                              "haze.visibility_m": 20, "haze.model": "koschmieder"})
-    r = render_frame(hazy, tmp_path).truth["render"]
+    hazy = {**LIGHT, "render.spp": 2, "render.edge_spp": 8, "haze.visibility_m": 20}
+    r = render_frame(load_scene(SCENES / "thesis-hover.yaml", overrides={**hazy, "haze.model": "koschmieder"}),
+                     tmp_path).truth["render"]
+    assert r["edge_spp"] == 8 and 0 < r["edge_pixel_fraction"] < 0.3
+    # a volume haze has no edge pass: the truth says so rather than naming a count not traced
+    r = render_frame(load_scene(SCENES / "thesis-hover.yaml", overrides={**hazy, "haze.model": "volume"}),
+                     tmp_path).truth["render"]
     assert r["edge_spp"] is None and r["mean_spp"] == 2.0
 
 
@@ -126,3 +132,15 @@ def test_an_edge_count_the_sampler_cannot_trace_is_refused(edge_spp):
     with pytest.raises(DeckmarkError, match="edge_spp") as err:
         load_scene(SCENES / "thesis-hover.yaml", overrides={**SMALL, "render.spp": 2, "render.edge_spp": edge_spp})
     assert err.value.field == "render.edge_spp", err.value.field     # the field named once, as written
+
+
+def test_one_sample_a_pixel_is_too_rough_to_pick_edges_from(jit):
+    # why a pass's first pass has at least samples.EDGE_MIN_FIRST_SPP: on a single sample the
+    # picked share is several times what it is at 2 or more, where it settles
+    # (320x240, pinhole: 20 % at 1 spp, 6.9 % at 2, 8.3 % at 8; 640x480: 18 %, 4.3 %, 5.8 %)
+    spec = load_scene(SCENES / "thesis-hover.yaml", overrides={**LIGHT, "camera.width_px": 320,
+                                                              "camera.height_px": 240, "camera.distortion": False})
+    geo = scene_geometry(spec)
+    share = {spp: refine.edge_pixels(render_with_edges(spec, geo, spp)[0]).mean() for spp in (1, 2, 8)}
+    assert share[1] > 2.0 * share[2], share
+    assert share[8] < 2.0 * share[2], share
