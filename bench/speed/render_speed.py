@@ -614,8 +614,10 @@ def compare(args) -> None:
                         run({"kind": "frame", "overrides": overrides, "reps": args.reps}, today))
         if not args.skip_frames:
             print_frames(cases, rows)
+            # the volume haze once: `spp: auto` takes it to its 64-spp limit, minutes a run
             auto = {name: [run({"kind": "frame", "overrides": overrides, "reps": args.reps, "spp": "auto"}, False)
-                           for _ in range(args.rounds)] for name, overrides in cases.items()}
+                           for _ in range(1 if "volume" in name else args.rounds)]
+                    for name, overrides in cases.items()}
             print_equal_quality(cases, rows, auto)
             if args.single_only:
                 return
