@@ -183,7 +183,9 @@ def scene_dict(spec: SceneSpec, geo: Geometry, *, force_plugin: bool = False) ->
     d["integrator"] = {"type": kind, "max_depth": dome.path_depth(spec),
                        **({} if kind == integrator.NAME else {"hide_emitters": False})}
     if distance_aov:   # Koschmieder haze needs each pixel's distance to the first surface
-        d["integrator"] = {"type": "aov", "aovs": "dd:depth", "radiance": d["integrator"]}
+        d["integrator"] = ({"type": "aov", "aovs": "dd:depth", "radiance": d["integrator"]}
+                           if mi.variant().startswith("scalar") else
+                           {"type": integrator.DISTANCE_NAME, "radiance": d["integrator"]})
     film = {"type": "hdrfilm", "width": cam.width_px, "height": cam.height_px, "rfilter": {"type": "box"},
             "pixel_format": "luminance", "component_format": "float32"}
     # the sampler measured best per sample (samples.py; independent samples: 3.5x the noise)

@@ -28,11 +28,21 @@ frame for its lower noise.
 Surfaces only: a volume (haze) keeps Mitsuba's ``volpath``. No Russian roulette (the depths
 here are 3 to 6). Delta BSDFs (the spray's and the dome's water) are followed by their BSDF
 sample alone, as in ``path``.
+
+``deckdistance`` (:data:`DISTANCE_NAME`) wraps a frame's integrator for Koschmieder haze: the
+nested integrator's radiance and each sample's distance to the first surface (0 where the ray
+meets nothing) as one AOV channel, the film's last. Mitsuba's ``aov`` integrator with a
+``depth`` AOV gives the same two channels bit for bit, but builds a full surface interaction for
+its AOVs and films the nested integrator's radiance again as four more channels: it doubled the
+render (thesis hover, 640x480, 16 spp, sea diffuse, sky uniform: 1.54 s against 0.79 s,
+medians of 3 interleaved, llvm_ad_mono). The scalar variant keeps ``aov`` (a Python integrator
+there is one call per sample).
 """
 
 from __future__ import annotations
 
 NAME = "deckpath"
+DISTANCE_NAME = "deckdistance"
 # the vertices (from the camera) at which the sky and any other non-delta light get their own
 # sample; deeper ones sample the sun and reach the sky by their BSDF sample alone (MIS weight 1)
 SKY_SAMPLED_VERTICES = 1
@@ -134,3 +144,34 @@ def plugin_class():
             return f"DeckPath[max_depth={self.max_depth}]"
 
     return DeckPath
+
+
+def distance_plugin_class():
+    """The ``deckdistance`` wrapper's class for the active variant (see the module's docstring)."""
+    import drjit as dr
+    import mitsuba as mi
+
+    class DeckDistance(mi.SamplingIntegrator):
+        """A nested integrator's radiance, and each sample's distance to the first surface as an AOV."""
+
+        def __init__(self, props):
+            super().__init__(props)
+            nested = [props[k] for k in props.keys() if isinstance(props[k], mi.SamplingIntegrator)]
+            if len(nested) != 1:
+                raise ValueError(f"{DISTANCE_NAME}: expected one nested sampling integrator, got {len(nested)}")
+            self.nested = nested[0]
+
+        def sample(self, scene, sampler, ray, medium=None, active=True):
+            # only the distance: a preliminary intersection, no surface interaction built
+            first = scene.ray_intersect_preliminary(mi.Ray3f(ray), coherent=True, active=active)
+            distance = dr.select(first.is_valid(), first.t, 0.0)
+            L, valid, aovs = self.nested.sample(scene, sampler, ray, medium, active)
+            return L, valid, list(aovs) + [distance]
+
+        def aov_names(self):
+            return list(self.nested.aov_names()) + ["dd.T"]
+
+        def to_string(self):
+            return f"DeckDistance[{self.nested}]"
+
+    return DeckDistance

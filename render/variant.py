@@ -173,7 +173,8 @@ _plugins_for: str | None = None
 
 def _register_plugins() -> None:
     """deckmark's own Mitsuba plugins for the active variant, once per variant: the camera
-    (``camera_sensor.PLUGIN_NAME``) and the path tracer ``deckpath`` (``integrator.NAME``)."""
+    (``camera_sensor.PLUGIN_NAME``), the path tracer ``deckpath`` (``integrator.NAME``) and the
+    distance wrapper ``deckdistance`` (``integrator.DISTANCE_NAME``)."""
     global _plugins_for
     import mitsuba as mi
 
@@ -182,7 +183,9 @@ def _register_plugins() -> None:
     if _plugins_for == mi.variant():
         return
     camera, tracer = camera_sensor.plugin_class(), integrator.plugin_class()
+    distance = integrator.distance_plugin_class()
     mi.register_sensor(camera_sensor.PLUGIN_NAME, lambda props: camera(props))
     mi.register_integrator(integrator.NAME, lambda props: tracer(props))
+    mi.register_integrator(integrator.DISTANCE_NAME, lambda props: distance(props))
     _plugins_for = mi.variant()
 

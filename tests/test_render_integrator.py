@@ -49,13 +49,13 @@ def test_the_integrator_follows_the_sky_and_the_haze(jit):
     def kind(**over):
         spec = load_scene(SCENES / "thesis-hover.yaml", overrides={**SMALL, **over})
         d = scene_dict(spec, scene_geometry(spec))["integrator"]
-        return d["type"] if d["type"] != "aov" else "aov/" + d["radiance"]["type"]
+        return d["type"] if d["type"] != integrator.DISTANCE_NAME else "distance/" + d["radiance"]["type"]
 
     assert kind() == integrator.NAME                      # the Perez sky of the ready scenes
     assert kind(**{"sky.model": "cie-overcast"}) == integrator.NAME
     assert kind(**{"sky.model": "uniform"}) == "path"     # a BSDF sample is the uniform sky's best already
     assert kind(**{"haze.visibility_m": 20, "haze.model": "volume"}) == "volpath"
-    assert kind(**{"haze.visibility_m": 20}) == "aov/" + integrator.NAME     # Koschmieder, the default
+    assert kind(**{"haze.visibility_m": 20}) == "distance/" + integrator.NAME     # Koschmieder, the default
     # the scene's own choice stands
     assert kind(**{"render.integrator": "path"}) == "path"
     assert kind(**{"render.integrator": "deckpath", "sky.model": "uniform"}) == integrator.NAME
@@ -96,3 +96,27 @@ def test_the_frame_truth_names_the_integrator(jit, tmp_path):
     for over, name in (({}, integrator.NAME), ({"sky.model": "uniform"}, "path")):
         spec = load_scene(SCENES / "thesis-hover.yaml", overrides={**SMALL, **over, "render.spp": 2})
         assert render_frame(spec, tmp_path).truth["render"]["integrator"] == name
+
+
+@pytest.mark.parametrize("sky", ["uniform", "perez"])   # wrapping path, and wrapping deckpath
+def test_the_distance_wrapper_films_what_mitsubas_aov_integrator_films(jit, sky):
+    # Koschmieder haze's radiance and distance channels through deckdistance and through
+    # Mitsuba's aov integrator with a depth AOV (which doubled the render): the same numbers
+    import drjit as dr
+    import mitsuba as mi
+
+    spec = load_scene(SCENES / "thesis-hover.yaml", overrides={**SMALL, "sky.model": sky, "haze.visibility_m": 20,
+                                                              "haze.model": "koschmieder"})
+    geo = scene_geometry(spec)
+    films = {}
+    for kind in (integrator.DISTANCE_NAME, "aov"):
+        d = scene_dict(spec, geo)
+        assert d["integrator"]["type"] == integrator.DISTANCE_NAME
+        if kind == "aov":
+            d["integrator"] = {"type": "aov", "aovs": "dd:depth", "radiance": d["integrator"]["radiance"]}
+        films[kind] = np.array(mi.render(mi.load_dict(d), seed=3, spp=4))
+        dr.sync_thread()
+    ours, theirs = films[integrator.DISTANCE_NAME], films["aov"]
+    assert ours.shape == theirs.shape == (120, 160, 2)
+    assert (theirs[..., -1] > 0).mean() > 0.5            # the distance channel, the last, is there
+    np.testing.assert_allclose(ours, theirs, rtol=1e-5, atol=1e-6)
