@@ -579,7 +579,7 @@ class HazeSpec(_Model):
     ``model: koschmieder`` (the default) applies Koschmieder's law per pixel,
     L = L0 exp(-sigma_t d) + L_air (1 - exp(-sigma_t d)), from a rendered distance channel, with
     single-scattered sun and sky as the airlight: it adds no Monte Carlo noise (thesis hover in
-    a 20 m fog: 1.86x a haze-free frame, -1.4 DN in the mean against the converged volume).
+    a 20 m fog: 1.06x a haze-free frame, -1.4 DN in the mean against the converged volume).
     ``model: volume`` is a homogeneous participating medium path-traced by Mitsuba's
     ``volpath`` to depth 16: the reference, exact where it converges, but far from converged at a
     bench's sample counts (that fog's Monte Carlo noise 15 times the sensor's at 16 spp and 7.9
