@@ -78,6 +78,8 @@ def main() -> None:
     ap.add_argument("--skip-bench", action="store_true", help="single frames and quality only")
     ap.add_argument("--skip-frames", action="store_true", help="the bench run and quality only")
     ap.add_argument("--skip-quality", action="store_true", help="no image quality measurement")
+    ap.add_argument("--bench-workers", type=int, default=None,
+                    help="the bench's Dask worker threads (default: the bench's own, one per core)")
     ap.add_argument("--single-only", action="store_true",
                     help="only the single frames, at 16 spp and at equal quality (spp auto)")
     ap.add_argument("--haze", action="store_true", help="only the haze models against the converged volume")
@@ -233,7 +235,7 @@ def worker(job: dict) -> dict:
                         "run_s": end - t0, "spp": spp, **samples_of(Path(tmp))}
             from deckmark.bench.sweep import run_scenario
 
-            out = run_scenario(sc, tmp, spp=spp, progress=False)
+            out = run_scenario(sc, tmp, spp=spp, progress=False, workers=job.get("workers"))
             end = time.perf_counter()
             truth = json.loads(next(Path(tmp, "frames").glob("*.json")).read_text())
             return {"frames": out.frames_rendered, "render_s": render_span(Path(tmp)), "run_s": end - t0,
@@ -649,7 +651,8 @@ def compare(args) -> None:
                     # today's path has no water and no Perez sky: the new one with both off renders its scene
                     over = TODAY_SCENE if "today's scene" in key else {}
                     runs[key].append(run({"kind": key.split()[1].rstrip(","), "spp": 16 if today else "auto",
-                                          "frames": args.frames, "overrides": over}, today))
+                                          "frames": args.frames, "overrides": over,
+                                          "workers": args.bench_workers}, today))
             print(f"\nthesis-hover bench run (ARM cost off), load average {os.getloadavg()[0]:.1f} now")
             print(f"{'':<26}{'frames':>7}{'spp':>5}{'edges':>6}{'mean':>6}{'render s':>10}{'render fps':>12}"
                   f"{'run s':>8}{'run fps':>9}{'bench / loop':>14}")
