@@ -2,6 +2,7 @@
 visibility, where contrast falls to 2 %; Koschmieder 1924, WMO No. 8)."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ from deckmark.render.output import read_exr
 V = 15.0
 D1, D2 = 2.0, 6.0
 HALF_WIDTH_M = 0.6        # the ground half-width both cameras see: the same point in every pixel
+HOVER = Path(__file__).resolve().parents[1] / "scenarios" / "render" / "thesis-hover.yaml"
 
 
 def _scene(range_m: float, haze: dict | None):
@@ -44,20 +46,17 @@ def test_print_contrast_falls_with_distance_as_koschmieder_says(tmp_path, model,
 def test_a_volume_haze_is_traced_deep_enough_to_converge():
     # a fog scatters most light many times: at Mitsuba's depth 4 thesis hover in a 20 m fog was half
     # as bright as converged (160x120, 64 spp: -20.6 DN in the mean); samples.DEPTH_VOLUME is 16
-    from pathlib import Path
-
     from deckmark.render.frame import render_radiance
     from deckmark.render.geometry import scene_geometry
     from deckmark.render.samples import path_depth
 
-    hover = Path(__file__).resolve().parents[1] / "scenarios" / "render" / "thesis-hover.yaml"
     over = {"camera.width_px": 80, "camera.height_px": 60, "camera.distortion": False, "haze.visibility_m": 20,
             "haze.model": "volume"}
-    spec = load_scene(hover, overrides=over)
+    spec = load_scene(HOVER, overrides=over)
     depth = path_depth(spec)
 
     def mean(max_depth):
-        s = load_scene(hover, overrides={**over, "render.max_depth": max_depth})
+        s = load_scene(HOVER, overrides={**over, "render.max_depth": max_depth})
         return float(render_radiance(s, scene_geometry(s), 64)[0].mean())
 
     chosen, deep, shallow = mean(depth), mean(32), mean(4)
@@ -69,15 +68,12 @@ def test_the_default_haze_adds_no_monte_carlo_noise_where_the_volume_drowns_the_
     # why Koschmieder is the default: in thesis hover's 20 m fog the volume's Monte Carlo noise
     # was 15 times the sensor's at 16 spp and 7.9 times at 64 (640x480, render_speed.py's
     # equal-quality table), so a bench frame at its usual counts is mostly noise
-    from pathlib import Path
-
     from deckmark.render.frame import measured_noise_ratio
     from deckmark.render.samples import NOISE_RATIO
 
-    hover = Path(__file__).resolve().parents[1] / "scenarios" / "render" / "thesis-hover.yaml"
     over = {"camera.width_px": 160, "camera.height_px": 120, "camera.distortion": False, "haze.visibility_m": 20}
-    default = load_scene(hover, overrides=over)
+    default = load_scene(HOVER, overrides=over)
     assert default.haze.model == "koschmieder"
-    volume = load_scene(hover, overrides={**over, "haze.model": "volume"})
+    volume = load_scene(HOVER, overrides={**over, "haze.model": "volume"})
     assert measured_noise_ratio(default, 16) <= NOISE_RATIO
     assert measured_noise_ratio(volume, 16) > 3 * NOISE_RATIO
